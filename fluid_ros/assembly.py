@@ -1,0 +1,110 @@
+"""Core objects built from validated scenario parameters (see scenarios.SCHEMA).
+
+The in-process simulator and every node build their model, sensor, controllers
+and pump limits here, so a graph run and an in-process run use identical objects.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from fluid_ros.control import Controller
+from fluid_ros.measurement import MeasurementGate
+from fluid_ros.observer import BloodVolumeObserver
+from fluid_ros.physiology import BighamianModel, HemorrhageProfile, ParameterError
+from fluid_ros.pid import PidController, PidGains, tune
+from fluid_ros.pump import PumpLimits
+from fluid_ros.rbf_galerkin import CostWeights, OcpBounds, TranscriptionSettings
+from fluid_ros.rhc import RecedingHorizonController
+from fluid_ros.sensor import BloodVolumeSensor
+
+CONTROLLERS = ('rhc', 'pid')
+P = Mapping[str, Any]
+
+
+def model(p: P) -> BighamianModel:
+    """Patient model of eq. (7)."""
+    return BighamianModel(p['patient.K_per_min'], p['patient.alpha'], p['patient.V_B0_ml'])
+
+
+def hemorrhage(p: P) -> HemorrhageProfile:
+    """Bleed profile v(t)."""
+    return HemorrhageProfile(tuple(p['hemorrhage.breakpoints_min']),
+                             tuple(p['hemorrhage.rates_ml_min']))
+
+
+def sensor(p: P, seed: int | None = None) -> BloodVolumeSensor:
+    """BV sensor; ``seed`` overrides sensor.seed."""
+    return BloodVolumeSensor(p['sensor.noise'], p['sensor.noise_amplitude_ml'],
+                             p['sensor.seed'] if seed is None else seed)
+
+
+def volume_cap(p: P) -> float | None:
+    """Total-volume cap [mL] or None."""
+    return p['pump.volume_cap_ml'] if p['pump.volume_cap_enabled'] else None
+
+
+def bounds(p: P) -> OcpBounds:
+    """Rate bounds and volume cap as the controllers see them."""
+    return OcpBounds(p['pump.u_min_ml_min'], p['pump.u_max_ml_min'], volume_cap(p))
+
+
+def pump_limits(p: P) -> PumpLimits:
+    """The pump's own limits."""
+    return PumpLimits(u_max_ml_min=p['pump.u_max_ml_min'], u_min_ml_min=p['pump.u_min_ml_min'],
+                      volume_cap_ml=volume_cap(p), resolution_ml_min=p['pump.resolution_ml_min'],
+                      safe_rate_ml_min=p['pump.safe_rate_ml_min'],
+                      command_timeout_s=p['pump.command_timeout_s'])
+
+
+def gate(p: P) -> MeasurementGate:
+    """Measurement gate shared by both controllers."""
+    return MeasurementGate(p['measurement.min_plausible_ml'], p['measurement.max_plausible_ml'],
+                           p['measurement.max_consecutive_rejects'])
+
+
+def transcription(p: P) -> TranscriptionSettings:
+    """RBF-Galerkin settings."""
+    return TranscriptionSettings(rbf=p['rhc.rbf'], node_family=p['rhc.node_family'],
+                                 n_nodes=p['rhc.n_nodes'],
+                                 epsilon=p['rhc.epsilon'] or None, kappa_max=p['rhc.kappa_max'],
+                                 solver=p['rhc.solver'],
+                                 control_continuity=p['rhc.control_continuity'])
+
+
+def weights(p: P) -> CostWeights:
+    """OCP cost weights."""
+    return CostWeights(p['rhc.q_track'], p['rhc.q_terminal'], p['rhc.r_rate'],
+                       p['rhc.r_rate_change'])
+
+
+def observer(p: P) -> BloodVolumeObserver:
+    """Kalman filter started at rest at the model's view of the initial BV."""
+    m = model(p)
+    sigma = p['observer.measurement_sigma_ml'] or sensor(p).sigma_ml
+    return BloodVolumeObserver(m, p['scenario.control_period_min'],
+                               m.state_at_rest(p['scenario.initial_bv_ml']),
+                               p['observer.process_sigma_x1_ml'],
+                               p['observer.process_sigma_x2_ml_min'], sigma)
+
+
+def controller(name: str, p: P) -> Controller:
+    """A fresh controller by name (``rhc`` or ``pid``)."""
+    if name == 'rhc':
+        return RecedingHorizonController(
+            model(p), bounds(p), gate(p), observer(p), p['scenario.target_bv_ml'],
+            p['scenario.duration_min'], p['scenario.control_period_min'], transcription(p),
+            weights(p), p['rhc.horizon_mode'], p['rhc.horizon_min'],
+            p['rhc.hemorrhage_estimate_ml_min'], p['rhc.fallback_rate_ml_min'])
+    if name == 'pid':
+        h = p['scenario.control_period_min']
+        if p['pid.auto_tune']:
+            gains, report = tune(model(p), h, p['pid.phase_margin_deg'], p['pid.ti_td_ratio'],
+                                 p['pid.derivative_filter_n'])
+        else:
+            from fluid_ros.pid import margins
+            gains = PidGains(p['pid.kp'], p['pid.ki'], p['pid.kd'], p['pid.derivative_filter_n'])
+            report = margins(model(p), gains, h)
+        return PidController(gains, bounds(p), gate(p), p['scenario.target_bv_ml'], h,
+                             p['rhc.fallback_rate_ml_min'], report)
+    raise ParameterError(f'unknown controller {name!r}; choose from {CONTROLLERS}')

@@ -1,0 +1,161 @@
+"""PID comparator (paper Sec. III: "PID gains tuned using MATLAB PID Tuner").
+
+Discrete PID (Åström & Hägglund 2006, *Advanced PID Control*, ch. 3 and 13):
+proportional and integral on the error e = V* − z, derivative on the
+measurement with a first-order filter (Td/N), output saturated to the rate
+bounds, back-calculation anti-windup with tracking time Tt = √(Ti·Td)
+(Ti when Td = 0).
+
+Tuning from the model (:func:`tune`), in the spirit of the PID Tuner's
+frequency-domain design: with the ZOH discretisation G(z) of eq. (7) from
+infusion rate [mL/min] to BV [mL] and a fixed Ti/Td ratio, for each candidate
+crossover ω_c solve Ti for the design phase margin (default 60°, the Tuner's
+default) and Kp for |L(e^{jω_c h})| = 1; keep the fastest design whose maximum
+sensitivity Ms ≤ 1.6 (Åström & Hägglund's robust range 1.2–2.0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from fluid_ros.control import DEGRADED, OK, Controller, Decision
+from fluid_ros.measurement import GateResult, MeasurementGate
+from fluid_ros.physiology import BighamianModel, ParameterError, require_range
+from fluid_ros.rbf_galerkin import OcpBounds
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Parallel-form gains: u = Kp e + Ki ∫e dt + Kd de/dt (rates in mL/min, BV in mL)."""
+
+    kp: float          # (mL/min)/mL
+    ki: float          # (mL/min)/(mL·min)
+    kd: float          # (mL/min)·min/mL
+    n_filter: float = 10.0
+
+    def __post_init__(self) -> None:
+        require_range('pid.kp', self.kp, 0.0, 100.0)
+        require_range('pid.ki', self.ki, 0.0, 100.0)
+        require_range('pid.kd', self.kd, 0.0, 1000.0)
+        require_range('pid.derivative_filter_n', self.n_filter, 1.0, 100.0)
+        if self.kp == 0.0 and self.ki == 0.0:
+            raise ParameterError('pid: kp and ki cannot both be 0')
+
+
+def _plant_response(model: BighamianModel, h: float, omega: np.ndarray) -> np.ndarray:
+    """G(e^{jωh}) of the ZOH-discretised eq. (7), rate [mL/min] → BV [mL]."""
+    Phi, Gam = model.zoh(h)
+    z = np.exp(1j * np.asarray(omega, dtype=float) * h)
+    lhs = z[:, None, None] * np.eye(2)[None] - Phi[None]
+    rhs = np.broadcast_to(Gam.astype(complex), (z.size, 2))[..., None]
+    return np.linalg.solve(lhs, rhs)[:, 0, 0]
+
+
+def _pid_response(kp: float, ki: float, kd: float, n_filter: float, h: float,
+                  omega: np.ndarray) -> np.ndarray:
+    """C(e^{jωh}) of the discrete law in :class:`PidController`.
+
+    The loop transfer is the same whether the derivative acts on the error or,
+    as in the controller, on the measurement (that only changes the set-point path).
+    """
+    zi = np.exp(-1j * omega * h)
+    c = kp + ki * h / (1.0 - zi)
+    if kd > 0.0:
+        td = kd / kp
+        a = td / (td + n_filter * h)
+        b = kd * n_filter / (td + n_filter * h)
+        c = c + b * (1.0 - zi) / (1.0 - a * zi)
+    return c
+
+
+def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float]:
+    """Phase margin [deg], gain margin [dB], Ms and crossover ω_c [rad/min] of the loop."""
+    w = np.logspace(-5, math.log10(math.pi / h * 0.999), 6000)
+    L = _pid_response(gains.kp, gains.ki, gains.kd, gains.n_filter, h, w) * _plant_response(model, h, w)
+    mag = np.abs(L)
+    ms = float(np.max(1.0 / np.abs(1.0 + L)))
+    cross = np.nonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))[0]
+    pm = wc = float('nan')
+    if cross.size:
+        i = cross[0]
+        wc = float(np.interp(0.0, [-np.log(mag[i]), -np.log(mag[i + 1])], [w[i], w[i + 1]]))
+        pm = float(180.0 + np.degrees(np.angle(np.interp(wc, w, L.real) + 1j * np.interp(wc, w, L.imag))))
+    ph = np.unwrap(np.angle(L))
+    pc = np.nonzero((ph[:-1] > -np.pi) & (ph[1:] <= -np.pi))[0]
+    gm = float(-20 * np.log10(mag[pc[0]])) if pc.size else float('inf')
+    return {'phase_margin_deg': pm, 'gain_margin_db': gm, 'ms': ms, 'crossover_rad_min': wc}
+
+
+def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
+         ti_td_ratio: float = 4.0, n_filter: float = 10.0,
+         ms_max: float = 1.6) -> tuple[PidGains, dict[str, float]]:
+    """Loop-shaping PID design; returns gains and the achieved margins."""
+    best: tuple[PidGains, dict[str, float]] | None = None
+    target = math.radians(phase_margin_deg) - math.pi
+    for wc in np.logspace(-3, math.log10(0.8 * math.pi / h), 120):
+        gp = _plant_response(model, h, np.array([wc]))[0]
+
+        def phase_err(log_ti: float) -> float:
+            ti = math.exp(log_ti)
+            c = _pid_response(1.0, 1.0 / ti, ti / ti_td_ratio, n_filter, h, np.array([wc]))[0]
+            ang = np.angle(c * gp)
+            return float(np.angle(np.exp(1j * (ang - target))))
+        lo, hi = math.log(h), math.log(1e4 * h)
+        if phase_err(lo) * phase_err(hi) > 0.0:
+            continue
+        ti = math.exp(brentq(phase_err, lo, hi, xtol=1e-10))
+        c = _pid_response(1.0, 1.0 / ti, ti / ti_td_ratio, n_filter, h, np.array([wc]))[0]
+        kp = 1.0 / abs(c * gp)
+        if not (0 < kp < 100 and kp * ti / ti_td_ratio <= 1000):
+            continue
+        gains = PidGains(kp, kp / ti, kp * ti / ti_td_ratio, n_filter)
+        m = margins(model, gains, h)
+        if m['ms'] <= ms_max and abs(m['phase_margin_deg'] - phase_margin_deg) < 1.0:
+            best = (gains, m)
+    if best is None:
+        raise ParameterError('pid: no design meets the phase margin and Ms targets')
+    return best
+
+
+class PidController(Controller):
+    """PID on measured BV with saturation, anti-windup and derivative filtering."""
+
+    name = 'pid'
+
+    def __init__(self, gains: PidGains, bounds: OcpBounds, gate: MeasurementGate,
+                 target_bv_ml: float, period_min: float, fallback_rate_ml_min: float = 0.0,
+                 tuning: dict[str, float] | None = None) -> None:
+        super().__init__(bounds, gate, period_min, fallback_rate_ml_min)
+        self.gains, self.tuning = gains, tuning or {}
+        self.target_bv_ml = float(target_bv_ml)
+        self.integral = 0.0
+        self.deriv = 0.0
+        self._y_prev: float | None = None
+
+    def _compute(self, t_min: float, g: GateResult, infused_volume_ml: float) -> Decision:
+        if not g.accepted:                      # hold: no integration on a bad sample
+            return Decision(t_min, self.last_rate_ml_min, DEGRADED, ['holding last rate'])
+        k, h, y = self.gains, self.period_min, g.value_ml
+        e = self.target_bv_ml - y
+        if k.kd > 0.0 and self._y_prev is not None:
+            td = k.kd / k.kp
+            a = td / (td + k.n_filter * h)
+            b = k.kd * k.n_filter / (td + k.n_filter * h)
+            self.deriv = a * self.deriv - b * (y - self._y_prev)
+        self._y_prev = y
+        v = k.kp * e + self.integral + self.deriv
+        u = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min)
+        ti = k.kp / k.ki if k.ki > 0 else math.inf
+        tt = math.sqrt(ti * k.kd / k.kp) if k.kd > 0 and math.isfinite(ti) else ti
+        self.integral += k.ki * h * e + (h / tt * (u - v) if math.isfinite(tt) else 0.0)
+        return Decision(t_min, u, OK, [])
+
+    def describe(self) -> dict[str, Any]:
+        """Gains and margins for reports."""
+        return {'name': self.name, 'kp': self.gains.kp, 'ki': self.gains.ki,
+                'kd': self.gains.kd, 'n_filter': self.gains.n_filter, **self.tuning}

@@ -1,0 +1,520 @@
+"""RBF-Galerkin transcription of the fluid-dosing optimal control problem.
+
+Follows the RBF-Galerkin direct method used by Grant & Mirinejad (after
+Mirinejad et al.): the problem of paper eqs. (1)–(5) on τ ∈ [−1, 1],
+t = (t_f − t_0)/2 · τ + (t_f + t_0)/2, is transcribed by expanding states and
+control in *global* radial basis functions ρ(|τ − c_j|) (eq. 6) centred on an
+arbitrary node set, projecting the dynamics residual
+
+    R(τ) = x̂'(τ) − (t_f − t_0)/2 · f(x̂(τ), û(τ))                  (eq. 2)
+
+onto the RBF test functions, ∫ R(τ) φ_k(τ) dτ = 0 (k = 1..N), by Gauss–Legendre
+quadrature, and solving the resulting NLP — for the linear model of eq. (7) with
+a quadratic cost, a convex QP.
+
+Choices made here (see msg_docs/ocp.md for the reasoning):
+
+* States use the trial space x̂(τ) = x₀ + Σ_j a_j (φ_j(τ) − φ_j(−1)), so the
+  initial condition holds exactly by construction and the Galerkin system is
+  square (N unknowns, N test functions per state).
+* The control is written in cardinal (nodal) form û(τ) = Σ_j u_j ℓ_j(τ), ℓ the
+  RBF cardinal functions, so the rate bounds at the nodes are simple bounds
+  on physical unknowns (mL/min); bounds are also imposed at ``bound_points``
+  points inside every node interval and checked on a fine grid.
+* Trial and test bases are orthonormalised (QR on the quadrature grid): the
+  span — hence the Galerkin solution — is unchanged, but the QP sees
+  well-scaled unknowns even when the RBF matrices are ill-conditioned.
+* The shape parameter ε is the smallest (most accurate, flattest) value whose
+  node interpolation matrix has condition number ≤ κ_max: the conditioning guard.
+* The problem is built once as a parametric CasADi QP; each receding-horizon
+  step only changes the parameters p = (x₀, u_prev, target, v̂, T, V_left).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Literal
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fluid_ros.physiology import BighamianModel, ParameterError, require_range
+
+FloatArray = NDArray[np.float64]
+RbfName = Literal['gaussian', 'multiquadric', 'inverse_multiquadric']
+NodeFamily = Literal['lgl', 'lg', 'cgl', 'equispaced']
+
+RBF_NAMES: tuple[str, ...] = ('gaussian', 'multiquadric', 'inverse_multiquadric')
+NODE_FAMILIES: tuple[str, ...] = ('lgl', 'lg', 'cgl', 'equispaced')
+QP_SOLVERS: tuple[str, ...] = ('qpoases', 'osqp', 'hpipm', 'qrqp', 'daqp', 'proxqp')
+SOLVERS: tuple[str, ...] = QP_SOLVERS + ('ipopt',)
+
+
+# --------------------------------------------------------------------------- RBFs
+def rbf(name: str, d: FloatArray, eps: float) -> FloatArray:
+    """ρ(|d|) for signed distance d = τ − c and shape parameter ε (eq. 6)."""
+    r2 = (eps * d) ** 2
+    if name == 'gaussian':
+        return np.exp(-r2)
+    if name == 'multiquadric':
+        return np.sqrt(1.0 + r2)
+    if name == 'inverse_multiquadric':
+        return 1.0 / np.sqrt(1.0 + r2)
+    raise ParameterError(f'rbf: unknown RBF {name!r}; choose one of {RBF_NAMES}')
+
+
+def rbf_dtau(name: str, d: FloatArray, eps: float) -> FloatArray:
+    """dρ/dτ for d = τ − c (all three RBFs are smooth at d = 0)."""
+    e2 = eps * eps
+    r2 = e2 * d * d
+    if name == 'gaussian':
+        return -2.0 * e2 * d * np.exp(-r2)
+    if name == 'multiquadric':
+        return e2 * d / np.sqrt(1.0 + r2)
+    if name == 'inverse_multiquadric':
+        return -e2 * d * (1.0 + r2) ** -1.5
+    raise ParameterError(f'rbf: unknown RBF {name!r}; choose one of {RBF_NAMES}')
+
+
+def nodes(family: str, n: int) -> FloatArray:
+    """Node set on [−1, 1]: the 'arbitrary discretisation' of the method."""
+    if n < 3:
+        raise ParameterError(f'nodes: need at least 3 nodes, got {n}')
+    if family == 'lgl':
+        # ±1 and the roots of P'_{n−1}
+        interior = np.polynomial.legendre.Legendre.basis(n - 1).deriv().roots()
+        return np.concatenate(([-1.0], np.sort(interior.real), [1.0]))
+    if family == 'lg':
+        return np.polynomial.legendre.leggauss(n)[0]
+    if family == 'cgl':
+        return -np.cos(np.pi * np.arange(n) / (n - 1))
+    if family == 'equispaced':
+        return np.linspace(-1.0, 1.0, n)
+    raise ParameterError(f'node_family: unknown {family!r}; choose one of {NODE_FAMILIES}')
+
+
+def interpolation_condition(name: str, tau: FloatArray, eps: float) -> float:
+    """2-norm condition number of the node interpolation matrix Φ_ij = ρ(|τ_i − τ_j|)."""
+    return float(np.linalg.cond(rbf(name, tau[:, None] - tau[None, :], eps)))
+
+
+def choose_epsilon(name: str, tau: FloatArray, kappa_max: float) -> tuple[float, float]:
+    """Conditioning guard: the smallest ε on a geometric grid with cond(Φ) ≤ κ_max.
+
+    Smaller ε means flatter, more accurate global RBFs and a worse-conditioned Φ
+    (the flat-limit trade-off); the guard keeps the cardinal functions accurate
+    in float64. Returns (ε, cond(Φ)).
+    """
+    spacing = float(np.min(np.diff(np.sort(tau))))
+    eps = 8.0 / spacing          # nearly disjoint bumps: cond(Φ) ≈ 1
+    best = (eps, interpolation_condition(name, tau, eps))
+    while eps > 1e-3:
+        eps *= 0.9
+        kappa = interpolation_condition(name, tau, eps)
+        if not math.isfinite(kappa) or kappa > kappa_max:
+            break
+        best = (eps, kappa)
+    return best
+
+
+# --------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class CostWeights:
+    """Quadratic cost of eq. (1), all terms dimensionless and integrated over t [min].
+
+    L = q_track·((V_B − V*)/V*)² + r_rate·(u/u_max)² + r_rate_change·(u̇/(u_max/min))²,
+    Γ = q_terminal·((V_B(t_f) − V*)/V*)².  Values are assumed (tuned here for the
+    paper scenario; see msg_docs/ocp.md), not taken from the paper, which does not
+    report its weights.
+    """
+
+    q_track: float = 1.0
+    q_terminal: float = 0.0
+    r_rate: float = 0.001
+    r_rate_change: float = 0.5
+
+    def __post_init__(self) -> None:
+        for k in ('q_track', 'q_terminal', 'r_rate', 'r_rate_change'):
+            require_range(f'cost.{k}', getattr(self, k), 0.0, 1e9)
+        if self.q_track == 0.0 and self.q_terminal == 0.0:
+            raise ParameterError('cost: q_track and q_terminal cannot both be 0')
+
+
+@dataclass(frozen=True)
+class TranscriptionSettings:
+    """How the OCP is discretised and solved."""
+
+    rbf: str = 'gaussian'
+    node_family: str = 'lgl'
+    n_nodes: int = 24
+    epsilon: float | None = None       # None: conditioning guard chooses
+    kappa_max: float = 1e8
+    bound_points: int = 3              # extra bound-check points per node interval, inside the QP
+    quad_points: int | None = None     # None: 3·N (Gauss–Legendre)
+    solver: str = 'qpoases'
+    control_continuity: bool = True    # û(t0) = previous dose (paper: "recent control as initial value")
+    check_points: int = 500            # fine grid for bound checks
+
+    def __post_init__(self) -> None:
+        if self.rbf not in RBF_NAMES:
+            raise ParameterError(f'rbf: unknown {self.rbf!r}; choose one of {RBF_NAMES}')
+        if self.node_family not in NODE_FAMILIES:
+            raise ParameterError(
+                f'node_family: unknown {self.node_family!r}; choose one of {NODE_FAMILIES}')
+        if self.solver not in SOLVERS:
+            raise ParameterError(f'solver: unknown {self.solver!r}; choose one of {SOLVERS}')
+        if not (isinstance(self.n_nodes, int) and 3 <= self.n_nodes <= 200):
+            raise ParameterError(f'n_nodes: must be an integer in [3, 200], got {self.n_nodes!r}')
+        if self.epsilon is not None:
+            require_range('epsilon', self.epsilon, 0.0, 1e4, lo_open=True)
+        require_range('kappa_max', self.kappa_max, 1.0, 1e16)
+        if not (isinstance(self.bound_points, int) and 0 <= self.bound_points <= 20):
+            raise ParameterError('bound_points: must be an integer in [0, 20]')
+        if self.quad_points is not None and not (self.n_nodes <= self.quad_points <= 2000):
+            raise ParameterError('quad_points: must be in [n_nodes, 2000]')
+
+
+@dataclass(frozen=True)
+class OcpBounds:
+    """Rate bounds [mL/min] and optional total-volume cap [mL]."""
+
+    u_min_ml_min: float
+    u_max_ml_min: float
+    volume_cap_ml: float | None = None
+
+    def __post_init__(self) -> None:
+        require_range('u_min_ml_min', self.u_min_ml_min, 0.0, 1000.0)
+        require_range('u_max_ml_min', self.u_max_ml_min, 0.0, 1000.0, lo_open=True)
+        if self.u_min_ml_min >= self.u_max_ml_min:
+            raise ParameterError('u_min_ml_min must be below u_max_ml_min')
+        if self.volume_cap_ml is not None:
+            require_range('volume_cap_ml', self.volume_cap_ml, 0.0, 20000.0, lo_open=True)
+
+
+# ----------------------------------------------------------------------- result
+@dataclass
+class Plan:
+    """One solved OCP: functions of absolute time t [min] on [t0, t0 + T]."""
+
+    t0_min: float
+    horizon_min: float
+    x0: FloatArray
+    u_nodes_ml_min: FloatArray
+    state_coeffs: FloatArray            # (2, N), y-units
+    cost: float
+    solve_time_s: float
+    solver: str
+    _ocp: 'RbfGalerkinOcp' = field(repr=False)
+
+    def tau(self, t_min: ArrayLike) -> FloatArray:
+        """Map absolute time to τ (eq. 5)."""
+        return 2.0 * (np.asarray(t_min, dtype=float) - self.t0_min) / self.horizon_min - 1.0
+
+    def u_ml_min(self, t_min: ArrayLike) -> FloatArray:
+        """Planned infusion rate û(t) [mL/min] from the RBF expansion."""
+        return self._ocp.control_basis(self.tau(t_min)) @ self.u_nodes_ml_min
+
+    def state(self, t_min: ArrayLike) -> FloatArray:
+        """Planned state (X1 [mL], X2 [mL/min]) at t, shape (n, 2)."""
+        tau = np.atleast_1d(self.tau(t_min))
+        S = self._ocp.state_basis(tau)
+        y = self.x0[None, :] / self._ocp.model.V_B0_ml + (S @ self.state_coeffs.T)
+        return y * self._ocp.model.V_B0_ml
+
+    def bv_ml(self, t_min: ArrayLike) -> FloatArray:
+        """Predicted blood volume V_B(t) [mL]."""
+        return self._ocp.model.V_B0_ml + self.state(t_min)[:, 0]
+
+    def mean_rate_ml_min(self, t_start_min: float, t_end_min: float) -> float:
+        """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min]."""
+        s, w = np.polynomial.legendre.leggauss(16)
+        t = 0.5 * (t_end_min - t_start_min) * (s + 1.0) + t_start_min
+        return float(0.5 * np.dot(w, self.u_ml_min(t)))
+
+    def fidelity_ml(self, v_ml_min: float = 0.0, n_grid: int = 501) -> float:
+        """max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û."""
+        model = self._ocp.model
+        t = np.linspace(self.t0_min, self.t0_min + self.horizon_min, n_grid)
+        exact = model.response(self.x0, lambda tt: self.u_ml_min(tt) - v_ml_min, t)
+        return float(np.max(np.abs(self.bv_ml(t) - model.blood_volume_ml(exact))))
+
+
+class SolverFailure(RuntimeError):
+    """The QP/NLP solver did not return a verified optimum."""
+
+
+# ---------------------------------------------------------------- transcription
+class RbfGalerkinOcp:
+    """Parametric RBF-Galerkin QP for eq. (7), built once, re-solved per RHC step.
+
+    Parameters per solve: initial state x₀ (mL, mL/min), previous dose u_prev
+    [mL/min], target BV V* [mL], assumed hemorrhage v̂ [mL/min] (constant over the
+    horizon), horizon T = t_f − t_0 [min] and volume still allowed V_left [mL].
+    """
+
+    P_X1, P_X2, P_UPREV, P_TARGET, P_V, P_T, P_VLEFT = range(7)
+
+    def __init__(self, model: BighamianModel, bounds: OcpBounds,
+                 settings: TranscriptionSettings = TranscriptionSettings(),
+                 weights: CostWeights = CostWeights()) -> None:
+        self.model, self.bounds, self.weights = model, bounds, weights
+        n = settings.n_nodes
+        self.tau_nodes = nodes(settings.node_family, n)
+        if settings.epsilon is None:
+            eps, kappa = choose_epsilon(settings.rbf, self.tau_nodes, settings.kappa_max)
+        else:
+            eps = settings.epsilon
+            kappa = interpolation_condition(settings.rbf, self.tau_nodes, eps)
+            if not math.isfinite(kappa) or kappa > 1e15:
+                raise ParameterError(
+                    f'epsilon={eps}: interpolation matrix is numerically singular '
+                    f'(cond={kappa:.3g}); use a larger ε or let the guard choose')
+        self.epsilon, self.condition_number = float(eps), float(kappa)
+        self.settings = replace(settings, epsilon=self.epsilon)
+        m = settings.quad_points or 3 * n
+        self.tau_q, self.w_q = np.polynomial.legendre.leggauss(m)
+
+        # Orthonormalised bases (same spans as the raw RBF expansions).
+        raw_trial = self._phi(self.tau_q) - self._phi(np.array([-1.0]))
+        self._trial_R = self._orthonormaliser(raw_trial)
+        self._test_R = self._orthonormaliser(self._phi(self.tau_q))
+        phi_nodes = self._phi(self.tau_nodes)
+        self._card = np.linalg.solve(phi_nodes, np.eye(n))   # Φ⁻¹: nodal values → coefficients
+        self._build()
+
+    # ----- basis evaluation (numpy) -----
+    def _phi(self, tau: FloatArray) -> FloatArray:
+        return rbf(self.settings.rbf, tau[:, None] - self.tau_nodes[None, :], self.epsilon)
+
+    def _dphi(self, tau: FloatArray) -> FloatArray:
+        return rbf_dtau(self.settings.rbf, tau[:, None] - self.tau_nodes[None, :], self.epsilon)
+
+    def _orthonormaliser(self, values_q: FloatArray) -> FloatArray:
+        """R⁻¹ with values·R⁻¹ orthonormal in the quadrature inner product."""
+        _, r = np.linalg.qr(np.sqrt(self.w_q)[:, None] * values_q)
+        return np.linalg.solve(r, np.eye(r.shape[0]))
+
+    def state_basis(self, tau: FloatArray) -> FloatArray:
+        """Orthonormal state trial functions ψ̃_j(τ) (vanish at τ = −1)."""
+        return (self._phi(tau) - self._phi(np.array([-1.0]))) @ self._trial_R
+
+    def state_basis_dtau(self, tau: FloatArray) -> FloatArray:
+        """dψ̃_j/dτ."""
+        return self._dphi(tau) @ self._trial_R
+
+    def control_basis(self, tau: ArrayLike) -> FloatArray:
+        """Cardinal functions ℓ_j(τ): û(τ) = Σ_j u_j ℓ_j(τ)."""
+        return self._phi(np.atleast_1d(np.asarray(tau, dtype=float))) @ self._card
+
+    def control_basis_dtau(self, tau: FloatArray) -> FloatArray:
+        """dℓ_j/dτ."""
+        return self._dphi(tau) @ self._card
+
+    # ----- QP (condensed) -----
+    def _build(self) -> None:
+        """Precompute the T-affine pieces of the condensed QP and build the solver once.
+
+        With h = T/2, β = α/(1+α), ū = u/u_max the nodal control, the Galerkin
+        equations of the two states (test functions ϑ_k, weights w_q) read
+
+            D c₁ − h G c₂ = h (y₂₀ g + (u_max W ū − v̂ g)/V_B0)
+            (D + hK G) c₂ = −hK y₂₀ g − hKβ (u_max W ū − v̂ g)/V_B0
+
+        with D_kj = Σ w_q ϑ_k ψ̃_j', G_kj = Σ w_q ϑ_k ψ̃_j, g_k = Σ w_q ϑ_k and
+        W_kj = Σ w_q ϑ_k ℓ_j. They are square and solved for the state
+        coefficients each step (two N×N solves), which leaves a dense QP in
+        ū alone: N unknowns, box bounds at the nodes, linear bounds at the
+        inner check points, û(−1) = u_prev and the volume integral.
+        """
+        n = self.settings.n_nodes
+        self._u_scale = self.bounds.u_max_ml_min
+        Sq, dSq = self.state_basis(self.tau_q), self.state_basis_dtau(self.tau_q)
+        Uq, dUq = self.control_basis(self.tau_q), self.control_basis_dtau(self.tau_q)
+        test_w = (self._phi(self.tau_q) @ self._test_R) * self.w_q[:, None]   # (M, N)
+        self._D = test_w.T @ dSq
+        self._G = test_w.T @ Sq
+        self._gvec = test_w.sum(axis=0)
+        self._W = test_w.T @ Uq
+        self._Sq, self._Uq = Sq, Uq
+        self._S_end = self.state_basis(np.array([1.0]))[0]
+        wq = self.w_q
+        self._UWU = Uq.T @ (wq[:, None] * Uq)
+        self._dUWdU = dUq.T @ (wq[:, None] * dUq)
+        self._vol_row = wq @ Uq                          # ∫ ℓ_j dτ
+
+        s = self.settings
+        lo, hi = self.bounds.u_min_ml_min / self._u_scale, self.bounds.u_max_ml_min / self._u_scale
+        frac = np.arange(1, s.bound_points + 1) / (s.bound_points + 1)
+        inner = (self.tau_nodes[:-1, None]
+                 + frac[None, :] * np.diff(self.tau_nodes)[:, None]).ravel()
+        rows = [self.control_basis(inner)]
+        lba, uba = [np.full(inner.size, lo)], [np.full(inner.size, hi)]
+        self._row_cont = self._row_vol = None
+        if s.control_continuity:
+            self._row_cont = sum(r.shape[0] for r in rows)
+            rows.append(self.control_basis(np.array([-1.0])))
+            lba.append(np.zeros(1))
+            uba.append(np.zeros(1))
+        if self.bounds.volume_cap_ml is not None:
+            self._row_vol = sum(r.shape[0] for r in rows)
+            rows.append(self._vol_row[None, :])
+            lba.append(np.array([-np.inf]))
+            uba.append(np.zeros(1))
+        self._A_base = np.vstack(rows)
+        self._lba_base, self._uba_base = np.concatenate(lba), np.concatenate(uba)
+        self._lbx, self._ubx = np.full(n, lo), np.full(n, hi)
+        self._solver = self._make_solver(n, self._A_base.shape[0], s.solver)
+        self._warm: FloatArray | None = None
+        self._lam_a: FloatArray | None = None
+        self._lam_x: FloatArray | None = None
+
+    @staticmethod
+    def _make_solver(n: int, m: int, name: str) -> ca.Function:
+        """A CasADi conic (QP) function for dense H (n×n) and A (m×n)."""
+        sp = {'h': ca.Sparsity.dense(n, n), 'a': ca.Sparsity.dense(m, n)}
+        opts: dict[str, Any] = {'print_time': False, 'error_on_fail': False}
+        if name == 'ipopt':
+            name = 'nlpsol'
+            opts.update({'nlpsol': 'ipopt', 'nlpsol_options': {
+                'ipopt.print_level': 0, 'ipopt.sb': 'yes', 'print_time': False,
+                'ipopt.tol': 1e-10, 'ipopt.hessian_constant': 'yes',
+                'ipopt.jac_c_constant': 'yes', 'ipopt.jac_d_constant': 'yes'}})
+        elif name == 'qpoases':
+            opts.update({'printLevel': 'none', 'sparse': False, 'schur': False,
+                         'enableRegularisation': True})
+        elif name == 'osqp':
+            opts.update({'osqp': {'verbose': False, 'eps_abs': 1e-9, 'eps_rel': 1e-9,
+                                  'max_iter': 20000, 'polish': True}})
+        elif name == 'qrqp':
+            opts.update({'print_iter': False, 'print_header': False})
+        return ca.conic('ocp', name, sp, opts)
+
+    def parameters(self, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
+                   horizon_min: float, v_hat_ml_min: float = 0.0,
+                   volume_left_ml: float = math.inf) -> FloatArray:
+        """Pack and validate the per-step parameter vector p."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (2,) or not np.all(np.isfinite(x0)):
+            raise ParameterError(f'x0: expected two finite numbers, got {x0!r}')
+        require_range('u_prev_ml_min', u_prev_ml_min, 0.0, self.bounds.u_max_ml_min)
+        require_range('target_bv_ml', target_bv_ml, 500.0, 15000.0)
+        require_range('horizon_min', horizon_min, 0.0, 1e4, lo_open=True)
+        require_range('v_hat_ml_min', v_hat_ml_min, 0.0, 2000.0)
+        vleft = 1e9 if not math.isfinite(volume_left_ml) else max(0.0, float(volume_left_ml))
+        return np.array([x0[0], x0[1], u_prev_ml_min, target_bv_ml, v_hat_ml_min,
+                         horizon_min, vleft])
+
+    def _states_affine(self, p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """c₁ = F₁ ū + f₁ and c₂ = F₂ ū + f₂ from the Galerkin equations."""
+        mdl = self.model
+        vb0, K, beta = mdl.V_B0_ml, mdl.K_per_min, mdl.alpha / (1.0 + mdl.alpha)
+        h = p[self.P_T] / 2.0
+        y20, v = p[self.P_X2] / vb0, p[self.P_V]
+        Wu = self._W * (self._u_scale / vb0)             # ū → projected w/V_B0
+        wv = -v / vb0 * self._gvec                       # v̂ part of projected w/V_B0
+        M2 = self._D + h * K * self._G
+        F2 = np.linalg.solve(M2, -h * K * beta * Wu)
+        f2 = np.linalg.solve(M2, -h * K * (y20 * self._gvec + beta * wv))
+        F1 = np.linalg.solve(self._D, h * (self._G @ F2 + Wu))
+        f1 = np.linalg.solve(self._D, h * (self._G @ f2 + y20 * self._gvec + wv))
+        return F1, f1, F2, f2
+
+    def qp_matrices(self, p: FloatArray) -> dict[str, Any]:
+        """Numeric H, g, A and bounds of the condensed QP for parameters p."""
+        w, vb0 = self.weights, self.model.V_B0_ml
+        h, target = p[self.P_T] / 2.0, p[self.P_TARGET]
+        F1, f1, F2, f2 = self._states_affine(p)
+        s = vb0 / target
+        e0 = (p[self.P_X1] - (target - vb0)) / target + s * (self._Sq @ f1)   # rel. error at q
+        E = s * (self._Sq @ F1)
+        WE = self.w_q[:, None] * E
+        H = 2.0 * h * w.q_track * (E.T @ WE) + (2.0 * w.r_rate_change / h) * self._dUWdU \
+            + 2.0 * h * w.r_rate * self._UWU
+        g = 2.0 * h * w.q_track * (WE.T @ e0)
+        if w.q_terminal > 0.0:
+            e_end0 = (p[self.P_X1] - (target - vb0)) / target + s * (self._S_end @ f1)
+            e_end = s * (self._S_end @ F1)
+            H += 2.0 * w.q_terminal * np.outer(e_end, e_end)
+            g += 2.0 * w.q_terminal * e_end0 * e_end
+        const = h * w.q_track * float(self.w_q @ e0 ** 2)
+        if w.q_terminal > 0.0:
+            const += w.q_terminal * e_end0 ** 2
+        A = self._A_base.copy()
+        lba, uba = self._lba_base.copy(), self._uba_base.copy()
+        if self._row_cont is not None:
+            lba[self._row_cont] = uba[self._row_cont] = p[self.P_UPREV] / self._u_scale
+        if self._row_vol is not None:
+            A[self._row_vol] = h * self._u_scale * self._vol_row
+            uba[self._row_vol] = p[self.P_VLEFT]
+        return {'h': 0.5 * (H + H.T), 'g': g, 'a': A, 'lba': lba, 'uba': uba,
+                'lbx': self._lbx, 'ubx': self._ubx, 'const': const,
+                'F': (F1, f1, F2, f2)}
+
+    def solve(self, t0_min: float, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
+              horizon_min: float, v_hat_ml_min: float = 0.0,
+              volume_left_ml: float = math.inf, warm_start: bool = True) -> Plan:
+        """Solve one OCP; raises SolverFailure unless the solution is verified."""
+        p = self.parameters(x0, u_prev_ml_min, target_bv_ml, horizon_min, v_hat_ml_min,
+                            volume_left_ml)
+        t_start = time.perf_counter()
+        qp = self.qp_matrices(p)
+        args: dict[str, Any] = {k: qp[k] for k in ('h', 'g', 'a', 'lba', 'uba', 'lbx', 'ubx')}
+        if warm_start and self._warm is not None:
+            args['x0'] = self._warm
+            args['lam_a0'], args['lam_x0'] = self._lam_a, self._lam_x
+        try:
+            sol = self._solver(**args)
+        except RuntimeError as exc:          # some plugins raise instead of flagging
+            raise SolverFailure(f'{self.settings.solver}: {exc}') from exc
+        ub = np.asarray(sol['x']).ravel()
+        self._check(self._solver.stats(), ub, qp)
+        F1, f1, F2, f2 = qp['F']
+        elapsed = time.perf_counter() - t_start
+        self._warm = ub
+        self._lam_a, self._lam_x = np.asarray(sol['lam_a']).ravel(), np.asarray(sol['lam_x']).ravel()
+        return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
+                    x0=np.asarray(x0, dtype=float).copy(),
+                    u_nodes_ml_min=ub * self._u_scale,
+                    state_coeffs=np.vstack([F1 @ ub + f1, F2 @ ub + f2]),
+                    cost=float(sol['cost']) + qp['const'], solve_time_s=elapsed,
+                    solver=self.settings.solver, _ocp=self)
+
+    def _check(self, stats: dict[str, Any], ub: FloatArray, qp: dict[str, Any]) -> None:
+        """Independent verification: plugins do not all flag failure reliably."""
+        if not stats.get('success', False):
+            raise SolverFailure(f"{self.settings.solver}: {stats.get('return_status', 'failed')}")
+        if not np.all(np.isfinite(ub)):
+            raise SolverFailure(f'{self.settings.solver}: non-finite solution')
+        g = qp['a'] @ ub
+        viol = max(float(np.max(qp['lba'] - g, initial=0.0)),
+                   float(np.max(g - qp['uba'], initial=0.0)),
+                   float(np.max(qp['lbx'] - ub, initial=0.0)),
+                   float(np.max(ub - qp['ubx'], initial=0.0)))
+        if viol > 1e-6:
+            raise SolverFailure(f'{self.settings.solver}: constraint violation {viol:.3g}')
+
+    def reset_warm_start(self) -> None:
+        """Forget the previous solution (e.g. after a fault)."""
+        self._warm = self._lam_a = self._lam_x = None
+
+    def describe(self) -> dict[str, Any]:
+        """Transcription settings actually used (for reports and JSON output)."""
+        s = self.settings
+        return {'rbf': s.rbf, 'node_family': s.node_family, 'n_nodes': s.n_nodes,
+                'epsilon': self.epsilon, 'condition_number': self.condition_number,
+                'kappa_max': s.kappa_max, 'quad_points': int(self.tau_q.size),
+                'solver': s.solver, 'control_continuity': s.control_continuity}
+
+
+def fine_grid_bound_violation(plan: Plan, bounds: OcpBounds, n: int = 2001) -> float:
+    """Largest excursion of û outside [u_min, u_max] on a fine grid [mL/min] (0 if none)."""
+    t = np.linspace(plan.t0_min, plan.t0_min + plan.horizon_min, n)
+    u = plan.u_ml_min(t)
+    return float(max(np.max(bounds.u_min_ml_min - u, initial=0.0),
+                     np.max(u - bounds.u_max_ml_min, initial=0.0)))
+
+
+RateFunction = Callable[[FloatArray], FloatArray]

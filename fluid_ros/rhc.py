@@ -1,0 +1,98 @@
+"""Receding-horizon controller on the RBF-Galerkin OCP (paper Sec. II).
+
+Every control period Δ: estimate the state (Kalman filter on eq. 7), solve the
+OCP from the estimate and the previous dose over the horizon — by default to the
+end of the session, as in the paper; a fixed moving horizon as an option —
+apply the first dose (the plan's mean rate over [t, t + Δ], which a ZOH pump
+delivers), keep the plan. If the solver fails, the previous plan shifted by one
+period is used; without one, the documented fallback rate.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fluid_ros.control import DEGRADED, OK, Controller, Decision
+from fluid_ros.measurement import GateResult, MeasurementGate
+from fluid_ros.observer import BloodVolumeObserver
+from fluid_ros.physiology import BighamianModel, ParameterError
+from fluid_ros.rbf_galerkin import (CostWeights, OcpBounds, Plan, RbfGalerkinOcp, SolverFailure,
+                                    TranscriptionSettings)
+
+
+class RecedingHorizonController(Controller):
+    """RBF-Galerkin RHC for fluid dosing."""
+
+    name = 'rhc'
+
+    def __init__(self, model: BighamianModel, bounds: OcpBounds, gate: MeasurementGate,
+                 observer: BloodVolumeObserver, target_bv_ml: float, session_end_min: float,
+                 period_min: float, settings: TranscriptionSettings = TranscriptionSettings(),
+                 weights: CostWeights = CostWeights(), horizon_mode: str = 'shrinking',
+                 horizon_min: float = 60.0, hemorrhage_estimate_ml_min: float = 0.0,
+                 fallback_rate_ml_min: float = 0.0) -> None:
+        super().__init__(bounds, gate, period_min, fallback_rate_ml_min)
+        if horizon_mode not in ('shrinking', 'moving'):
+            raise ParameterError(f'rhc.horizon_mode: {horizon_mode!r} is not shrinking|moving')
+        self.model, self.observer = model, observer
+        self.ocp = RbfGalerkinOcp(model, bounds, settings, weights)
+        self.target_bv_ml = float(target_bv_ml)
+        self.session_end_min = float(session_end_min)
+        self.horizon_mode, self.horizon_min = horizon_mode, float(horizon_min)
+        self.v_hat = float(hemorrhage_estimate_ml_min)
+        self.plan: Plan | None = None
+        self.plans: list[Plan] = []
+        self._t_last: float | None = None
+        self.keep_plans = True
+
+    def horizon_at(self, t_min: float) -> float:
+        """Horizon length T = t_f − t_0 [min] for a solve at t."""
+        if self.horizon_mode == 'moving':
+            return self.horizon_min
+        return self.session_end_min - t_min
+
+    def _compute(self, t_min: float, g: GateResult, infused_volume_ml: float) -> Decision:
+        if self._t_last is not None:            # propagate the estimate under what was applied
+            self.observer.predict(self.last_rate_ml_min - self.v_hat)
+        self._t_last = t_min
+        if g.accepted:
+            self.observer.update(g.value_ml)
+        horizon = self.horizon_at(t_min)
+        est = self.observer.bv_ml
+        if horizon < 1e-6:
+            return Decision(t_min, 0.0, OK, ['session over'], estimate_bv_ml=est)
+        vol_left = (self.bounds.volume_cap_ml - infused_volume_ml
+                    if self.bounds.volume_cap_ml is not None else float('inf'))
+        # Continuity with the plan being followed (paper: "the recent control as the
+        # initial value"): the previous plan's û(t), else the last applied rate.
+        prev = self.plan
+        u_prev = (float(prev.u_ml_min(t_min)[0]) if prev is not None
+                  and t_min <= prev.t0_min + prev.horizon_min else self.last_rate_ml_min)
+        u_prev = float(np.clip(u_prev, self.bounds.u_min_ml_min, self.bounds.u_max_ml_min))
+        t_end = t_min + min(self.period_min, horizon)
+        try:
+            plan = self.ocp.solve(t_min, self.observer.x, u_prev, self.target_bv_ml, horizon,
+                                  self.v_hat, vol_left)
+        except (SolverFailure, ParameterError) as exc:
+            self.ocp.reset_warm_start()
+            prev = self.plan
+            if prev is not None and prev.t0_min + prev.horizon_min >= t_end - 1e-9:
+                rate = prev.mean_rate_ml_min(t_min, t_end)
+                return Decision(t_min, rate, DEGRADED,
+                                [f'solver failed ({exc}); shifted previous plan'],
+                                estimate_bv_ml=est, plan=None)
+            rate, status, why = self._fallback(t_min, f'solver failed ({exc}); no previous plan')
+            return Decision(t_min, rate, status, why, estimate_bv_ml=est)
+        self.plan = plan
+        if self.keep_plans:
+            self.plans.append(plan)
+        return Decision(t_min, plan.mean_rate_ml_min(t_min, t_end), OK, [],
+                        estimate_bv_ml=est, plan=plan)
+
+    def describe(self) -> dict[str, Any]:
+        """Settings for reports."""
+        return {'name': self.name, 'horizon_mode': self.horizon_mode,
+                'transcription': self.ocp.describe(),
+                'weights': vars(self.ocp.weights).copy()}

@@ -1,0 +1,288 @@
+"""Scenario parameters: one schema, loaded from ROS-parameter YAML.
+
+Every number of a run lives in one place: ``config/<scenario>.yaml`` in ROS 2
+parameter-file format (``/**: ros__parameters: {...}``), read both by the
+in-process simulator (here, without rclpy) and by every node of the graph
+(``--ros-args --params-file``). ``SCHEMA`` declares each parameter once with its
+type, unit, range, default (the paper scenario) and provenance; msg_docs/parameters.md
+is checked against it by a test.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import yaml
+
+from fluid_ros.physiology import ParameterError
+
+
+
+def config_dir() -> Path:
+    """Where the shipped scenario files are.
+
+    A source checkout (``config/`` beside the package), else ``share/fluid_ros/config``
+    under the install prefix — where both colcon and pip put setup.py's data_files.
+    """
+    here = Path(__file__).resolve().parent
+    candidates = [here.parent / 'config', Path(sys.prefix) / 'share' / 'fluid_ros' / 'config']
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / 'share' / 'fluid_ros' / 'config')
+    for c in candidates:
+        if (c / 'paper.yaml').is_file():
+            return c
+    return candidates[0]
+
+
+BODY_WEIGHT_KG = 70.0                        # assumed adult (paper gives no weight)
+U_MAX_ML_MIN = 25.0 * BODY_WEIGHT_KG / 30.0  # 25 mL/kg over 30 min, as in the cited volunteer study
+VOLUME_CAP_ML = 25.0 * BODY_WEIGHT_KG        # 25 mL/kg total ("maximum permissible infusion volume")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: dotted name, type, default, closed range, unit and provenance."""
+
+    name: str
+    kind: type
+    default: Any
+    unit: str
+    description: str
+    provenance: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False     # safety limits: not changeable while a node runs
+
+    def validate(self, value: Any) -> Any:
+        """Return the value coerced to ``kind`` or raise ParameterError naming the parameter."""
+        n = self.name
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(f'{n}: expected true/false, got {value!r}')
+            return value
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(f'{n}: expected a string, got {value!r}')
+            if self.choices and value not in self.choices:
+                raise ParameterError(f'{n}: {value!r} is not one of {list(self.choices)}')
+            return value
+        if self.kind is list:
+            if not isinstance(value, (list, tuple)) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ParameterError(f'{n}: expected a list of numbers, got {value!r}')
+            vals = [float(v) for v in value]
+            for v in vals:
+                self._check_range(v)
+            return vals
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f'{n}: expected a number, got {value!r}')
+        if self.kind is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise ParameterError(f'{n}: expected an integer, got {value!r}')
+            value = int(value)
+        else:
+            value = float(value)
+        self._check_range(value)
+        return value
+
+    def _check_range(self, v: float) -> None:
+        if not math.isfinite(v):
+            raise ParameterError(f'{self.name}: must be finite, got {v!r}')
+        if (self.lo is not None and v < self.lo) or (self.hi is not None and v > self.hi):
+            raise ParameterError(
+                f'{self.name}: {v!r} {self.unit} is outside [{self.lo}, {self.hi}]')
+
+
+ASSUMED = 'assumed'
+PAPER = 'Grant & Mirinejad, Sec. III'
+S = ParamSpec
+SCHEMA: tuple[ParamSpec, ...] = (
+    S('scenario.name', str, 'paper', '-', 'scenario label', '-'),
+    S('scenario.duration_min', float, 60.0, 'min', 'session length', PAPER + ' (60 min)', 1, 600),
+    S('scenario.control_period_min', float, 1.0, 'min', 'controller period (one solve per period)',
+      PAPER + ' (sixty solutions in 60 min)', 0.05, 10),
+    S('scenario.initial_bv_ml', float, 3940.0, 'mL', 'true blood volume at t = 0',
+      PAPER + ' (baseline 3,940 mL after 900 mL withdrawal)', 500, 12000),
+    S('scenario.target_bv_ml', float, 5000.0, 'mL', 'target blood volume V*',
+      PAPER + ' (5,000 mL)', 500, 12000),
+    S('scenario.body_weight_kg', float, BODY_WEIGHT_KG, 'kg', 'patient weight for mL/kg limits',
+      ASSUMED, 2, 250),
+    S('patient.K_per_min', float, 0.05, '1/min', 'fluid-shift rate K (eq. 7)',
+      ASSUMED + ' (Bighamian 2016 fitted values not available here; DESIGN.md)', 1e-4, 5),
+    S('patient.alpha', float, 1.5, '-', 'target volume ratio α (eq. 7)',
+      ASSUMED + ' (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular', 0, 20),
+    S('patient.V_B0_ml', float, 3940.0, 'mL', 'initial blood volume V_B0 (eq. 7)',
+      PAPER + ' (baseline BV)', 500, 12000),
+    S('hemorrhage.breakpoints_min', list, [], 'min', 'start times of piecewise-constant bleed rates',
+      PAPER + ' (no active hemorrhage)', 0, 1e4),
+    S('hemorrhage.rates_ml_min', list, [], 'mL/min', 'bleed rate v from each breakpoint on',
+      PAPER + ' (no active hemorrhage)', 0, 2000),
+    S('sensor.noise', str, 'none', '-', 'measurement noise model', PAPER,
+      choices=('none', 'uniform', 'gaussian')),
+    S('sensor.noise_amplitude_ml', float, 250.0, 'mL',
+      'uniform: half-width (|e| ≤ a); gaussian: standard deviation', PAPER + ' (±250 mL)', 0, 2000),
+    S('sensor.seed', int, 0, '-', 'noise generator seed', '-', 0, 2**31 - 1),
+    S('pump.u_min_ml_min', float, 0.0, 'mL/min', 'lowest infusion rate', PAPER, 0, 10,
+      read_only=True),
+    S('pump.u_max_ml_min', float, U_MAX_ML_MIN, 'mL/min', 'highest infusion rate',
+      ASSUMED + ': 25 mL/kg over 30 min (cited volunteer study) at 70 kg', 0.1, 1000,
+      read_only=True),
+    S('pump.volume_cap_enabled', bool, False, '-', 'enforce a total-volume cap', ASSUMED),
+    S('pump.volume_cap_ml', float, VOLUME_CAP_ML, 'mL', 'total infused volume cap',
+      PAPER + ' (25 mL/kg) at 70 kg', 1, 20000, read_only=True),
+    S('pump.resolution_ml_min', float, 0.1, 'mL/min', 'rate resolution of the pump',
+      ASSUMED + ' (typical volumetric pump)', 0, 10, read_only=True),
+    S('pump.command_timeout_s', float, 5.0, 's',
+      'command silence before the pump goes to its safe state (steady clock)', ASSUMED, 0.1, 3600,
+      read_only=True),
+    S('pump.safe_rate_ml_min', float, 0.0, 'mL/min',
+      'rate in the safe state (0 = stop; >0 keep-vein-open)', ASSUMED, 0, 5, read_only=True),
+    S('measurement.min_plausible_ml', float, 1000.0, 'mL', 'lowest accepted BV measurement',
+      ASSUMED, 0, 20000),
+    S('measurement.max_plausible_ml', float, 12000.0, 'mL', 'highest accepted BV measurement',
+      ASSUMED, 0, 20000),
+    S('measurement.max_consecutive_rejects', int, 3, '-',
+      'rejected/missing measurements in a row before the controller falls back', ASSUMED, 0, 100),
+    S('observer.process_sigma_x1_ml', float, 2.0, 'mL', 'process noise on ΔV_B per period',
+      ASSUMED, 0, 1000),
+    S('observer.process_sigma_x2_ml_min', float, 0.5, 'mL/min',
+      'process noise on the shift state per period', ASSUMED, 0, 1000),
+    S('observer.measurement_sigma_ml', float, 0.0, 'mL',
+      'measurement noise σ for the Kalman filter; 0 = derive from sensor.*', ASSUMED, 0, 5000),
+    S('rhc.rbf', str, 'gaussian', '-', 'radial basis function', 'Sec. II (global RBFs)',
+      choices=('gaussian', 'multiquadric', 'inverse_multiquadric')),
+    S('rhc.node_family', str, 'lgl', '-', 'node set on τ ∈ [−1, 1]', 'Sec. II (arbitrary nodes)',
+      choices=('lgl', 'lg', 'cgl', 'equispaced')),
+    S('rhc.n_nodes', int, 24, '-', 'RBF centres / nodes N', ASSUMED + ' (convergence study)', 3, 200),
+    S('rhc.epsilon', float, 0.0, '-', 'RBF shape parameter ε; 0 = conditioning guard chooses',
+      ASSUMED, 0, 1e4),
+    S('rhc.kappa_max', float, 1e8, '-', 'conditioning guard: max cond(Φ)', ASSUMED, 1, 1e16),
+    S('rhc.solver', str, 'qpoases', '-', 'QP/NLP solver (CasADi plugin)', 'bench/ measurement',
+      choices=('qpoases', 'osqp', 'qrqp', 'proxqp', 'ipopt')),
+    S('rhc.horizon_mode', str, 'shrinking', '-',
+      'shrinking: to the end of the session (paper); moving: fixed length', PAPER,
+      choices=('shrinking', 'moving')),
+    S('rhc.horizon_min', float, 60.0, 'min', 'horizon length in moving mode', ASSUMED, 1, 600),
+    S('rhc.q_track', float, 1.0, '-', 'weight on ((V_B − V*)/V*)² per min', ASSUMED, 0, 1e9),
+    S('rhc.q_terminal', float, 0.0, '-', 'weight on the terminal relative error²', ASSUMED, 0, 1e9),
+    S('rhc.r_rate', float, 0.001, '-', 'weight on (u/u_max)² per min', ASSUMED, 0, 1e9),
+    S('rhc.r_rate_change', float, 0.5, '-', 'weight on (u̇/(u_max/min))² per min (smooth dosing)',
+      ASSUMED, 0, 1e9),
+    S('rhc.control_continuity', bool, True, '-',
+      'plan starts at the previous dose (paper: recent control as initial value)', PAPER),
+    S('rhc.fallback_rate_ml_min', float, 0.0, 'mL/min',
+      'dose when neither a new nor a shifted plan is available', ASSUMED, 0, 1000),
+    S('rhc.hemorrhage_estimate_ml_min', float, 0.0, 'mL/min',
+      'bleed rate assumed over the horizon (v̂)', ASSUMED, 0, 2000),
+    S('pid.auto_tune', bool, True, '-', 'tune gains from the model (loop shaping)', ASSUMED),
+    S('pid.phase_margin_deg', float, 60.0, 'deg', 'design phase margin for auto-tuning',
+      'MATLAB PID Tuner default (60°)', 20, 89),
+    S('pid.ti_td_ratio', float, 4.0, '-', 'Ti/Td during auto-tuning',
+      'Åström & Hägglund (2006), classical PID', 1, 100),
+    S('pid.kp', float, 0.05, '(mL/min)/mL', 'proportional gain when auto_tune is false',
+      ASSUMED, 0, 100),
+    S('pid.ki', float, 0.002, '(mL/min)/(mL·min)', 'integral gain when auto_tune is false',
+      ASSUMED, 0, 100),
+    S('pid.kd', float, 0.0, '(mL/min)·min/mL', 'derivative gain when auto_tune is false',
+      ASSUMED, 0, 1000),
+    S('pid.derivative_filter_n', float, 10.0, '-', 'derivative filter Td/N',
+      'Åström & Hägglund (2006)', 1, 100),
+)
+SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SCHEMA}
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested mapping → dotted names (the ROS 2 parameter naming)."""
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        name = f'{prefix}{k}'
+        if isinstance(v, Mapping):
+            out.update(flatten(v, name + '.'))
+        else:
+            out[name] = v
+    return out
+
+
+def validate(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Defaults overlaid with ``values``; every name checked, cross-field rules applied."""
+    merged = {s.name: s.default for s in SCHEMA}
+    for name, value in values.items():
+        spec = SPEC_BY_NAME.get(name)
+        if spec is None:
+            raise ParameterError(f'{name}: unknown parameter')
+        merged[name] = spec.validate(value)
+    m = merged
+    if m['measurement.min_plausible_ml'] >= m['measurement.max_plausible_ml']:
+        raise ParameterError('measurement.min_plausible_ml must be below measurement.max_plausible_ml')
+    if len(m['hemorrhage.breakpoints_min']) != len(m['hemorrhage.rates_ml_min']):
+        raise ParameterError('hemorrhage.rates_ml_min: needs one rate per breakpoint')
+    if m['pump.safe_rate_ml_min'] > m['pump.u_max_ml_min']:
+        raise ParameterError('pump.safe_rate_ml_min exceeds pump.u_max_ml_min')
+    if m['rhc.fallback_rate_ml_min'] > m['pump.u_max_ml_min']:
+        raise ParameterError('rhc.fallback_rate_ml_min exceeds pump.u_max_ml_min')
+    periods = m['scenario.duration_min'] / m['scenario.control_period_min']
+    if abs(periods - round(periods)) > 1e-9:
+        raise ParameterError('scenario.duration_min must be a whole number of control periods')
+    return merged
+
+
+def load_file(path: str | Path) -> dict[str, Any]:
+    """Read a ROS 2 parameter YAML file and return validated, flattened parameters.
+
+    Accepts one or more node sections (``/**``, ``patient``, ...); all must agree
+    on every name they share, so that one file drives every node consistently.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise ParameterError(f'{path}: cannot read scenario file ({exc.strerror})') from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'{path}: not valid YAML ({exc})') from None
+    if not isinstance(doc, dict) or not doc:
+        raise ParameterError(f'{path}: expected "<node>: ros__parameters: {{...}}"')
+    values: dict[str, Any] = {}
+    for node, section in doc.items():
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
+            raise ParameterError(f'{path}: section {node!r} has no ros__parameters mapping')
+        for name, value in flatten(section['ros__parameters']).items():
+            if name in values and values[name] != value:
+                raise ParameterError(f'{path}: {name} differs between node sections')
+            values[name] = value
+    try:
+        return validate(values)
+    except ParameterError as exc:
+        raise ParameterError(f'{path}: {exc}') from None
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped in config/."""
+    return sorted(p.stem for p in config_dir().glob('*.yaml'))
+
+
+def load(name_or_path: str) -> dict[str, Any]:
+    """Load a shipped scenario by name, or any parameter file by path."""
+    p = Path(name_or_path)
+    if p.suffix in ('.yaml', '.yml') or p.exists():
+        return load_file(p)
+    candidate = config_dir() / f'{name_or_path}.yaml'
+    if not candidate.exists():
+        raise ParameterError(
+            f'unknown scenario {name_or_path!r}; shipped: {", ".join(scenario_names())}')
+    return load_file(candidate)
+
+
+def with_overrides(params: Mapping[str, Any], overrides: Iterable[tuple[str, Any]]) -> dict[str, Any]:
+    """Re-validate ``params`` with some values replaced."""
+    vals = dict(params)
+    vals.update(dict(overrides))
+    return validate(vals)

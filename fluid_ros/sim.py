@@ -1,0 +1,99 @@
+"""Deterministic in-process closed loop: patient + sensor + controller + pump.
+
+One control period at a time: the sensor measures the true BV at t_k, the
+controller decides, the pump's safety logic limits the command, the patient
+integrates eq. (7) exactly over [t_k, t_k + Δ] under the delivered rate and the
+hemorrhage profile (split at its breakpoints). The node graph runs the same
+objects in the same order, so both give the same numbers for the same seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from fluid_ros import assembly
+from fluid_ros.control import Controller, Decision
+from fluid_ros.physiology import BighamianModel, HemorrhageProfile
+from fluid_ros.pump import PumpSafety
+
+
+@dataclass
+class Step:
+    """What happened in one control period (values at t_k unless noted)."""
+
+    t_min: float
+    true_bv_ml: float
+    measured_bv_ml: float
+    command_ml_min: float
+    delivered_ml_min: float
+    infused_ml: float           # cumulative, at the end of the period
+    hemorrhage_ml_min: float
+    status: str
+    compute_time_s: float
+
+
+@dataclass
+class Run:
+    """A whole closed-loop run of one controller."""
+
+    controller: str
+    steps: list[Step] = field(default_factory=list)
+    decisions: list[Decision] = field(default_factory=list)
+    final_t_min: float = 0.0
+    final_true_bv_ml: float = float('nan')
+    describe: dict[str, Any] = field(default_factory=dict)
+
+    def column(self, name: str) -> np.ndarray:
+        """One field of every step as an array."""
+        return np.array([getattr(s, name) for s in self.steps], dtype=float)
+
+
+class Patient:
+    """The true patient: exact stepping of eq. (7) with the hemorrhage profile."""
+
+    def __init__(self, model: BighamianModel, bleed: HemorrhageProfile, initial_bv_ml: float):
+        self.model, self.bleed = model, bleed
+        self.x = model.state_at_rest(initial_bv_ml)
+        self.t_min = 0.0
+
+    @property
+    def bv_ml(self) -> float:
+        """True blood volume [mL]."""
+        return float(self.model.blood_volume_ml(self.x))
+
+    def advance(self, rate_ml_min: float, dt_min: float) -> None:
+        """Integrate exactly for ``dt`` under a constant infusion rate."""
+        t_end = self.t_min + dt_min
+        cuts = [self.t_min, *self.bleed.breakpoints_between(self.t_min, t_end), t_end]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            self.x = self.model.step(self.x, rate_ml_min - self.bleed.rate_ml_min(a), b - a)
+        self.t_min = t_end
+
+
+def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None,
+        controller: Controller | None = None) -> Run:
+    """Closed-loop run of one controller over the scenario's session."""
+    p = params
+    ctrl = controller or assembly.controller(controller_name, p)
+    sensor = assembly.sensor(p, seed)
+    patient = Patient(assembly.model(p), assembly.hemorrhage(p), p['scenario.initial_bv_ml'])
+    pump = PumpSafety(assembly.pump_limits(p))
+    h = p['scenario.control_period_min']
+    n_steps = int(round(p['scenario.duration_min'] / h))
+    out = Run(controller_name, describe=ctrl.describe())
+    for k in range(n_steps):
+        t = k * h
+        true_bv = patient.bv_ml
+        z = sensor.measure(true_bv)
+        dec = ctrl.step(t, z, pump.infused_ml)
+        acc = pump.accept(dec.rate_ml_min, h)
+        pump.deliver(acc.rate_ml_min, h)
+        patient.advance(acc.rate_ml_min, h)
+        out.decisions.append(dec)
+        out.steps.append(Step(t, true_bv, z, dec.rate_ml_min, acc.rate_ml_min, pump.infused_ml,
+                              patient.bleed.rate_ml_min(t), dec.status, dec.compute_time_s))
+    out.final_t_min, out.final_true_bv_ml = patient.t_min, patient.bv_ml
+    return out
