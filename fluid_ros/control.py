@@ -57,8 +57,8 @@ class Controller(ABC):
         g = self.gate.check(measurement_ml, stale=stale)
         reasons = [] if g.accepted else [g.reason]
         if self.gate.lost:
-            rate, status, extra = self._fallback(t_min, 'measurements lost: '
-                                                 f'{self.gate.consecutive_rejects} unusable in a row')
+            why = f'measurements lost: {self.gate.consecutive_rejects} unusable in a row'
+            rate, status, extra = self._fallback(t_min, why)
             reasons += extra
             dec = Decision(t_min, rate, status, reasons)
         else:

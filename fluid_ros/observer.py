@@ -35,7 +35,8 @@ class BloodVolumeObserver:
                           require_range('observer.process_sigma_x2_ml_min', sigma_x2_ml_min,
                                         0, 1e4) ** 2])
         # A floor on R keeps the gain finite in the noiseless case.
-        self.R = max(require_range('observer.measurement_sigma_ml', sigma_meas_ml, 0, 1e4), 0.1) ** 2
+        sigma = require_range('observer.measurement_sigma_ml', sigma_meas_ml, 0, 1e4)
+        self.R = max(sigma, 0.1) ** 2
         self.x = np.asarray(x0, dtype=float).copy()
         self.P = np.diag(p0_diag) if p0_diag is not None else np.diag([self.R, 1.0])
 

@@ -39,7 +39,7 @@ class ParameterError(ValueError):
 
 def require_range(name: str, value: float, lo: float, hi: float,
                   lo_open: bool = False) -> float:
-    """Return ``value`` as float if finite and in [lo, hi] (or (lo, hi]); else raise ParameterError."""
+    """Return ``value`` as float if finite and in [lo, hi] (or (lo, hi]), else raise."""
     try:
         x = float(value)
     except (TypeError, ValueError):

@@ -76,7 +76,8 @@ def _pid_response(kp: float, ki: float, kd: float, n_filter: float, h: float,
 def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float]:
     """Phase margin [deg], gain margin [dB], Ms and crossover ω_c [rad/min] of the loop."""
     w = np.logspace(-5, math.log10(math.pi / h * 0.999), 6000)
-    L = _pid_response(gains.kp, gains.ki, gains.kd, gains.n_filter, h, w) * _plant_response(model, h, w)
+    L = (_pid_response(gains.kp, gains.ki, gains.kd, gains.n_filter, h, w)
+         * _plant_response(model, h, w))
     mag = np.abs(L)
     ms = float(np.max(1.0 / np.abs(1.0 + L)))
     cross = np.nonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))[0]
@@ -84,7 +85,8 @@ def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float
     if cross.size:
         i = cross[0]
         wc = float(np.interp(0.0, [-np.log(mag[i]), -np.log(mag[i + 1])], [w[i], w[i + 1]]))
-        pm = float(180.0 + np.degrees(np.angle(np.interp(wc, w, L.real) + 1j * np.interp(wc, w, L.imag))))
+        l_c = np.interp(wc, w, L.real) + 1j * np.interp(wc, w, L.imag)
+        pm = float(180.0 + np.degrees(np.angle(l_c)))
     ph = np.unwrap(np.angle(L))
     pc = np.nonzero((ph[:-1] > -np.pi) & (ph[1:] <= -np.pi))[0]
     gm = float(-20 * np.log10(mag[pc[0]])) if pc.size else float('inf')
@@ -100,7 +102,7 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
     for wc in np.logspace(-3, math.log10(0.8 * math.pi / h), 120):
         gp = _plant_response(model, h, np.array([wc]))[0]
 
-        def phase_err(log_ti: float) -> float:
+        def phase_err(log_ti: float, wc: float = wc, gp: complex = gp) -> float:
             ti = math.exp(log_ti)
             c = _pid_response(1.0, 1.0 / ti, ti / ti_td_ratio, n_filter, h, np.array([wc]))[0]
             ang = np.angle(c * gp)

@@ -32,10 +32,13 @@ Choices made here (see msg_docs/ocp.md for the reasoning):
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Iterator, Literal
 
 import casadi as ca
 import numpy as np
@@ -51,6 +54,24 @@ RBF_NAMES: tuple[str, ...] = ('gaussian', 'multiquadric', 'inverse_multiquadric'
 NODE_FAMILIES: tuple[str, ...] = ('lgl', 'lg', 'cgl', 'equispaced')
 QP_SOLVERS: tuple[str, ...] = ('qpoases', 'osqp', 'hpipm', 'qrqp', 'daqp', 'proxqp')
 SOLVERS: tuple[str, ...] = QP_SOLVERS + ('ipopt',)
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout (fd 1): solver banners must not corrupt JSON output."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:          # no fd 1 (e.g. closed): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, 'w') as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 # --------------------------------------------------------------------------- RBFs
@@ -155,7 +176,7 @@ class TranscriptionSettings:
     bound_points: int = 3              # extra bound-check points per node interval, inside the QP
     quad_points: int | None = None     # None: 3·N (Gauss–Legendre)
     solver: str = 'qpoases'
-    control_continuity: bool = True    # û(t0) = previous dose (paper: "recent control as initial value")
+    control_continuity: bool = True    # û(t0) = recent control (paper Sec. II)
     check_points: int = 500            # fine grid for bound checks
 
     def __post_init__(self) -> None:
@@ -235,7 +256,7 @@ class Plan:
         return float(0.5 * np.dot(w, self.u_ml_min(t)))
 
     def fidelity_ml(self, v_ml_min: float = 0.0, n_grid: int = 501) -> float:
-        """max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û."""
+        """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û."""
         model = self._ocp.model
         t = np.linspace(self.t0_min, self.t0_min + self.horizon_min, n_grid)
         exact = model.response(self.x0, lambda tt: self.u_ml_min(tt) - v_ml_min, t)
@@ -258,9 +279,10 @@ class RbfGalerkinOcp:
     P_X1, P_X2, P_UPREV, P_TARGET, P_V, P_T, P_VLEFT = range(7)
 
     def __init__(self, model: BighamianModel, bounds: OcpBounds,
-                 settings: TranscriptionSettings = TranscriptionSettings(),
-                 weights: CostWeights = CostWeights()) -> None:
-        self.model, self.bounds, self.weights = model, bounds, weights
+                 settings: TranscriptionSettings | None = None,
+                 weights: CostWeights | None = None) -> None:
+        settings = settings or TranscriptionSettings()
+        self.model, self.bounds, self.weights = model, bounds, weights or CostWeights()
         n = settings.n_nodes
         self.tau_nodes = nodes(settings.node_family, n)
         if settings.epsilon is None:
@@ -366,7 +388,11 @@ class RbfGalerkinOcp:
         self._A_base = np.vstack(rows)
         self._lba_base, self._uba_base = np.concatenate(lba), np.concatenate(uba)
         self._lbx, self._ubx = np.full(n, lo), np.full(n, hi)
-        self._solver = self._make_solver(n, self._A_base.shape[0], s.solver)
+        with _quiet_stdout():   # qpOASES prints a licence banner on first use
+            self._solver = self._make_solver(n, self._A_base.shape[0], s.solver)
+            self._solver(h=np.eye(n), g=np.zeros(n), a=np.zeros(self._A_base.shape),
+                         lba=-np.ones(self._A_base.shape[0]), uba=np.ones(self._A_base.shape[0]),
+                         lbx=self._lbx, ubx=self._ubx)
         self._warm: FloatArray | None = None
         self._lam_a: FloatArray | None = None
         self._lam_x: FloatArray | None = None
@@ -407,7 +433,7 @@ class RbfGalerkinOcp:
         return np.array([x0[0], x0[1], u_prev_ml_min, target_bv_ml, v_hat_ml_min,
                          horizon_min, vleft])
 
-    def _states_affine(self, p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    def _states_affine(self, p: FloatArray) -> tuple[FloatArray, ...]:
         """c₁ = F₁ ū + f₁ and c₂ = F₂ ū + f₂ from the Galerkin equations."""
         mdl = self.model
         vb0, K, beta = mdl.V_B0_ml, mdl.K_per_min, mdl.alpha / (1.0 + mdl.alpha)
@@ -474,7 +500,8 @@ class RbfGalerkinOcp:
         F1, f1, F2, f2 = qp['F']
         elapsed = time.perf_counter() - t_start
         self._warm = ub
-        self._lam_a, self._lam_x = np.asarray(sol['lam_a']).ravel(), np.asarray(sol['lam_x']).ravel()
+        self._lam_a = np.asarray(sol['lam_a']).ravel()
+        self._lam_x = np.asarray(sol['lam_x']).ravel()
         return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
                     x0=np.asarray(x0, dtype=float).copy(),
                     u_nodes_ml_min=ub * self._u_scale,

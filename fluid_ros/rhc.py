@@ -18,8 +18,14 @@ from fluid_ros.control import DEGRADED, OK, Controller, Decision
 from fluid_ros.measurement import GateResult, MeasurementGate
 from fluid_ros.observer import BloodVolumeObserver
 from fluid_ros.physiology import BighamianModel, ParameterError
-from fluid_ros.rbf_galerkin import (CostWeights, OcpBounds, Plan, RbfGalerkinOcp, SolverFailure,
-                                    TranscriptionSettings)
+from fluid_ros.rbf_galerkin import (
+    CostWeights,
+    OcpBounds,
+    Plan,
+    RbfGalerkinOcp,
+    SolverFailure,
+    TranscriptionSettings,
+)
 
 
 class RecedingHorizonController(Controller):
@@ -29,15 +35,16 @@ class RecedingHorizonController(Controller):
 
     def __init__(self, model: BighamianModel, bounds: OcpBounds, gate: MeasurementGate,
                  observer: BloodVolumeObserver, target_bv_ml: float, session_end_min: float,
-                 period_min: float, settings: TranscriptionSettings = TranscriptionSettings(),
-                 weights: CostWeights = CostWeights(), horizon_mode: str = 'shrinking',
+                 period_min: float, settings: TranscriptionSettings | None = None,
+                 weights: CostWeights | None = None, horizon_mode: str = 'shrinking',
                  horizon_min: float = 60.0, hemorrhage_estimate_ml_min: float = 0.0,
                  fallback_rate_ml_min: float = 0.0) -> None:
         super().__init__(bounds, gate, period_min, fallback_rate_ml_min)
         if horizon_mode not in ('shrinking', 'moving'):
             raise ParameterError(f'rhc.horizon_mode: {horizon_mode!r} is not shrinking|moving')
         self.model, self.observer = model, observer
-        self.ocp = RbfGalerkinOcp(model, bounds, settings, weights)
+        self.ocp = RbfGalerkinOcp(model, bounds, settings or TranscriptionSettings(),
+                                  weights or CostWeights())
         self.target_bv_ml = float(target_bv_ml)
         self.session_end_min = float(session_end_min)
         self.horizon_mode, self.horizon_min = horizon_mode, float(horizon_min)

@@ -22,7 +22,6 @@ import yaml
 from fluid_ros.physiology import ParameterError
 
 
-
 def config_dir() -> Path:
     """Where the shipped scenario files are.
 
@@ -41,8 +40,8 @@ def config_dir() -> Path:
 
 
 BODY_WEIGHT_KG = 70.0                        # assumed adult (paper gives no weight)
-U_MAX_ML_MIN = 25.0 * BODY_WEIGHT_KG / 30.0  # 25 mL/kg over 30 min, as in the cited volunteer study
-VOLUME_CAP_ML = 25.0 * BODY_WEIGHT_KG        # 25 mL/kg total ("maximum permissible infusion volume")
+U_MAX_ML_MIN = 25.0 * BODY_WEIGHT_KG / 30.0  # 25 mL/kg over 30 min (cited volunteer study)
+VOLUME_CAP_ML = 25.0 * BODY_WEIGHT_KG        # 25 mL/kg ("maximum permissible infusion volume")
 
 
 @dataclass(frozen=True)
@@ -112,22 +111,21 @@ SCHEMA: tuple[ParamSpec, ...] = (
       PAPER + ' (baseline 3,940 mL after 900 mL withdrawal)', 500, 12000),
     S('scenario.target_bv_ml', float, 5000.0, 'mL', 'target blood volume V*',
       PAPER + ' (5,000 mL)', 500, 12000),
-    S('scenario.body_weight_kg', float, BODY_WEIGHT_KG, 'kg', 'patient weight for mL/kg limits',
-      ASSUMED, 2, 250),
     S('patient.K_per_min', float, 0.05, '1/min', 'fluid-shift rate K (eq. 7)',
       ASSUMED + ' (Bighamian 2016 fitted values not available here; DESIGN.md)', 1e-4, 5),
     S('patient.alpha', float, 1.5, '-', 'target volume ratio α (eq. 7)',
       ASSUMED + ' (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular', 0, 20),
     S('patient.V_B0_ml', float, 3940.0, 'mL', 'initial blood volume V_B0 (eq. 7)',
       PAPER + ' (baseline BV)', 500, 12000),
-    S('hemorrhage.breakpoints_min', list, [], 'min', 'start times of piecewise-constant bleed rates',
+    S('hemorrhage.breakpoints_min', list, [], 'min', 'start times of piecewise-constant bleeds',
       PAPER + ' (no active hemorrhage)', 0, 1e4),
     S('hemorrhage.rates_ml_min', list, [], 'mL/min', 'bleed rate v from each breakpoint on',
       PAPER + ' (no active hemorrhage)', 0, 2000),
     S('sensor.noise', str, 'none', '-', 'measurement noise model', PAPER,
       choices=('none', 'uniform', 'gaussian')),
     S('sensor.noise_amplitude_ml', float, 250.0, 'mL',
-      'uniform: half-width (|e| ≤ a); gaussian: standard deviation', PAPER + ' (±250 mL)', 0, 2000),
+      'uniform: half-width (|e| ≤ a); gaussian: standard deviation', PAPER + ' (±250 mL)',
+      0, 2000),
     S('sensor.seed', int, 0, '-', 'noise generator seed', '-', 0, 2**31 - 1),
     S('pump.u_min_ml_min', float, 0.0, 'mL/min', 'lowest infusion rate', PAPER, 0, 10,
       read_only=True),
@@ -160,7 +158,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
       choices=('gaussian', 'multiquadric', 'inverse_multiquadric')),
     S('rhc.node_family', str, 'lgl', '-', 'node set on τ ∈ [−1, 1]', 'Sec. II (arbitrary nodes)',
       choices=('lgl', 'lg', 'cgl', 'equispaced')),
-    S('rhc.n_nodes', int, 24, '-', 'RBF centres / nodes N', ASSUMED + ' (convergence study)', 3, 200),
+    S('rhc.n_nodes', int, 24, '-', 'RBF centres / nodes N', ASSUMED + ' (convergence study)',
+      3, 200),
     S('rhc.epsilon', float, 0.0, '-', 'RBF shape parameter ε; 0 = conditioning guard chooses',
       ASSUMED, 0, 1e4),
     S('rhc.kappa_max', float, 1e8, '-', 'conditioning guard: max cond(Φ)', ASSUMED, 1, 1e16),
@@ -171,7 +170,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
       choices=('shrinking', 'moving')),
     S('rhc.horizon_min', float, 60.0, 'min', 'horizon length in moving mode', ASSUMED, 1, 600),
     S('rhc.q_track', float, 1.0, '-', 'weight on ((V_B − V*)/V*)² per min', ASSUMED, 0, 1e9),
-    S('rhc.q_terminal', float, 0.0, '-', 'weight on the terminal relative error²', ASSUMED, 0, 1e9),
+    S('rhc.q_terminal', float, 0.0, '-', 'weight on the terminal relative error²', ASSUMED,
+      0, 1e9),
     S('rhc.r_rate', float, 0.001, '-', 'weight on (u/u_max)² per min', ASSUMED, 0, 1e9),
     S('rhc.r_rate_change', float, 0.5, '-', 'weight on (u̇/(u_max/min))² per min (smooth dosing)',
       ASSUMED, 0, 1e9),
@@ -220,7 +220,7 @@ def validate(values: Mapping[str, Any]) -> dict[str, Any]:
         merged[name] = spec.validate(value)
     m = merged
     if m['measurement.min_plausible_ml'] >= m['measurement.max_plausible_ml']:
-        raise ParameterError('measurement.min_plausible_ml must be below measurement.max_plausible_ml')
+        raise ParameterError('measurement.min_plausible_ml must be below max_plausible_ml')
     if len(m['hemorrhage.breakpoints_min']) != len(m['hemorrhage.rates_ml_min']):
         raise ParameterError('hemorrhage.rates_ml_min: needs one rate per breakpoint')
     if m['pump.safe_rate_ml_min'] > m['pump.u_max_ml_min']:
@@ -281,8 +281,32 @@ def load(name_or_path: str) -> dict[str, Any]:
     return load_file(candidate)
 
 
-def with_overrides(params: Mapping[str, Any], overrides: Iterable[tuple[str, Any]]) -> dict[str, Any]:
+def with_overrides(params: Mapping[str, Any],
+                   overrides: Iterable[tuple[str, Any]]) -> dict[str, Any]:
     """Re-validate ``params`` with some values replaced."""
     vals = dict(params)
     vals.update(dict(overrides))
     return validate(vals)
+
+
+def render_yaml(values: Mapping[str, Any], names: Iterable[str] | None = None,
+                header: str = '') -> str:
+    """ROS 2 parameter YAML (``/**: ros__parameters:``) with unit/provenance comments."""
+    chosen = [s for s in SCHEMA if names is None or s.name in set(names)]
+    lines = [f'# {ln}' if ln else '#' for ln in header.splitlines()]
+    lines += ['/**:', '  ros__parameters:']
+    group = None
+    for spec in chosen:
+        g, _, leaf = spec.name.partition('.')
+        if g != group:
+            lines.append(f'    {g}:')
+            group = g
+        v = values[spec.name]
+        text = yaml.safe_dump(v, default_flow_style=True).strip()
+        if text.endswith('...'):
+            text = text[:-3].strip()
+        if isinstance(v, float) and '.' not in text and 'e' not in text:
+            text += '.0'            # ROS 2 parameter types come from the YAML literal
+        comment = f'[{spec.unit}] {spec.description}; {spec.provenance}'
+        lines.append(f'      {leaf}: {text}  # {comment}')
+    return '\n'.join(lines) + '\n'

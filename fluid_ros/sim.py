@@ -14,10 +14,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from fluid_ros import assembly
+from fluid_ros import assembly, metrics
 from fluid_ros.control import Controller, Decision
 from fluid_ros.physiology import BighamianModel, HemorrhageProfile
 from fluid_ros.pump import PumpSafety
+from fluid_ros.rbf_galerkin import fine_grid_bound_violation
 
 
 @dataclass
@@ -49,6 +50,19 @@ class Run:
     def column(self, name: str) -> np.ndarray:
         """One field of every step as an array."""
         return np.array([getattr(s, name) for s in self.steps], dtype=float)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Arrays for reports and metrics.
+
+        t_min, true_bv_ml and infused_ml at every t_k *and* at the end of the
+        session; measured, command and delivered once per period.
+        """
+        return {'t_min': np.append(self.column('t_min'), self.final_t_min),
+                'true_bv_ml': np.append(self.column('true_bv_ml'), self.final_true_bv_ml),
+                'measured_bv_ml': self.column('measured_bv_ml'),
+                'command_ml_min': self.column('command_ml_min'),
+                'delivered_ml_min': self.column('delivered_ml_min'),
+                'infused_ml': np.append(0.0, self.column('infused_ml'))}
 
 
 class Patient:
@@ -96,4 +110,34 @@ def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None
         out.steps.append(Step(t, true_bv, z, dec.rate_ml_min, acc.rate_ml_min, pump.infused_ml,
                               patient.bleed.rate_ml_min(t), dec.status, dec.compute_time_s))
     out.final_t_min, out.final_true_bv_ml = patient.t_min, patient.bv_ml
+    return out
+
+
+def plan_checks(run_: Run, v_hat_ml_min: float = 0.0) -> dict[str, float]:
+    """RHC plan quality over a run: fidelity [mL] and fine-grid bound excursion [mL/min].
+
+    Fidelity is the largest |predicted BV − exact BV| over all plans, exact being
+    eq. (7) integrated under each plan's own û (physiology.BighamianModel.response).
+    """
+    fid, excursion = 0.0, 0.0
+    for d in run_.decisions:
+        if d.plan is not None:
+            fid = max(fid, d.plan.fidelity_ml(v_hat_ml_min))
+            excursion = max(excursion, fine_grid_bound_violation(d.plan, d.plan._ocp.bounds))
+    return {'plan_fidelity_ml': fid, 'plan_bound_excursion_ml_min': excursion}
+
+
+def summary(run_: Run, params: Mapping[str, Any], verify_plans: bool = True) -> dict[str, Any]:
+    """Metrics of one run (see fluid_ros.metrics), plus plan checks for the RHC."""
+    p = params
+    s = run_.series()
+    out = metrics.compute(s['t_min'], s['true_bv_ml'], s['delivered_ml_min'], s['infused_ml'],
+                          p['scenario.target_bv_ml'], p['pump.u_min_ml_min'],
+                          p['pump.u_max_ml_min'], assembly.volume_cap(p),
+                          run_.column('compute_time_s'))
+    out['status_counts'] = {s: sum(1 for st in run_.steps if st.status == s)
+                            for s in sorted({st.status for st in run_.steps})}
+    if verify_plans and any(d.plan is not None for d in run_.decisions):
+        out.update(plan_checks(run_, p['rhc.hemorrhage_estimate_ml_min']))
+    out['controller_settings'] = run_.describe
     return out

@@ -1,0 +1,65 @@
+# Paper scenario (Grant & Mirinejad), noiseless: 900 mL withdrawn, no active bleed,
+# 3,940 -> 5,000 mL in 60 one-minute control steps. Every parameter, with unit and
+# provenance; the schema defaults equal this file (a test checks it). One file
+# drives the in-process simulator and every node:
+#   fluid-ros simulate --scenario paper
+#   ros2 run fluid_ros <node> --ros-args --params-file config/paper.yaml
+/**:
+  ros__parameters:
+    scenario:
+      name: paper  # [-] scenario label; -
+      duration_min: 60.0  # [min] session length; Grant & Mirinejad, Sec. III (60 min)
+      control_period_min: 1.0  # [min] controller period (one solve per period); Grant & Mirinejad, Sec. III (sixty solutions in 60 min)
+      initial_bv_ml: 3940.0  # [mL] true blood volume at t = 0; Grant & Mirinejad, Sec. III (baseline 3,940 mL after 900 mL withdrawal)
+      target_bv_ml: 5000.0  # [mL] target blood volume V*; Grant & Mirinejad, Sec. III (5,000 mL)
+    patient:
+      K_per_min: 0.05  # [1/min] fluid-shift rate K (eq. 7); assumed (Bighamian 2016 fitted values not available here; DESIGN.md)
+      alpha: 1.5  # [-] target volume ratio α (eq. 7); assumed (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular
+      V_B0_ml: 3940.0  # [mL] initial blood volume V_B0 (eq. 7); Grant & Mirinejad, Sec. III (baseline BV)
+    hemorrhage:
+      breakpoints_min: []  # [min] start times of piecewise-constant bleeds; Grant & Mirinejad, Sec. III (no active hemorrhage)
+      rates_ml_min: []  # [mL/min] bleed rate v from each breakpoint on; Grant & Mirinejad, Sec. III (no active hemorrhage)
+    sensor:
+      noise: none  # [-] measurement noise model; Grant & Mirinejad, Sec. III
+      noise_amplitude_ml: 250.0  # [mL] uniform: half-width (|e| ≤ a); gaussian: standard deviation; Grant & Mirinejad, Sec. III (±250 mL)
+      seed: 0  # [-] noise generator seed; -
+    pump:
+      u_min_ml_min: 0.0  # [mL/min] lowest infusion rate; Grant & Mirinejad, Sec. III
+      u_max_ml_min: 58.333333333333336  # [mL/min] highest infusion rate; assumed: 25 mL/kg over 30 min (cited volunteer study) at 70 kg
+      volume_cap_enabled: false  # [-] enforce a total-volume cap; assumed
+      volume_cap_ml: 1750.0  # [mL] total infused volume cap; Grant & Mirinejad, Sec. III (25 mL/kg) at 70 kg
+      resolution_ml_min: 0.1  # [mL/min] rate resolution of the pump; assumed (typical volumetric pump)
+      command_timeout_s: 5.0  # [s] command silence before the pump goes to its safe state (steady clock); assumed
+      safe_rate_ml_min: 0.0  # [mL/min] rate in the safe state (0 = stop; >0 keep-vein-open); assumed
+    measurement:
+      min_plausible_ml: 1000.0  # [mL] lowest accepted BV measurement; assumed
+      max_plausible_ml: 12000.0  # [mL] highest accepted BV measurement; assumed
+      max_consecutive_rejects: 3  # [-] rejected/missing measurements in a row before the controller falls back; assumed
+    observer:
+      process_sigma_x1_ml: 2.0  # [mL] process noise on ΔV_B per period; assumed
+      process_sigma_x2_ml_min: 0.5  # [mL/min] process noise on the shift state per period; assumed
+      measurement_sigma_ml: 0.0  # [mL] measurement noise σ for the Kalman filter; 0 = derive from sensor.*; assumed
+    rhc:
+      rbf: gaussian  # [-] radial basis function; Sec. II (global RBFs)
+      node_family: lgl  # [-] node set on τ ∈ [−1, 1]; Sec. II (arbitrary nodes)
+      n_nodes: 24  # [-] RBF centres / nodes N; assumed (convergence study)
+      epsilon: 0.0  # [-] RBF shape parameter ε; 0 = conditioning guard chooses; assumed
+      kappa_max: 100000000.0  # [-] conditioning guard: max cond(Φ); assumed
+      solver: qpoases  # [-] QP/NLP solver (CasADi plugin); bench/ measurement
+      horizon_mode: shrinking  # [-] shrinking: to the end of the session (paper); moving: fixed length; Grant & Mirinejad, Sec. III
+      horizon_min: 60.0  # [min] horizon length in moving mode; assumed
+      q_track: 1.0  # [-] weight on ((V_B − V*)/V*)² per min; assumed
+      q_terminal: 0.0  # [-] weight on the terminal relative error²; assumed
+      r_rate: 0.001  # [-] weight on (u/u_max)² per min; assumed
+      r_rate_change: 0.5  # [-] weight on (u̇/(u_max/min))² per min (smooth dosing); assumed
+      control_continuity: true  # [-] plan starts at the previous dose (paper: recent control as initial value); Grant & Mirinejad, Sec. III
+      fallback_rate_ml_min: 0.0  # [mL/min] dose when neither a new nor a shifted plan is available; assumed
+      hemorrhage_estimate_ml_min: 0.0  # [mL/min] bleed rate assumed over the horizon (v̂); assumed
+    pid:
+      auto_tune: true  # [-] tune gains from the model (loop shaping); assumed
+      phase_margin_deg: 60.0  # [deg] design phase margin for auto-tuning; MATLAB PID Tuner default (60°)
+      ti_td_ratio: 4.0  # [-] Ti/Td during auto-tuning; Åström & Hägglund (2006), classical PID
+      kp: 0.05  # [(mL/min)/mL] proportional gain when auto_tune is false; assumed
+      ki: 0.002  # [(mL/min)/(mL·min)] integral gain when auto_tune is false; assumed
+      kd: 0.0  # [(mL/min)·min/mL] derivative gain when auto_tune is false; assumed
+      derivative_filter_n: 10.0  # [-] derivative filter Td/N; Åström & Hägglund (2006)

@@ -1,0 +1,249 @@
+"""``fluid-ros``: the package's own command line (works without a ROS 2 install).
+
+Verbs: ``simulate`` (in-process closed loop, paper scenarios) and ``ocp``
+(one open-loop RBF-Galerkin solve, or a convergence study). Bad input gives a
+one-line error on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from fluid_ros import assembly, scenarios
+from fluid_ros.physiology import ParameterError
+
+EXIT_USAGE = 2
+
+
+def _parse_value(text: str) -> Any:
+    import yaml
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def load_params(scenario: str, overrides: Sequence[str] = ()) -> dict[str, Any]:
+    """Scenario parameters with ``name=value`` overrides (YAML-typed values)."""
+    params = scenarios.load(scenario)
+    pairs = []
+    for item in overrides:
+        name, sep, value = item.partition('=')
+        if not sep:
+            raise ParameterError(f'--set expects name=value, got {item!r}')
+        pairs.append((name.strip(), _parse_value(value)))
+    return scenarios.with_overrides(params, pairs) if pairs else params
+
+
+def _controllers(text: str) -> list[str]:
+    names = [c.strip() for c in text.split(',') if c.strip()]
+    bad = [c for c in names if c not in assembly.CONTROLLERS]
+    if not names or bad:
+        raise ParameterError(f'--controllers: expected a comma list of {assembly.CONTROLLERS}, '
+                             f'got {text!r}')
+    return names
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    return obj
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    """Write JSON atomically (temp file + rename), non-finite numbers as null."""
+    tmp = path.with_suffix(path.suffix + '.tmp')
+    tmp.write_text(json.dumps(_jsonable(data), indent=2) + '\n', encoding='utf-8')
+    tmp.replace(path)
+
+
+def _out_dir(path: str) -> Path:
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / '.write-test'
+        probe.write_text('')
+        probe.unlink()
+    except OSError as exc:
+        raise ParameterError(f'--out {path}: not writable ({exc.strerror})') from None
+    return out
+
+
+def print_summary(summary: dict[str, Any], stream: Any = sys.stdout) -> None:
+    """A short human-readable table of the main metrics."""
+    keys = ('final_bv_ml', 'final_error_pct', 'overshoot_pct', 'settling_time_min',
+            'total_volume_ml', 'first_dose_ml_min', 'peak_rate_ml_min', 'mdape_pct',
+            'bound_violations', 'plan_fidelity_ml')
+    ctrls = summary['controllers']
+    print(f"scenario {summary['scenario']}  seed {summary['seed']}", file=stream)
+    print(f"{'metric':<22}" + ''.join(f'{c:>12}' for c in ctrls), file=stream)
+    for k in keys:
+        cells = []
+        for c in ctrls:
+            v = ctrls[c].get(k)
+            cells.append(f'{v:>12.2f}' if isinstance(v, float) else f'{str(v):>12}')
+        print(f'{k:<22}' + ''.join(cells), file=stream)
+    print(f"{'solve_time_ms median':<22}" + ''.join(
+        f"{ctrls[c]['solve_time_ms']['median']:>12.3f}" for c in ctrls), file=stream)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """In-process closed loop; writes summary.json, trajectory.csv, figure.png."""
+    from fluid_ros import report, sim
+    params = load_params(args.scenario, args.set)
+    names = _controllers(args.controllers)
+    seed = params['sensor.seed'] if args.seed is None else args.seed
+    out = _out_dir(args.out)
+    runs = {c: sim.run(params, c, seed=seed) for c in names}
+    summary = {'scenario': params['scenario.name'], 'seed': seed,
+               'controllers': {c: sim.summary(r, params) for c, r in runs.items()}}
+    series = {c: r.series() for c, r in runs.items()}
+    write_json(out / 'summary.json', summary)
+    report.write_trajectory_csv(series, out / 'trajectory.csv')
+    noisy = params['sensor.noise'] != 'none'
+    report.figure(series, params['scenario.target_bv_ml'],
+                  f"{params['scenario.name']}: blood volume and infusion rate", out / 'figure.png',
+                  show_measured=noisy)
+    print_summary(summary)
+    print(f'wrote {out}/summary.json, trajectory.csv, figure.png')
+    return 0
+
+
+def _ocp_for(params: dict[str, Any], args: argparse.Namespace, n_nodes: int | None = None):
+    from dataclasses import replace
+
+    from fluid_ros.rbf_galerkin import RbfGalerkinOcp
+    s = assembly.transcription(params)
+    over: dict[str, Any] = {}
+    if n_nodes is not None or args.nodes is not None:
+        over['n_nodes'] = n_nodes if n_nodes is not None else args.nodes
+    for attr, name in (('rbf', 'rbf'), ('node_family', 'node_family'), ('solver', 'solver')):
+        if getattr(args, attr) is not None:
+            over[name] = getattr(args, attr)
+    if args.epsilon is not None:
+        over['epsilon'] = args.epsilon
+    s = replace(s, **over)
+    return RbfGalerkinOcp(assembly.model(params), assembly.bounds(params), s,
+                          assembly.weights(params))
+
+
+def _solve_open_loop(ocp: Any, params: dict[str, Any]):
+    m = assembly.model(params)
+    x0 = m.state_at_rest(params['scenario.initial_bv_ml'])
+    return ocp.solve(0.0, x0, 0.0, params['scenario.target_bv_ml'],
+                     params['scenario.duration_min'], params['rhc.hemorrhage_estimate_ml_min'],
+                     assembly.volume_cap(params) or math.inf)
+
+
+def cmd_ocp(args: argparse.Namespace) -> int:
+    """One open-loop solve from the initial state, or a convergence study over N."""
+    from fluid_ros.rbf_galerkin import fine_grid_bound_violation
+    params = load_params(args.scenario, args.set)
+    v_hat = params['rhc.hemorrhage_estimate_ml_min']
+    if args.convergence:
+        rows = []
+        for n in range(4, 41, 2):
+            ocp = _ocp_for(params, args, n_nodes=n)
+            plan = _solve_open_loop(ocp, params)
+            rows.append({'n_nodes': n, 'epsilon': ocp.epsilon,
+                         'condition_number': ocp.condition_number, 'cost': plan.cost,
+                         'fidelity_ml': plan.fidelity_ml(v_hat),
+                         'solve_time_ms': plan.solve_time_s * 1e3})
+        if args.json:
+            print(json.dumps(_jsonable({'scenario': params['scenario.name'], 'rows': rows})))
+        else:
+            print(f"{'N':>4} {'epsilon':>9} {'cond(Phi)':>10} {'cost':>12} {'fidelity_mL':>12} "
+                  f"{'solve_ms':>9}")
+            for r in rows:
+                print(f"{r['n_nodes']:>4} {r['epsilon']:>9.4f} {r['condition_number']:>10.2e} "
+                      f"{r['cost']:>12.7f} {r['fidelity_ml']:>12.3e} {r['solve_time_ms']:>9.3f}")
+        return 0
+    ocp = _ocp_for(params, args)
+    plan = _solve_open_loop(ocp, params)
+    m = ocp.model
+    t = np.linspace(0.0, params['scenario.duration_min'], 601)
+    out = {'scenario': params['scenario.name'], 't_min': t, 'u_ml_min': plan.u_ml_min(t),
+           'bv_pred_ml': plan.bv_ml(t), 'cost': plan.cost,
+           'model': {'K_per_min': m.K_per_min, 'alpha': m.alpha, 'V_B0_ml': m.V_B0_ml,
+                     'initial_state': plan.x0},
+           'bounds': {'u_min_ml_min': ocp.bounds.u_min_ml_min,
+                      'u_max_ml_min': ocp.bounds.u_max_ml_min,
+                      'volume_cap_ml': ocp.bounds.volume_cap_ml},
+           'transcription': ocp.describe(), 'fidelity_ml': plan.fidelity_ml(v_hat),
+           'fine_grid_bound_excursion_ml_min': fine_grid_bound_violation(plan, ocp.bounds),
+           'solve_time_ms': plan.solve_time_s * 1e3}
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    else:
+        d = out['transcription']
+        volume = plan.mean_rate_ml_min(0.0, t[-1]) * t[-1]
+        print(f"cost {plan.cost:.6f}  fidelity {out['fidelity_ml']:.3e} mL  "
+              f"BV(T) {out['bv_pred_ml'][-1]:.1f} mL  volume {volume:.0f} mL")
+        print(f"rbf {d['rbf']}  nodes {d['node_family']} N={d['n_nodes']}  "
+              f"eps {d['epsilon']:.4f}  cond {d['condition_number']:.2e}  solver {d['solver']}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse tree (also used by the docs test)."""
+    ap = argparse.ArgumentParser(prog='fluid-ros', description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest='verb', required=True, metavar='VERB')
+
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument('--scenario', default='paper',
+                       help='scenario name in config/ or a parameter YAML path (default: paper)')
+        p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                       help='override one parameter, e.g. --set rhc.n_nodes=30 (repeatable)')
+
+    p = sub.add_parser('simulate', help='in-process closed loop (RHC and/or PID)',
+                       description=cmd_simulate.__doc__)
+    common(p)
+    p.add_argument('--controllers', default='rhc,pid', help='comma list of rhc,pid')
+    p.add_argument('--out', default='out', help='output directory (default: out)')
+    p.add_argument('--seed', type=int, default=None, help='noise seed (default: sensor.seed)')
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser('ocp', help='one open-loop RBF-Galerkin solve, or --convergence',
+                       description=cmd_ocp.__doc__)
+    common(p)
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--convergence', action='store_true', help='fidelity and cost versus N')
+    p.add_argument('--nodes', type=int, default=None, help='number of nodes N')
+    p.add_argument('--rbf', choices=('gaussian', 'multiquadric', 'inverse_multiquadric'))
+    p.add_argument('--node-family', dest='node_family', choices=('lgl', 'lg', 'cgl', 'equispaced'))
+    p.add_argument('--epsilon', type=float, default=None, help='shape parameter (default: guard)')
+    p.add_argument('--solver', choices=('qpoases', 'osqp', 'qrqp', 'proxqp', 'ipopt'))
+    p.set_defaults(func=cmd_ocp)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fluid-ros`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ParameterError as exc:
+        print(f'fluid-ros {args.verb}: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

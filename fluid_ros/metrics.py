@@ -1,0 +1,86 @@
+"""Closed-loop performance metrics, computed on the *true* blood volume.
+
+Samples are the control instants t_k = kΔ plus the final state at the end of
+the session (what a bag or a trajectory file holds), so a report from a
+recording reproduces the simulator's numbers.
+
+* final error, overshoot and the ±2 % settling time (first time after which BV
+  stays in the band to the end; ``None`` if it never does);
+* IAE = ∫|V_B − V*| dt [mL·min] (trapezoidal on the samples);
+* Varvel et al. (1992) performance errors PE = 100 (V_B − V*)/V* [%]:
+  MDPE = median PE, MDAPE = median |PE|, wobble = median |PE − MDPE|,
+  divergence = least-squares slope of |PE| against time [%/h];
+* total volume, peak rate, first dose, bound violations (delivered rate outside
+  [u_min, u_max] beyond 1e-9 mL/min, cumulative volume above the cap);
+* controller compute time per step: median, p99, max [ms].
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+SETTLING_BAND = 0.02
+
+
+def _time_stats_ms(seconds: Sequence[float]) -> dict[str, float]:
+    s = np.asarray(seconds, dtype=float) * 1e3
+    if s.size == 0:
+        return {'median': float('nan'), 'p99': float('nan'), 'max': float('nan')}
+    return {'median': float(np.median(s)), 'p99': float(np.percentile(s, 99)),
+            'max': float(np.max(s))}
+
+
+def settling_time(t: np.ndarray, bv: np.ndarray, target: float,
+                  band: float = SETTLING_BAND) -> float | None:
+    """First time after which |BV − V*| ≤ band·V* for every later sample."""
+    inside = np.abs(bv - target) <= band * target
+    if not inside[-1]:
+        return None
+    outside = np.nonzero(~inside)[0]
+    return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
+
+
+def compute(t_min: Sequence[float], true_bv_ml: Sequence[float], delivered_ml_min: Sequence[float],
+            infused_ml: Sequence[float], target_bv_ml: float, u_min_ml_min: float,
+            u_max_ml_min: float, volume_cap_ml: float | None,
+            compute_time_s: Sequence[float] = ()) -> dict[str, Any]:
+    """Summary metrics of one run.
+
+    ``t_min``/``true_bv_ml`` include the final sample; ``delivered_ml_min`` holds
+    one rate per period and ``infused_ml`` the cumulative volume after each period.
+    """
+    t = np.asarray(t_min, dtype=float)
+    bv = np.asarray(true_bv_ml, dtype=float)
+    u = np.asarray(delivered_ml_min, dtype=float)
+    vol = np.asarray(infused_ml, dtype=float)
+    if t.size < 2 or t.size != bv.size:
+        raise ValueError('metrics: need matching time and BV samples (≥ 2)')
+    if not (np.all(np.isfinite(bv)) and np.all(np.isfinite(u))):
+        raise ValueError('metrics: non-finite samples')
+    tgt = float(target_bv_ml)
+    pe = 100.0 * (bv - tgt) / tgt
+    mdpe = float(np.median(pe))
+    divergence = float(np.polyfit(t / 60.0, np.abs(pe), 1)[0]) if t.size > 2 else 0.0
+    tol = 1e-9
+    viol = int(np.sum((u < u_min_ml_min - tol) | (u > u_max_ml_min + tol)))
+    if volume_cap_ml is not None:
+        viol += int(np.sum(vol > volume_cap_ml + 1e-6))
+    return {
+        'target_bv_ml': tgt,
+        'final_bv_ml': float(bv[-1]),
+        'final_error_pct': float(pe[-1]),
+        'overshoot_pct': float(max(0.0, 100.0 * (bv.max() - tgt) / tgt)),
+        'settling_time_min': settling_time(t, bv, tgt),
+        'iae_ml_min': float(np.trapezoid(np.abs(bv - tgt), t)),
+        'mdpe_pct': mdpe,
+        'mdape_pct': float(np.median(np.abs(pe))),
+        'wobble_pct': float(np.median(np.abs(pe - mdpe))),
+        'divergence_pct_per_h': divergence,
+        'total_volume_ml': float(vol[-1]) if vol.size else 0.0,
+        'peak_rate_ml_min': float(u.max()) if u.size else 0.0,
+        'first_dose_ml_min': float(u[0]) if u.size else 0.0,
+        'bound_violations': viol,
+        'solve_time_ms': _time_stats_ms(compute_time_s),
+    }

@@ -1,0 +1,82 @@
+"""Figures in the style of the paper's Fig. 1 / Fig. 2, and the trajectory CSV.
+
+Top panel: blood volume (true, and measured when noisy) with the target, RHC
+vs PID; bottom panel: delivered infusion rate [mL/min]. Rendered with
+matplotlib's Agg backend (no display needed).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+STYLE = {'rhc': ('tab:blue', 'RBF-Galerkin RHC'), 'pid': ('tab:red', 'PID')}
+
+
+def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: float,
+           title: str, path: str | Path, show_measured: bool = False) -> Path:
+    """Write the two-panel PNG.
+
+    ``series[name]`` has t_min, true_bv_ml, measured_bv_ml and delivered_ml_min
+    (one rate per period, drawn as steps).
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    for name, s in series.items():
+        color, label = STYLE.get(name, ('tab:gray', name))
+        t = np.asarray(s['t_min'], dtype=float)
+        ax1.plot(t, s['true_bv_ml'], color=color, lw=2, label=f'{label} (true)')
+        if show_measured:
+            ax1.plot(t[:len(s['measured_bv_ml'])], s['measured_bv_ml'], color=color, lw=0.8,
+                     alpha=0.5, ls=':', marker='.', ms=3, label=f'{label} (measured)')
+        u = np.asarray(s['delivered_ml_min'], dtype=float)
+        ax2.step(t[:u.size + 1], np.append(u, u[-1]) if u.size else u, where='post', color=color,
+                 lw=2, label=label)
+    ax1.axhline(target_bv_ml, color='k', ls='--', lw=1, label='target')
+    ax1.set_ylabel('blood volume [mL]')
+    ax1.set_title(title)
+    ax1.legend(loc='lower right', fontsize=8)
+    ax1.grid(alpha=0.3)
+    ax2.set_ylabel('infusion rate [mL/min]')
+    ax2.set_xlabel('time [min]')
+    ax2.grid(alpha=0.3)
+    ax2.legend(loc='upper right', fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+TRAJECTORY_FIELDS = ('true_bv_ml', 'measured_bv_ml', 'command_ml_min', 'delivered_ml_min',
+                     'infused_ml')
+
+
+def write_trajectory_csv(series: Mapping[str, Mapping[str, Sequence[float]]],
+                         path: str | Path) -> Path:
+    """One row per control instant: t_min, then per controller the TRAJECTORY_FIELDS.
+
+    The last row is the end of the session: true BV only (no decision there).
+    """
+    names = list(series)
+    n = max(len(series[c]['t_min']) for c in names)
+    header = ['t_min'] + [f'{c}_{f}' for c in names for f in TRAJECTORY_FIELDS]
+    path = Path(path)
+    with path.open('w', newline='', encoding='utf-8') as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        t_ref = series[names[0]]['t_min']
+        for i in range(n):
+            row: list[str] = [f'{t_ref[i]:.6g}']
+            for c in names:
+                for f in TRAJECTORY_FIELDS:
+                    col = series[c][f]
+                    row.append(f'{col[i]:.6f}' if i < len(col) else '')
+            w.writerow(row)
+    return path

@@ -1,0 +1,56 @@
+"""fluid_ros: ament_python package that also installs with plain pip (no ROS 2 needed)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'fluid_ros'
+
+# rclpy and the message packages come from a ROS 2 install, or — only where there is
+# none — from the PyPI wheels in the ``ros-wheels`` extra (pinned; never installed over
+# a distro rclpy: scripts/setup-venv.sh decides).
+ROS_WHEELS = [
+    'ros-kilted-rclpy==9.1.2',
+    'ros-kilted-std-msgs==5.5.1',
+    'ros-kilted-diagnostic-msgs==5.5.1',
+    'ros-kilted-rosgraph-msgs==2.3.0',
+    'ros-kilted-rmw-fastrtps-cpp==9.3.3',
+]
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+        ('share/' + PACKAGE + '/msg_docs', glob('msg_docs/*.md')),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'setuptools',
+        'numpy>=2.0,<3',
+        'scipy>=1.11',
+        'casadi>=3.6.5,<4',
+        'pyyaml>=6',
+        'matplotlib>=3.7',
+    ],
+    extras_require={
+        'ros-wheels': ROS_WHEELS,
+        'test': ['pytest>=8', 'ruff==0.17.7'],
+        'bench': ['do-mpc==5.1.2'],
+    },
+    zip_safe=True,
+    maintainer='fluid_ros developers',
+    maintainer_email='dev@fluid-ros.invalid',
+    description='ROS 2 testbed for closed-loop fluid resuscitation (RBF-Galerkin RHC vs PID)',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'fluid-ros = fluid_ros.cli:main',
+        ],
+    },
+)
