@@ -73,8 +73,10 @@ class PumpSafety:
         if rate != command_ml_min:
             reason = f'command {command_ml_min:g} mL/min clamped to {rate:g}'
         if lim.resolution_ml_min > 0.0:
-            # Round down: never deliver more than asked.
-            rate = math.floor(rate / lim.resolution_ml_min + 1e-9) * lim.resolution_ml_min
+            # Round down: never deliver more than asked (min() guards float round-up,
+            # e.g. 583 · 0.1 = 58.300000000000004 > 58.3).
+            rate = min(rate, math.floor(rate / lim.resolution_ml_min + 1e-9)
+                       * lim.resolution_ml_min)
         capped = self.cap_rate(rate, period_min)
         if capped < rate:
             reason = f'volume cap: rate {rate:g} limited to {capped:g} mL/min'

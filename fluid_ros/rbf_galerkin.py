@@ -173,7 +173,7 @@ class TranscriptionSettings:
     n_nodes: int = 24
     epsilon: float | None = None       # None: conditioning guard chooses
     kappa_max: float = 1e8
-    bound_points: int = 3              # extra bound-check points per node interval, inside the QP
+    bound_points: int | None = None    # bound points inside each node interval; None: ≥ 100 in all
     quad_points: int | None = None     # None: 3·N (Gauss–Legendre)
     solver: str = 'qpoases'
     control_continuity: bool = True    # û(t0) = recent control (paper Sec. II)
@@ -192,8 +192,9 @@ class TranscriptionSettings:
         if self.epsilon is not None:
             require_range('epsilon', self.epsilon, 0.0, 1e4, lo_open=True)
         require_range('kappa_max', self.kappa_max, 1.0, 1e16)
-        if not (isinstance(self.bound_points, int) and 0 <= self.bound_points <= 20):
-            raise ParameterError('bound_points: must be an integer in [0, 20]')
+        if self.bound_points is not None and not (
+                isinstance(self.bound_points, int) and 0 <= self.bound_points <= 50):
+            raise ParameterError('bound_points: must be an integer in [0, 50]')
         if self.quad_points is not None and not (self.n_nodes <= self.quad_points <= 2000):
             raise ParameterError('quad_points: must be in [n_nodes, 2000]')
 
@@ -369,7 +370,8 @@ class RbfGalerkinOcp:
 
         s = self.settings
         lo, hi = self.bounds.u_min_ml_min / self._u_scale, self.bounds.u_max_ml_min / self._u_scale
-        frac = np.arange(1, s.bound_points + 1) / (s.bound_points + 1)
+        k = s.bound_points if s.bound_points is not None else max(3, -(-100 // (n - 1)) - 1)
+        frac = np.arange(1, k + 1) / (k + 1)
         inner = (self.tau_nodes[:-1, None]
                  + frac[None, :] * np.diff(self.tau_nodes)[:, None]).ravel()
         rows = [self.control_basis(inner)]

@@ -310,3 +310,16 @@ def render_yaml(values: Mapping[str, Any], names: Iterable[str] | None = None,
         comment = f'[{spec.unit}] {spec.description}; {spec.provenance}'
         lines.append(f'      {leaf}: {text}  # {comment}')
     return '\n'.join(lines) + '\n'
+
+
+def render_markdown() -> str:
+    """The parameter table of msg_docs/parameters.md (kept in sync by a test)."""
+    rows = ['| parameter | type | default | unit | range / choices | read-only | meaning | '
+            'provenance |', '|---|---|---|---|---|---|---|---|']
+    for s in SCHEMA:
+        rng = ', '.join(s.choices) if s.choices else (
+            f'[{s.lo:g}, {s.hi:g}]' if s.lo is not None and s.hi is not None else '')
+        default = s.default if not isinstance(s.default, float) else f'{s.default:g}'
+        rows.append(f'| `{s.name}` | {s.kind.__name__} | `{default}` | {s.unit} | {rng} | '
+                    f'{"yes" if s.read_only else ""} | {s.description} | {s.provenance} |')
+    return '\n'.join(rows) + '\n'

@@ -1,0 +1,98 @@
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fluid_ros import cli
+
+SUMMARY_KEYS = {'target_bv_ml', 'final_bv_ml', 'final_error_pct', 'overshoot_pct',
+                'settling_time_min', 'iae_ml_min', 'mdpe_pct', 'mdape_pct', 'wobble_pct',
+                'divergence_pct_per_h', 'total_volume_ml', 'peak_rate_ml_min',
+                'first_dose_ml_min', 'bound_violations', 'solve_time_ms'}
+
+
+def fluid_ros(*args, check=True):
+    exe = Path(sys.executable).parent / 'fluid-ros'
+    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
+    r = subprocess.run(cmd + list(args), capture_output=True, text=True, timeout=300)
+    if check:
+        assert r.returncode == 0, r.stderr
+    return r
+
+
+def test_simulate_writes_contract(tmp_path):
+    fluid_ros('simulate', '--scenario', 'paper-noise', '--controllers', 'rhc,pid',
+              '--out', str(tmp_path), '--seed', '5')
+    s = json.loads((tmp_path / 'summary.json').read_text())
+    assert s['scenario'] == 'paper-noise' and s['seed'] == 5
+    for c in ('rhc', 'pid'):
+        assert SUMMARY_KEYS <= set(s['controllers'][c])
+        assert set(s['controllers'][c]['solve_time_ms']) == {'median', 'p99', 'max'}
+    assert s['controllers']['rhc']['plan_fidelity_ml'] <= 1.0
+    rows = list(csv.DictReader((tmp_path / 'trajectory.csv').open()))
+    assert len(rows) == 61 and rows[0]['t_min'] == '0'
+    assert {'rhc_true_bv_ml', 'rhc_measured_bv_ml', 'rhc_command_ml_min',
+            'rhc_delivered_ml_min', 'rhc_infused_ml', 'pid_true_bv_ml'} <= set(rows[0])
+    png = (tmp_path / 'figure.png').read_bytes()
+    assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10000
+
+
+def test_ocp_json_contract():
+    out = json.loads(fluid_ros('ocp', '--scenario', 'paper', '--json').stdout)
+    assert len(out['t_min']) >= 500 and len(out['u_ml_min']) == len(out['t_min'])
+    assert len(out['bv_pred_ml']) == len(out['t_min'])
+    assert set(out['model']) == {'K_per_min', 'alpha', 'V_B0_ml', 'initial_state'}
+    assert set(out['bounds']) == {'u_min_ml_min', 'u_max_ml_min', 'volume_cap_ml'}
+    tr = out['transcription']
+    assert {'rbf', 'node_family', 'n_nodes', 'epsilon', 'solver', 'condition_number'} <= set(tr)
+    assert out['fidelity_ml'] <= 1.0
+    assert max(out['u_ml_min']) <= out['bounds']['u_max_ml_min'] + 0.1
+
+
+def test_ocp_overrides():
+    out = json.loads(fluid_ros('ocp', '--json', '--nodes', '12', '--rbf', 'multiquadric',
+                               '--node-family', 'cgl', '--solver', 'ipopt').stdout)
+    tr = out['transcription']
+    assert (tr['n_nodes'], tr['rbf'], tr['node_family'], tr['solver']) == (
+        12, 'multiquadric', 'cgl', 'ipopt')
+
+
+def test_ocp_convergence_json():
+    rows = json.loads(fluid_ros('ocp', '--convergence', '--json').stdout)['rows']
+    fid = {r['n_nodes']: r['fidelity_ml'] for r in rows}
+    assert fid[16] < fid[4] / 100
+    assert all(r['epsilon'] > 0 and r['condition_number'] <= 1e8 for r in rows)
+
+
+@pytest.mark.parametrize('args, match', [
+    (['simulate', '--scenario', 'nope'], 'unknown scenario'),
+    (['simulate', '--controllers', 'mpc'], '--controllers'),
+    (['simulate', '--set', 'patient.K_per_min=-1'], 'patient.K_per_min'),
+    (['simulate', '--set', 'oops'], 'name=value'),
+    (['ocp', '--epsilon', '1e-5'], 'singular'),
+])
+def test_bad_input_is_a_clear_error_not_a_traceback(args, match):
+    r = fluid_ros(*args, check=False)
+    assert r.returncode == 2
+    assert match in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_unwritable_out_dir(tmp_path):
+    f = tmp_path / 'file'
+    f.write_text('')
+    r = fluid_ros('simulate', '--out', str(f / 'sub'), check=False)
+    assert r.returncode == 2 and 'not writable' in r.stderr
+
+
+@pytest.mark.parametrize('verb', ['simulate', 'ocp'])
+def test_help_for_every_verb(verb):
+    assert '--scenario' in fluid_ros(verb, '--help').stdout
+
+
+def test_parser_has_the_contracted_verbs():
+    ap = cli.build_parser()
+    verbs = ap._subparsers._group_actions[0].choices
+    assert {'simulate', 'ocp'} <= set(verbs)

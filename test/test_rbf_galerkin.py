@@ -1,0 +1,172 @@
+import math
+
+import numpy as np
+import pytest
+from reference import fine_grid_ocp
+
+from fluid_ros import assembly
+from fluid_ros.physiology import ParameterError
+from fluid_ros.rbf_galerkin import (
+    NODE_FAMILIES,
+    RBF_NAMES,
+    OcpBounds,
+    RbfGalerkinOcp,
+    SolverFailure,
+    TranscriptionSettings,
+    choose_epsilon,
+    fine_grid_bound_violation,
+    interpolation_condition,
+    nodes,
+)
+
+
+def solve(paper, **settings):
+    p = paper
+    ocp = RbfGalerkinOcp(assembly.model(p), assembly.bounds(p),
+                         TranscriptionSettings(**settings), assembly.weights(p))
+    return ocp, ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)
+
+
+@pytest.fixture(scope='module')
+def reference(paper):
+    w, b = assembly.weights(paper), assembly.bounds(paper)
+    ref = fine_grid_ocp(assembly.model(paper), np.zeros(2), 5000.0, 60.0, b.u_max_ml_min,
+                        w.q_track, w.r_rate, w.r_rate_change)
+    assert ref['status'] > 0
+    return ref
+
+
+def test_node_families():
+    lgl = nodes('lgl', 9)
+    assert lgl[0] == -1 and lgl[-1] == 1 and np.all(np.diff(lgl) > 0)
+    assert np.allclose(nodes('lg', 7), np.polynomial.legendre.leggauss(7)[0])
+    assert np.allclose(nodes('cgl', 5), [-1, -np.sqrt(0.5), 0, np.sqrt(0.5), 1], atol=1e-15)
+    assert np.allclose(nodes('equispaced', 3), [-1, 0, 1])
+    with pytest.raises(ParameterError):
+        nodes('random', 5)
+
+
+def test_epsilon_guard_respects_kappa():
+    tau = nodes('lgl', 24)
+    for kappa in (1e4, 1e8, 1e12):
+        eps, cond = choose_epsilon('gaussian', tau, kappa)
+        assert cond <= kappa
+        # one step flatter would break the guard (the guard is tight, not arbitrary)
+        assert interpolation_condition('gaussian', tau, eps * 0.9) > kappa
+    assert choose_epsilon('gaussian', tau, 1e4)[0] > choose_epsilon('gaussian', tau, 1e10)[0]
+
+
+def test_default_plan_fidelity_below_one_ml(paper):
+    ocp, plan = solve(paper)
+    assert plan.fidelity_ml() <= 1.0
+    assert ocp.condition_number <= ocp.settings.kappa_max
+
+
+@pytest.mark.parametrize('rbf', RBF_NAMES)
+@pytest.mark.parametrize('family', NODE_FAMILIES)
+def test_every_rbf_and_node_family_matches_the_fine_grid_optimum(paper, reference, rbf, family):
+    """The OCP optimum agrees with an independent fine-grid solution of the same problem.
+
+    Tolerances: cost within 0.1 %, BV within 2 mL, rate within 1 mL/min (the fine grid
+    itself carries O(h²) trapezoid and piecewise-linear control error).
+    """
+    _, plan = solve(paper, rbf=rbf, node_family=family)
+    t = reference['t']
+    assert abs(plan.cost - reference['cost']) / reference['cost'] < 1e-3
+    assert np.max(np.abs(plan.bv_ml(t) - reference['bv'])) < 2.0
+    assert np.max(np.abs(plan.u_ml_min(t) - reference['u'])) < 1.0
+    assert plan.fidelity_ml() < 1.0
+
+
+@pytest.mark.parametrize('family', NODE_FAMILIES)
+def test_rate_bounds_hold_on_a_fine_grid(paper, family):
+    # Bounds are imposed at nodes and inner points; between them the excursion must stay
+    # below the pump's rate resolution (0.1 mL/min), which the pump floors away anyway.
+    for n in (8, 16, 24, 32):
+        _, plan = solve(paper, node_family=family, n_nodes=n)
+        assert fine_grid_bound_violation(plan, assembly.bounds(paper), 4001) < 0.1
+
+
+def test_convergence_is_fast_in_n(paper):
+    fid = {n: solve(paper, n_nodes=n)[1].fidelity_ml() for n in (4, 8, 16)}
+    assert fid[8] < fid[4] / 10
+    assert fid[16] < fid[8] / 10
+
+
+def test_volume_cap_respected(paper):
+    p = dict(paper)
+    b = OcpBounds(0.0, p['pump.u_max_ml_min'], 1200.0)
+    ocp = RbfGalerkinOcp(assembly.model(p), b, TranscriptionSettings(), assembly.weights(p))
+    plan = ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0, volume_left_ml=1200.0)
+    t = np.linspace(0, 60, 6001)
+    assert np.trapezoid(plan.u_ml_min(t), t) <= 1200.0 + 0.5
+
+
+def test_ipopt_agrees_with_qp_solver(paper):
+    _, a = solve(paper, solver='qpoases')
+    _, b = solve(paper, solver='ipopt')
+    assert b.cost == pytest.approx(a.cost, rel=1e-6)
+    assert np.allclose(a.u_nodes_ml_min, b.u_nodes_ml_min, atol=1e-3)
+
+
+def test_infeasible_problem_is_reported_not_returned(paper):
+    b = OcpBounds(0.0, paper['pump.u_max_ml_min'], 100.0)
+    ocp = RbfGalerkinOcp(assembly.model(paper), b)
+    # must start at u_max (continuity) but may infuse nothing: infeasible
+    with pytest.raises(SolverFailure):
+        ocp.solve(0.0, np.zeros(2), paper['pump.u_max_ml_min'], 5000.0, 60.0,
+                  volume_left_ml=0.0)
+
+
+class _FakeSolver:
+    """Stands in for a plugin that claims success but returns garbage."""
+
+    def __init__(self, x, success=True):
+        self.x, self.success = x, success
+
+    def __call__(self, **kw):
+        return {'x': self.x, 'lam_a': np.zeros(kw['a'].shape[0]),
+                'lam_x': np.zeros(len(self.x)), 'cost': 0.0}
+
+    def stats(self):
+        return {'success': self.success, 'return_status': 'fake'}
+
+
+@pytest.mark.parametrize('x, success, match', [
+    (None, False, 'fake'),
+    ('nan', True, 'non-finite'),
+    ('big', True, 'constraint violation'),
+])
+def test_silent_solver_failures_are_caught(paper, x, success, match):
+    ocp, _ = solve(paper)
+    n = ocp.settings.n_nodes
+    vec = {None: np.zeros(n), 'nan': np.full(n, np.nan), 'big': np.full(n, 3.0)}[x]
+    ocp._solver = _FakeSolver(vec, success)
+    with pytest.raises(SolverFailure, match=match):
+        ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)
+
+
+@pytest.mark.parametrize('kwargs', [
+    {'rbf': 'thin_plate'}, {'node_family': 'x'}, {'solver': 'snopt'}, {'n_nodes': 2},
+    {'n_nodes': 10.5}, {'epsilon': -1.0}, {'epsilon': math.nan}, {'kappa_max': 0.5},
+])
+def test_bad_settings_rejected(kwargs):
+    with pytest.raises(ParameterError):
+        TranscriptionSettings(**kwargs)
+
+
+def test_singular_epsilon_rejected(paper):
+    with pytest.raises(ParameterError, match='singular'):
+        solve(paper, epsilon=1e-4)
+
+
+@pytest.mark.parametrize('kwargs', [
+    {'x0': [math.nan, 0.0]}, {'u_prev_ml_min': -1.0}, {'u_prev_ml_min': 1e6},
+    {'target_bv_ml': math.inf}, {'horizon_min': 0.0},
+])
+def test_bad_solve_parameters_rejected(paper, kwargs):
+    ocp, _ = solve(paper)
+    args = {'x0': [0.0, 0.0], 'u_prev_ml_min': 0.0, 'target_bv_ml': 5000.0,
+            'horizon_min': 60.0, **kwargs}
+    with pytest.raises(ParameterError):
+        ocp.solve(0.0, **args)

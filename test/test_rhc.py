@@ -1,0 +1,136 @@
+import math
+
+import numpy as np
+import pytest
+
+from fluid_ros import assembly, sim
+from fluid_ros.rbf_galerkin import SolverFailure
+
+
+@pytest.fixture(scope='module')
+def paper_runs(paper):
+    return {c: sim.summary(sim.run(paper, c), paper) for c in ('rhc', 'pid')}
+
+
+def test_paper_noiseless_rhc_claims(paper, paper_runs):
+    rhc, pid = paper_runs['rhc'], paper_runs['pid']
+    assert abs(rhc['final_error_pct']) <= 1.0
+    assert rhc['overshoot_pct'] <= 1.0
+    assert rhc['total_volume_ml'] < pid['total_volume_ml']
+    assert rhc['first_dose_ml_min'] < 0.5 * paper['pump.u_max_ml_min']
+    assert rhc['plan_fidelity_ml'] <= 1.0
+    assert rhc['bound_violations'] == 0 and pid['bound_violations'] == 0
+    assert rhc['plan_bound_excursion_ml_min'] < 0.1
+
+
+def test_rhc_stays_within_one_percent_once_reached(paper):
+    r = sim.run(paper, 'rhc')
+    s = r.series()
+    err = np.abs(s['true_bv_ml'] - 5000.0) / 5000.0
+    first = int(np.argmax(err <= 0.01))
+    assert err[first] <= 0.01 and first < 40
+    assert np.all(err[first:] <= 0.01)
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_paper_noise_same_qualitatively(paper_noise, seed):
+    rhc = sim.summary(sim.run(paper_noise, 'rhc', seed=seed), paper_noise)
+    pid = sim.summary(sim.run(paper_noise, 'pid', seed=seed), paper_noise)
+    assert abs(rhc['final_error_pct']) <= 1.5
+    assert rhc['overshoot_pct'] <= 1.5
+    assert rhc['total_volume_ml'] < pid['total_volume_ml']
+    assert rhc['first_dose_ml_min'] < 0.5 * paper_noise['pump.u_max_ml_min']
+    assert rhc['mdape_pct'] < pid['mdape_pct']
+
+
+def test_runs_are_deterministic(paper_noise):
+    a = sim.run(paper_noise, 'rhc', seed=7).series()
+    b = sim.run(paper_noise, 'rhc', seed=7).series()
+    for k in a:
+        assert np.array_equal(a[k], b[k])
+
+
+def test_volume_cap_scenario_never_exceeds_cap():
+    from fluid_ros import scenarios
+    p = scenarios.load('paper-capped')
+    for c in ('rhc', 'pid'):
+        s = sim.summary(sim.run(p, c), p)
+        assert s['total_volume_ml'] <= p['pump.volume_cap_ml'] + 1e-6
+        assert s['bound_violations'] == 0
+
+
+def _fail_on(ctrl, steps):
+    real = ctrl.ocp.solve
+    calls = {'n': 0}
+
+    def solve(*a, **k):
+        calls['n'] += 1
+        if calls['n'] in steps:
+            raise SolverFailure('forced')
+        return real(*a, **k)
+    ctrl.ocp.solve = solve
+
+
+def test_solver_failure_uses_shifted_plan(paper):
+    ctrl = assembly.controller('rhc', paper)
+    _fail_on(ctrl, {4})
+    decs = [ctrl.step(float(k), 3940.0 + 20 * k, 30.0 * k) for k in range(6)]
+    d = decs[3]
+    assert d.status == 'degraded' and 'shifted previous plan' in ' '.join(d.reasons)
+    assert d.rate_ml_min == pytest.approx(decs[2].plan.mean_rate_ml_min(3.0, 4.0), abs=1e-9)
+    assert decs[4].status == 'ok'
+
+
+def test_solver_failure_without_plan_falls_back(paper):
+    ctrl = assembly.controller('rhc', paper)
+    _fail_on(ctrl, {1})
+    d = ctrl.step(0.0, 3940.0, 0.0)
+    assert d.status == 'fallback'
+    assert d.rate_ml_min == paper['rhc.fallback_rate_ml_min']
+
+
+@pytest.mark.parametrize('bad', [float('nan'), float('inf'), -float('inf'), -5.0, 0.0, 1e9, None])
+def test_bad_measurements_rejected_and_reported(paper, bad):
+    ctrl = assembly.controller('rhc', paper)
+    ctrl.step(0.0, 3940.0, 0.0)
+    d = ctrl.step(1.0, bad, 10.0)
+    assert not d.measurement_accepted
+    assert d.status == 'degraded' and d.reasons
+    assert math.isfinite(d.rate_ml_min)
+    assert 0.0 <= d.rate_ml_min <= paper['pump.u_max_ml_min']
+
+
+def test_stale_measurement_rejected(paper):
+    ctrl = assembly.controller('rhc', paper)
+    ctrl.step(0.0, 3940.0, 0.0)
+    d = ctrl.step(1.0, 3940.0, 10.0, stale=True)
+    assert not d.measurement_accepted and 'stale' in d.reasons[0]
+
+
+def test_lost_measurements_trigger_fallback(paper):
+    ctrl = assembly.controller('rhc', paper)
+    limit = paper['measurement.max_consecutive_rejects']
+    ctrl.step(0.0, 3940.0, 0.0)
+    decs = [ctrl.step(float(k + 1), float('nan'), 0.0) for k in range(limit + 1)]
+    assert all(d.status == 'degraded' for d in decs[:limit])
+    assert decs[limit].status == 'fallback'
+    assert decs[limit].rate_ml_min == paper['rhc.fallback_rate_ml_min']
+    # recovers on a good sample
+    assert ctrl.step(float(limit + 2), 4000.0, 0.0).status == 'ok'
+
+
+def test_output_limited_even_if_law_misbehaves(paper):
+    ctrl = assembly.controller('rhc', paper)
+    reasons = []
+    assert ctrl.limit(float('nan'), 0.0, reasons) == paper['rhc.fallback_rate_ml_min']
+    assert ctrl.limit(1e9, 0.0, reasons) == paper['pump.u_max_ml_min']
+    assert ctrl.limit(-3.0, 0.0, reasons) == 0.0
+    assert len(reasons) == 3
+
+
+def test_moving_horizon_option(paper):
+    from fluid_ros import scenarios
+    p = scenarios.with_overrides(paper, [('rhc.horizon_mode', 'moving'),
+                                         ('rhc.horizon_min', 30.0)])
+    s = sim.summary(sim.run(p, 'rhc'), p)
+    assert abs(s['final_error_pct']) <= 1.0 and s['bound_violations'] == 0
