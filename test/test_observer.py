@@ -14,6 +14,7 @@ def run(noise: str, amp: float, steps: int = 60, seed: int = 3):
     obs = BloodVolumeObserver(MODEL, 1.0, [0.0, 0.0], 2.0, 0.5, max(sensor.sigma_ml, 1.0),
                               p0_diag=(400.0 ** 2, 10.0 ** 2))
     errs = []
+    u = 0.0
     for k in range(steps):
         if k:
             obs.predict(u)                          # the rate applied over the last period
