@@ -228,7 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--rbf', choices=('gaussian', 'multiquadric', 'inverse_multiquadric'))
     p.add_argument('--node-family', dest='node_family', choices=('lgl', 'lg', 'cgl', 'equispaced'))
     p.add_argument('--epsilon', type=float, default=None, help='shape parameter (default: guard)')
-    p.add_argument('--solver', choices=('qpoases', 'osqp', 'qrqp', 'proxqp', 'ipopt'))
+    p.add_argument('--solver', choices=('qpoases', 'ipopt'),
+                   help='qpoases (default, QP) or ipopt (same transcription as an NLP)')
     p.set_defaults(func=cmd_ocp)
     return ap
 

@@ -164,7 +164,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
       ASSUMED, 0, 1e4),
     S('rhc.kappa_max', float, 1e8, '-', 'conditioning guard: max cond(Φ)', ASSUMED, 1, 1e16),
     S('rhc.solver', str, 'qpoases', '-', 'QP/NLP solver (CasADi plugin)', 'bench/ measurement',
-      choices=('qpoases', 'osqp', 'qrqp', 'proxqp', 'ipopt')),
+      choices=('qpoases', 'ipopt')),
     S('rhc.horizon_mode', str, 'shrinking', '-',
       'shrinking: to the end of the session (paper); moving: fixed length', PAPER,
       choices=('shrinking', 'moving')),

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Run every benchmark (one command): bash bench/run.sh
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+venv=$("$root/scripts/setup-venv.sh")
+# shellcheck source=scripts/ros-env.sh
+. "$root/scripts/ros-env.sh"
+cd "$root"
+"$venv/bin/python" bench/bench_core.py "$@"
