@@ -47,7 +47,6 @@ setup(
     maintainer_email='dev@fluid-ros.invalid',
     description='ROS 2 testbed for closed-loop fluid resuscitation (RBF-Galerkin RHC vs PID)',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'fluid-ros = fluid_ros.cli:main',

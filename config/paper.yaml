@@ -16,9 +16,6 @@
       K_per_min: 0.05  # [1/min] fluid-shift rate K (eq. 7); assumed (Bighamian 2016 fitted values not available here; DESIGN.md)
       alpha: 1.5  # [-] target volume ratio α (eq. 7); assumed (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular
       V_B0_ml: 3940.0  # [mL] initial blood volume V_B0 (eq. 7); Grant & Mirinejad, Sec. III (baseline BV)
-    hemorrhage:
-      breakpoints_min: []  # [min] start times of piecewise-constant bleeds; Grant & Mirinejad, Sec. III (no active hemorrhage)
-      rates_ml_min: []  # [mL/min] bleed rate v from each breakpoint on; Grant & Mirinejad, Sec. III (no active hemorrhage)
     sensor:
       noise: none  # [-] measurement noise model; Grant & Mirinejad, Sec. III
       noise_amplitude_ml: 250.0  # [mL] uniform: half-width (|e| ≤ a); gaussian: standard deviation; Grant & Mirinejad, Sec. III (±250 mL)
@@ -31,6 +28,13 @@
       resolution_ml_min: 0.1  # [mL/min] rate resolution of the pump; assumed (typical volumetric pump)
       command_timeout_s: 5.0  # [s] command silence before the pump goes to its safe state (steady clock); assumed
       safe_rate_ml_min: 0.0  # [mL/min] rate in the safe state (0 = stop; >0 keep-vein-open); assumed
+      response_lag_s: 0.0  # [s] simulated pump: delay before a new rate takes effect (paced mode); assumed
+      publish_period_s: 0.5  # [s] paced/HIL: period of delivered-rate and volume reports (wall clock); assumed
+    graph:
+      mode: lockstep  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; DESIGN.md
+      real_time_factor: 1.0  # [-] paced mode: sim seconds per wall second; assumed
+      handshake_timeout_s: 15.0  # [s] lockstep: wall time the patient waits for the delivered rate before faulting; assumed
+      discovery_timeout_s: 30.0  # [s] wall time to wait for the other nodes at start-up; assumed
     measurement:
       min_plausible_ml: 1000.0  # [mL] lowest accepted BV measurement; assumed
       max_plausible_ml: 12000.0  # [mL] highest accepted BV measurement; assumed
@@ -63,3 +67,5 @@
       ki: 0.002  # [(mL/min)/(mL·min)] integral gain when auto_tune is false; assumed
       kd: 0.0  # [(mL/min)·min/mL] derivative gain when auto_tune is false; assumed
       derivative_filter_n: 10.0  # [-] derivative filter Td/N; Åström & Hägglund (2006)
+    # hemorrhage.breakpoints_min: []  [min] start times of piecewise-constant bleeds (default: empty)
+    # hemorrhage.rates_ml_min: []  [mL/min] bleed rate v from each breakpoint on (default: empty)

@@ -142,6 +142,21 @@ SCHEMA: tuple[ParamSpec, ...] = (
       read_only=True),
     S('pump.safe_rate_ml_min', float, 0.0, 'mL/min',
       'rate in the safe state (0 = stop; >0 keep-vein-open)', ASSUMED, 0, 5, read_only=True),
+    S('pump.response_lag_s', float, 0.0, 's',
+      'simulated pump: delay before a new rate takes effect (paced mode)', ASSUMED, 0, 60,
+      read_only=True),
+    S('pump.publish_period_s', float, 0.5, 's',
+      'paced/HIL: period of delivered-rate and volume reports (wall clock)', ASSUMED, 0.01, 10),
+    S('graph.mode', str, 'lockstep', '-',
+      'lockstep: patient waits for each delivery (deterministic); paced: real-time factor',
+      'DESIGN.md', choices=('lockstep', 'paced')),
+    S('graph.real_time_factor', float, 1.0, '-', 'paced mode: sim seconds per wall second',
+      ASSUMED, 0.01, 10000),
+    S('graph.handshake_timeout_s', float, 15.0, 's',
+      'lockstep: wall time the patient waits for the delivered rate before faulting', ASSUMED,
+      0.1, 3600),
+    S('graph.discovery_timeout_s', float, 30.0, 's',
+      'wall time to wait for the other nodes at start-up', ASSUMED, 0.1, 3600),
     S('measurement.min_plausible_ml', float, 1000.0, 'mL', 'lowest accepted BV measurement',
       ASSUMED, 0, 20000),
     S('measurement.max_plausible_ml', float, 12000.0, 'mL', 'highest accepted BV measurement',
@@ -292,23 +307,32 @@ def with_overrides(params: Mapping[str, Any],
 def render_yaml(values: Mapping[str, Any], names: Iterable[str] | None = None,
                 header: str = '') -> str:
     """ROS 2 parameter YAML (``/**: ros__parameters:``) with unit/provenance comments."""
-    chosen = [s for s in SCHEMA if names is None or s.name in set(names)]
-    lines = [f'# {ln}' if ln else '#' for ln in header.splitlines()]
-    lines += ['/**:', '  ros__parameters:']
-    group = None
-    for spec in chosen:
+    wanted = None if names is None else set(names)
+    groups: dict[str, list[str]] = {}
+    notes: dict[str, list[str]] = {}
+    for spec in SCHEMA:
+        if wanted is not None and spec.name not in wanted:
+            continue
         g, _, leaf = spec.name.partition('.')
-        if g != group:
-            lines.append(f'    {g}:')
-            group = g
         v = values[spec.name]
+        if isinstance(v, list) and not v:
+            # rcl's YAML parser cannot type an empty sequence: leave it at its default.
+            notes.setdefault(g, []).append(f'    # {spec.name}: []  [{spec.unit}] '
+                                           f'{spec.description} (default: empty)')
+            continue
         text = yaml.safe_dump(v, default_flow_style=True).strip()
         if text.endswith('...'):
             text = text[:-3].strip()
         if isinstance(v, float) and '.' not in text and 'e' not in text:
             text += '.0'            # ROS 2 parameter types come from the YAML literal
         comment = f'[{spec.unit}] {spec.description}; {spec.provenance}'
-        lines.append(f'      {leaf}: {text}  # {comment}')
+        groups.setdefault(g, []).append(f'      {leaf}: {text}  # {comment}')
+    lines = [f'# {ln}' if ln else '#' for ln in header.splitlines()]
+    lines += ['/**:', '  ros__parameters:']
+    for g in dict.fromkeys([*groups, *notes]):
+        lines += notes.get(g, [])
+        if g in groups:
+            lines += [f'    {g}:', *groups[g]]
     return '\n'.join(lines) + '\n'
 
 
