@@ -1,10 +1,13 @@
 """fluid_ros: ament_python package that also installs with plain pip (no ROS 2 needed)."""
 
+import runpy
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'fluid_ros'
+# One table of node executables (also used by `python -m fluid_ros.nodes`).
+NODES = runpy.run_path('fluid_ros/nodes/executables.py')['ENTRY']
 
 # rclpy and the message packages come from a ROS 2 install, or — only where there is
 # none — from the PyPI wheels in the ``ros-wheels`` extra (pinned; never installed over
@@ -50,6 +53,7 @@ setup(
     entry_points={
         'console_scripts': [
             'fluid-ros = fluid_ros.cli:main',
+            *(f'{exe} = {target}' for exe, target in NODES.items()),
         ],
     },
 )

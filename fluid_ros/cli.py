@@ -11,6 +11,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -200,6 +201,49 @@ def cmd_ocp(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_launch(args: argparse.Namespace) -> int:
+    """Run the node graph (one loop per controller), wait for the session, summarise."""
+    from fluid_ros import launcher, records
+    over = list(args.set)
+    if args.mode:
+        over.append(f'graph.mode={args.mode}')
+    if args.rate is not None:
+        over.append(f'graph.real_time_factor={args.rate}')
+    params = load_params(args.scenario, over)
+    names = _controllers(args.controllers)
+    out = _out_dir(args.out)
+    env = launcher.ros_env(args.domain_id)
+    print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="
+          f"{env['ROS_DOMAIN_ID']}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    g = launcher.start(params, names, out, env)
+    t0 = time.monotonic()
+    try:
+        finished = launcher.wait_for_patients(g, launcher.session_timeout_s(params))
+    except KeyboardInterrupt:
+        finished = False
+    launcher.stop(g)
+    wall = time.monotonic() - t0
+    bad = launcher.failures(g)
+    if not finished:
+        bad.append('session did not finish')
+    summary: dict[str, Any] = {'scenario': params['scenario.name'],
+                               'seed': params['sensor.seed'], 'mode': params['graph.mode'],
+                               'wall_time_s': wall, 'controllers': {}}
+    for c in names:
+        try:
+            recs = records.from_bag(out / c / 'bag')
+            summary['controllers'][c] = records.summary(recs[c], params)
+        except (KeyError, RuntimeError) as exc:
+            bad.append(f'{c}: no usable recording ({exc})')
+    write_json(out / 'summary.json', summary)
+    if summary['controllers']:
+        print_summary(summary)
+    print(f'wall time {wall:.2f} s; wrote {out}/summary.json, bags in {out}/<controller>/bag')
+    for b in bad:
+        print(f'fluid-ros launch: FAILED {b}', file=sys.stderr)
+    return 1 if bad else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse tree (also used by the docs test)."""
     ap = argparse.ArgumentParser(prog='fluid-ros', description=__doc__.splitlines()[0])
@@ -231,6 +275,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--solver', choices=('qpoases', 'ipopt'),
                    help='qpoases (default, QP) or ipopt (same transcription as an NLP)')
     p.set_defaults(func=cmd_ocp)
+
+    p = sub.add_parser('launch', help='the ROS 2 node graph, one loop per controller',
+                       description=cmd_launch.__doc__)
+    common(p)
+    p.add_argument('--controllers', default='rhc,pid', help='comma list of rhc,pid')
+    p.add_argument('--mode', choices=('lockstep', 'paced'), default=None,
+                   help='lockstep (deterministic, default) or paced at --rate')
+    p.add_argument('--rate', type=float, default=None, help='paced: real-time factor')
+    p.add_argument('--out', default='out/launch', help='output directory')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or a fresh one)')
+    p.set_defaults(func=cmd_launch)
     return ap
 
 

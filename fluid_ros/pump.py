@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Callable
 
@@ -122,3 +123,51 @@ class CommandWatchdog:
     def tripped(self) -> bool:
         """True when the pump must be in its safe state."""
         return self.silence_s > self.timeout_s
+
+
+class PumpBackend(ABC):
+    """What the pump node drives: a simulated pump here, a serial device on a bench.
+
+    ``set_rate`` returns True once the device confirmed the rate; ``delivered_rate``
+    is what the device reports delivering (not what was asked).
+    """
+
+    name = 'backend'
+
+    @abstractmethod
+    def set_rate(self, rate_ml_min: float, now_s: float) -> bool:
+        """Command a rate (already limited by PumpSafety)."""
+
+    @abstractmethod
+    def delivered_rate(self, now_s: float) -> float:
+        """Rate the device is delivering at ``now_s`` [mL/min]."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Last words on shutdown: stop delivering (idempotent)."""
+
+
+class SimulatedPumpBackend(PumpBackend):
+    """An ideal pump with an optional response lag (a pure delay of ``lag_s``)."""
+
+    name = 'simulated'
+
+    def __init__(self, lag_s: float = 0.0) -> None:
+        self.lag_s = require_range('pump.response_lag_s', lag_s, 0.0, 60.0)
+        self._rate = 0.0
+        self._pending: list[tuple[float, float]] = []    # (effective at s, rate)
+
+    def set_rate(self, rate_ml_min: float, now_s: float) -> bool:
+        if self.lag_s == 0.0:
+            self._rate, self._pending = float(rate_ml_min), []
+        else:
+            self._pending.append((now_s + self.lag_s, float(rate_ml_min)))
+        return True
+
+    def delivered_rate(self, now_s: float) -> float:
+        while self._pending and self._pending[0][0] <= now_s:
+            self._rate = self._pending.pop(0)[1]
+        return self._rate
+
+    def stop(self) -> None:
+        self._rate, self._pending = 0.0, []

@@ -157,6 +157,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
       0.1, 3600),
     S('graph.discovery_timeout_s', float, 30.0, 's',
       'wall time to wait for the other nodes at start-up', ASSUMED, 0.1, 3600),
+    S('graph.expect_recorder', bool, False, '-',
+      'patient waits for a recorder before starting (set by fluid-ros launch)', '-'),
     S('measurement.min_plausible_ml', float, 1000.0, 'mL', 'lowest accepted BV measurement',
       ASSUMED, 0, 20000),
     S('measurement.max_plausible_ml', float, 12000.0, 'mL', 'highest accepted BV measurement',

@@ -1,0 +1,269 @@
+"""rosbag2-compatible MCAP bags, without rclpy: write raw CDR, read back, metadata.yaml.
+
+Layout of a bag directory ``NAME/`` (as ``ros2 bag record -s mcap`` makes it):
+``NAME/NAME_0.mcap`` and ``NAME/metadata.yaml``. The MCAP uses profile ``ros2``,
+schemas ``ros2msg`` with the complete definition text (dependencies appended after
+80 '=' and ``MSG: pkg/msg/Type``, rosbag2's message_definition_encoding), message
+encoding ``cdr``, channel metadata ``offered_qos_profiles`` and ``topic_type_hash``,
+and a ``rosbag2`` metadata record holding the serialized bag metadata.
+
+Crash safety: the writer closes a chunk when it exceeds ``chunk_bytes`` *or* when
+``flush_period_s`` has passed since the last one, and flushes it to disk; a SIGKILL
+loses at most the chunk in progress. ``recover`` rewrites what is readable of an
+unfinished file into a complete bag (``fluid-ros bag-recover``).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import yaml
+
+ROSBAG2_VERSION = 9          # metadata.yaml version written by rosbag2 in Jazzy/Kilted
+SEPARATOR = '=' * 80
+PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
+              'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
+
+
+class BagError(RuntimeError):
+    """A bag cannot be written or read (with a reason a person can act on)."""
+
+
+def _share_dirs() -> list[Path]:
+    dirs = [Path(p) / 'share' for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+            if p]
+    dirs.append(Path(sys.prefix) / 'share')
+    return dirs
+
+
+def _msg_text(full_type: str) -> str:
+    pkg, _, name = full_type.partition('/msg/')
+    for d in _share_dirs():
+        f = d / pkg / 'msg' / f'{name}.msg'
+        if f.is_file():
+            return f.read_text(encoding='utf-8')
+    raise BagError(f'message definition {full_type} not found under {_share_dirs()}')
+
+
+def _deps(text: str, pkg: str) -> list[str]:
+    out = []
+    for line in text.splitlines():
+        line = line.split('#', 1)[0].strip()
+        if not line or '=' in line.split()[0]:
+            continue
+        typ = re.sub(r'\[.*?\]', '', line.split()[0])
+        typ = re.sub(r'<=\d+$', '', typ)
+        if typ in PRIMITIVES or typ.startswith('string<') or typ.startswith('wstring<'):
+            continue
+        if '/' not in typ:
+            typ = f'{pkg}/{typ}'
+        if '/msg/' not in typ:
+            a, b = typ.split('/')
+            typ = f'{a}/msg/{b}'
+        out.append(typ)
+    return out
+
+
+def message_definition(full_type: str) -> str:
+    """Complete ``ros2msg`` definition of ``pkg/msg/Type`` with all dependencies."""
+    top = _msg_text(full_type)
+    seen: dict[str, str] = {}
+    stack = _deps(top, full_type.split('/')[0])
+    while stack:
+        t = stack.pop(0)
+        if t in seen:
+            continue
+        seen[t] = _msg_text(t)
+        stack.extend(_deps(seen[t], t.split('/')[0]))
+    parts = [top.rstrip('\n')]
+    for t, text in seen.items():
+        parts.append(f'{SEPARATOR}\nMSG: {t}\n{text.rstrip(chr(10))}')
+    return '\n'.join(parts) + '\n'
+
+
+def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth: int = 10,
+             history: str = 'keep_last') -> str:
+    """``offered_qos_profiles`` in rosbag2's YAML form (one profile)."""
+    never = {'sec': 9223372036, 'nsec': 854775807}
+    prof = {'history': history, 'depth': depth, 'reliability': reliability,
+            'durability': durability, 'deadline': never, 'lifespan': never,
+            'liveliness': 'automatic', 'liveliness_lease_duration': never,
+            'avoid_ros_namespace_conventions': False}
+    return yaml.safe_dump([prof], sort_keys=False)
+
+
+@dataclass
+class Topic:
+    """One recorded topic."""
+
+    name: str
+    type: str
+    qos: str
+    type_hash: str = ''
+    channel_id: int = 0
+    count: int = 0
+
+
+@dataclass
+class BagWriter:
+    """Write a rosbag2 MCAP bag directory from serialized (CDR) messages."""
+
+    path: Path
+    chunk_bytes: int = 64 * 1024
+    flush_period_s: float = 1.0
+    topics: dict[str, Topic] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from mcap.writer import CompressionType, Writer
+        self.path = Path(self.path)
+        if self.path.exists() and any(self.path.iterdir()):
+            raise BagError(f'{self.path}: exists and is not empty (a bag is never overwritten)')
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            self.file_name = f'{self.path.name}_0.mcap'
+            self._fh = open(self.path / self.file_name, 'wb')
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot create bag ({exc.strerror})') from None
+        self._mcap = Writer(self._fh, chunk_size=self.chunk_bytes,
+                            compression=CompressionType.ZSTD)
+        self._mcap.start(profile='ros2', library='fluid_ros')
+        self._schemas: dict[str, int] = {}
+        self._last_flush = time.monotonic()
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        self.closed = False
+
+    def add_topic(self, name: str, msg_type: str, qos: str | None = None,
+                  type_hash: str = '') -> Topic:
+        """Declare a topic (once) before writing to it."""
+        if name in self.topics:
+            return self.topics[name]
+        if msg_type not in self._schemas:
+            self._schemas[msg_type] = self._mcap.register_schema(
+                msg_type, 'ros2msg', message_definition(msg_type).encode())
+        t = Topic(name, msg_type, qos or qos_yaml(), type_hash)
+        t.channel_id = self._mcap.register_channel(
+            name, 'cdr', self._schemas[msg_type],
+            {'offered_qos_profiles': t.qos, 'topic_type_hash': type_hash})
+        self.topics[name] = t
+        return t
+
+    def write(self, topic: str, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        """Append one serialized message; flushes a chunk when it is due."""
+        t = self.topics[topic]
+        self._mcap.add_message(t.channel_id, log_time_ns, bytes(data),
+                               publish_time_ns if publish_time_ns is not None else log_time_ns,
+                               sequence=t.count)
+        t.count += 1
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
+        self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
+        self.maybe_flush()
+
+    def maybe_flush(self) -> None:
+        """Flush if the chunk in progress is older than ``flush_period_s``."""
+        if not self.closed and time.monotonic() - self._last_flush >= self.flush_period_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the chunk in progress and push it to the disk."""
+        try:
+            self._mcap.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            raise BagError(f'{self.path}: write failed ({exc.strerror})') from None
+        self._last_flush = time.monotonic()
+
+    def metadata(self) -> dict[str, Any]:
+        """The rosbag2 bag metadata (metadata.yaml content)."""
+        start = self.start_ns or 0
+        dur = (self.end_ns or start) - start
+        total = sum(t.count for t in self.topics.values())
+        return {'rosbag2_bagfile_information': {
+            'version': ROSBAG2_VERSION,
+            'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': dur},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': total,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': t.name, 'type': t.type,
+                                    'serialization_format': 'cdr',
+                                    'offered_qos_profiles': t.qos,
+                                    'type_description_hash': t.type_hash},
+                 'message_count': t.count} for t in self.topics.values()],
+            'compression_format': '',
+            'compression_mode': '',
+            'relative_file_paths': [self.file_name],
+            'files': [{'path': self.file_name,
+                       'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': dur},
+                       'message_count': total}],
+            'custom_data': {},
+            'ros_distro': os.environ.get('ROS_DISTRO', 'kilted'),
+        }}
+
+    def close(self) -> None:
+        """Finish the MCAP (summary, index, rosbag2 record) and write metadata.yaml."""
+        if self.closed:
+            return
+        self.closed = True
+        meta = self.metadata()
+        text = yaml.safe_dump(meta, sort_keys=False)
+        self._mcap.add_metadata('rosbag2', {'serialized_metadata': text,
+                                            'ROS_DISTRO': meta['rosbag2_bagfile_information']
+                                            ['ros_distro']})
+        self._mcap.finish()
+        self._fh.close()
+        tmp = self.path / 'metadata.yaml.tmp'
+        tmp.write_text(text, encoding='utf-8')
+        tmp.replace(self.path / 'metadata.yaml')
+
+
+def mcap_file(bag: str | Path) -> Path:
+    """The MCAP file of a bag directory (or the file itself)."""
+    p = Path(bag)
+    if p.is_file():
+        return p
+    if not p.exists():
+        raise BagError(f'{p}: no such bag')
+    files = sorted(p.glob('*.mcap'))
+    if not files:
+        raise BagError(f'{p}: no .mcap file in this directory')
+    return files[0]
+
+
+@dataclass
+class Message:
+    """One decoded message."""
+
+    topic: str
+    type: str
+    log_time_ns: int
+    msg: Any
+    data: bytes
+
+
+def read(bag: str | Path, topics: set[str] | None = None) -> Iterator[Message]:
+    """Decoded messages in log-time order; clear BagError on a bad file."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    path = mcap_file(bag)
+    try:
+        with open(path, 'rb') as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            for schema, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=sorted(topics) if topics else None, log_time_order=True):
+                yield Message(channel.topic, schema.name if schema else '', message.log_time,
+                              decoded, message.data)
+    except (McapError, EOFError, ValueError, KeyError, AssertionError) as exc:
+        raise BagError(f'{path}: unreadable or truncated MCAP ({type(exc).__name__}: {exc}); '
+                       'try fluid-ros bag-recover') from None
+    except OSError as exc:
+        raise BagError(f'{path}: {exc.strerror}') from None

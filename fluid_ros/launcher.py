@@ -1,0 +1,150 @@
+"""``fluid-ros launch``: the node graph as separate OS processes (no rclpy here).
+
+For each controller a complete loop — patient, controller, pump, recorder — runs
+in its own namespace (``/rhc``, ``/pid``) with its own sim clock
+(``/clock`` remapped to ``/<ns>/clock``), all from one effective parameter file
+written to ``OUT/params.yaml``. The launcher waits for every patient to end the
+session, then stops the other nodes (SIGINT, then SIGTERM, then SIGKILL), and
+exits non-zero if any node failed. DDS stays on this machine:
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set, a fresh ``ROS_DOMAIN_ID``
+unless given.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from fluid_ros import scenarios
+
+CONTROLLER_EXE = {'rhc': 'controller', 'pid': 'pid_controller'}
+
+
+@dataclass
+class Proc:
+    """One node process."""
+
+    name: str
+    popen: subprocess.Popen
+    log: Path
+    stopped_by_us: bool = False
+
+
+@dataclass
+class Graph:
+    """A running graph."""
+
+    out: Path
+    procs: list[Proc] = field(default_factory=list)
+
+    def alive(self, names: Sequence[str] | None = None) -> list[Proc]:
+        return [p for p in self.procs if p.popen.poll() is None
+                and (names is None or p.name in names)]
+
+
+def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment for the nodes: loopback-only discovery and an isolated domain."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    elif 'ROS_DOMAIN_ID' not in env:
+        env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(10, 200))
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def node_command(exe: str, namespace: str, params_file: Path,
+                 extra: Sequence[str] = ()) -> list[str]:
+    """Command line of one node, the way ``ros2 run`` would pass --ros-args."""
+    cmd = [sys.executable, '-m', 'fluid_ros.nodes', exe, '--ros-args',
+           '-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock',
+           '--params-file', str(params_file)]
+    if exe != 'patient':               # the patient owns time; everyone else follows it
+        cmd += ['-p', 'use_sim_time:=true']
+    return cmd + list(extra)
+
+
+def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
+          env: Mapping[str, str], record: bool = True) -> Graph:
+    """Write OUT/params.yaml and start every node of every loop."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'logs').mkdir(exist_ok=True)
+    params_file = out / 'params.yaml'
+    params_file.write_text(scenarios.render_yaml(
+        scenarios.validate(dict(params)), header='Effective parameters of this launch.'),
+        encoding='utf-8')
+    g = Graph(out)
+    for ctrl in controllers:
+        ns = f'/{ctrl}'
+        nodes: list[tuple[str, list[str]]] = []
+        if record:
+            nodes.append(('recorder', ['-p', f'recorder.output_dir:={out / ctrl / "bag"}']))
+        nodes += [('pump', []), (CONTROLLER_EXE[ctrl], []),
+                  ('patient', ['-p', f'graph.expect_recorder:={str(record).lower()}'])]
+        for exe, extra in nodes:
+            log = out / 'logs' / f'{ctrl}_{exe}.log'
+            fh = open(log, 'w')
+            popen = subprocess.Popen(node_command(exe, ns, params_file, extra), env=dict(env),
+                                     stdout=fh, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+            g.procs.append(Proc(f'{ctrl}/{exe}', popen, log))
+    return g
+
+
+def stop(g: Graph, grace_s: float = 5.0) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL whatever still runs."""
+    for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0)):
+        live = g.alive()
+        if not live:
+            return
+        for p in live:
+            p.stopped_by_us = True
+            try:
+                p.popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        while g.alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+
+
+def wait_for_patients(g: Graph, timeout_s: float) -> bool:
+    """True if every patient ended the session before the timeout."""
+    patients = [p.name for p in g.procs if p.name.endswith('/patient')]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if not g.alive(patients):
+            return True
+        others_dead = [p for p in g.procs if p.popen.poll() not in (None, 0)]
+        if others_dead:
+            return False
+        time.sleep(0.05)
+    return False
+
+
+def failures(g: Graph) -> list[str]:
+    """Nodes that failed: non-zero exit, or needed more than SIGINT to stop."""
+    bad = []
+    for p in g.procs:
+        rc = p.popen.returncode
+        if rc is None:
+            bad.append(f'{p.name}: still running')
+        elif rc not in (0, -signal.SIGINT) and not (p.stopped_by_us and rc == 0):
+            bad.append(f'{p.name}: exit status {rc} (log: {p.log})')
+    return bad
+
+
+def session_timeout_s(params: Mapping[str, Any]) -> float:
+    """Wall time a run may take before the launcher gives up on it."""
+    if params['graph.mode'] == 'paced':
+        return params['scenario.duration_min'] * 60.0 / params['graph.real_time_factor'] + 60.0
+    return 600.0

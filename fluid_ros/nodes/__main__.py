@@ -1,0 +1,13 @@
+"""``python -m fluid_ros.nodes EXE [--ros-args ...]``: run a node without console scripts."""
+
+import sys
+
+from fluid_ros.nodes import executables
+
+if __name__ == '__main__':
+    if len(sys.argv) < 2 or sys.argv[1] not in executables.ENTRY:
+        names = ','.join(executables.ENTRY)
+        print(f'usage: python -m fluid_ros.nodes {{{names}}} [--ros-args ...]', file=sys.stderr)
+        raise SystemExit(2)
+    exe = sys.argv.pop(1)
+    raise SystemExit(executables.load(exe)())

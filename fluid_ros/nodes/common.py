@@ -1,0 +1,174 @@
+"""What every fluid_ros node shares: QoS, topic names, parameters, diagnostics, main().
+
+Parameters are declared from ``fluid_ros.scenarios.SCHEMA`` (one schema for the
+simulator and the graph) with descriptors carrying unit, range and provenance.
+All of them are read-only once the node runs — the core objects are built from
+them at start-up — except ``scenario.target_bv_ml``, which a clinician may change
+and which is re-validated on set.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Callable, Iterable
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from fluid_ros import scenarios
+from fluid_ros.physiology import ParameterError
+
+# Topic contract (msg_docs/topics.md). Relative names: a loop lives in a namespace.
+MEASURED_BV = 'patient/blood_volume'
+TRUE_BV = 'patient/blood_volume_true'
+HEMORRHAGE = 'patient/hemorrhage_rate'
+COMMAND = 'infusion_rate/command'
+DELIVERED = 'pump/infusion_rate'
+INFUSED = 'pump/infused_volume'
+PLAN = 'controller/plan'
+DIAGNOSTICS = '/diagnostics'
+
+# Every data topic: reliable, volatile, keep last 10 — a lost sample is a fault, and a
+# late joiner must not act on old values.
+QOS_DATA = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+# /clock: reliable writer, depth 1 (rclpy's time source reads it best-effort).
+QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+QOS_DIAG = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+LIVE_PARAMETERS = frozenset({'scenario.target_bv_ml'})
+EXIT_BAD_PARAMETERS = 2
+EXIT_FAULT = 3
+
+
+def _descriptor(spec: scenarios.ParamSpec) -> ParameterDescriptor:
+    d = ParameterDescriptor(
+        name=spec.name,
+        description=f'{spec.description} [{spec.unit}] ({spec.provenance})',
+        read_only=spec.name not in LIVE_PARAMETERS)
+    if spec.kind is float and spec.lo is not None and spec.hi is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
+                                                     to_value=float(spec.hi), step=0.0)]
+    elif spec.kind is int and spec.lo is not None and spec.hi is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+    if spec.choices:
+        d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    return d
+
+
+class FluidNode(Node):
+    """Base node: schema parameters, validation on set, diagnostics."""
+
+    def __init__(self, name: str, groups: Iterable[str]) -> None:
+        super().__init__(name)
+        groups = tuple(groups)
+        self.specs = [s for s in scenarios.SCHEMA if s.name.split('.')[0] in groups]
+        values: dict[str, Any] = {}
+        for spec in self.specs:
+            try:
+                if spec.kind is list:
+                    p = self.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
+                                               _descriptor(spec))
+                else:
+                    p = self.declare_parameter(spec.name, spec.default, _descriptor(spec))
+            except (InvalidParameterValueException, InvalidParameterTypeException,
+                    ParameterException) as exc:
+                raise ParameterError(f'{spec.name}: {exc}') from None
+            v = p.value
+            if spec.kind is list:
+                v = [] if v is None else list(v)
+            values[spec.name] = v
+        self.params = scenarios.validate(values)     # cross-field rules, clear errors
+        self.add_on_set_parameters_callback(self._on_set)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS_DIAG)
+        self._diag_name = f'{self.get_namespace().rstrip("/")}/{name}'.lstrip('/')
+
+    def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
+        new = dict(self.params)
+        for p in changes:
+            if p.name not in LIVE_PARAMETERS:
+                return SetParametersResult(successful=False,
+                                           reason=f'{p.name} is read-only while running')
+            new[p.name] = p.value
+        try:
+            new = scenarios.validate(new)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.params = new
+        self.on_params_changed(new)
+        return SetParametersResult(successful=True)
+
+    def on_params_changed(self, params: dict[str, Any]) -> None:
+        """Hook for live parameters (default: nothing)."""
+
+    def diagnose(self, level: bytes, message: str, **values: Any) -> None:
+        """Publish one DiagnosticStatus on /diagnostics and mirror WARN/ERROR to the log."""
+        st = DiagnosticStatus(level=level, name=self._diag_name, message=message[:500],
+                              hardware_id=self.get_fully_qualified_name())
+        st.values = [KeyValue(key=k, value=f'{v}') for k, v in values.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+        if level == DiagnosticStatus.ERROR:
+            self.get_logger().error(message)
+        elif level == DiagnosticStatus.WARN:
+            self.get_logger().warning(message)
+
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Spin a node until it finishes, SIGINT or SIGTERM; clean shutdown; exit status.
+
+    A node may set ``node.done`` (an rclpy Future) to end on its own, with
+    ``node.exit_code``. ``node.on_shutdown()`` runs on every exit path; it must not
+    use ROS (the context may already be shut down by a signal) — it is for
+    hardware last words such as stopping a pump. Parameter errors print one line
+    and return 2.
+    """
+    node = None
+    code = 0
+    try:
+        with rclpy.init(args=args if args is not None else sys.argv):
+            try:
+                node = factory()
+            except ParameterError as exc:
+                print(f'fluid_ros: parameter error: {exc}', file=sys.stderr)
+                return EXIT_BAD_PARAMETERS
+            done = getattr(node, 'done', None)
+            if done is not None:
+                rclpy.spin_until_future_complete(node, done)
+            else:
+                rclpy.spin(node)
+            code = int(getattr(node, 'exit_code', 0))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = int(getattr(node, 'exit_code', 0)) if node is not None else 0
+    finally:
+        hook = getattr(node, 'on_shutdown', None)
+        if hook is not None:
+            try:
+                hook()
+            except Exception as exc:  # noqa: BLE001 - last words must not mask the exit
+                print(f'fluid_ros: shutdown hook failed: {exc}', file=sys.stderr)
+    return code

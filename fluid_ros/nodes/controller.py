@@ -1,0 +1,148 @@
+"""``controller`` (RBF-Galerkin RHC) and ``pid_controller`` (PID): one adapter, two laws.
+
+Subscribes the measured BV and the pump's infused volume; once per control
+period publishes ``infusion_rate/command`` [mL/min] (and, for the RHC, its plan on
+``controller/plan``) plus a ``decision`` diagnostic. All logic — measurement gate,
+observer, OCP, fallbacks, output limits — is in the core controller.
+
+lockstep: each measurement is the next control instant t_k = kΔ (the patient
+publishes exactly one per period); the step waits (≤ 1 s wall) until the pump's
+volume report for the previous command has arrived, so the volume cap sees the
+same numbers as in-process. paced: t is the sim clock rounded to the control grid;
+a period without a measurement (steady-clock watchdog) is a missing sample.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+
+from fluid_ros import assembly
+from fluid_ros.control import DEGRADED, FALLBACK
+from fluid_ros.nodes import common as c
+
+GROUPS = ('scenario', 'patient', 'pump', 'measurement', 'observer', 'rhc', 'pid', 'sensor',
+          'graph')
+PLAN_SAMPLES_PER_MIN = 1
+
+
+class ControllerNode(c.FluidNode):
+    """Adapter from topics to a core ``Controller`` (``rhc`` or ``pid``)."""
+
+    def __init__(self, kind: str) -> None:
+        super().__init__('controller' if kind == 'rhc' else 'pid_controller', GROUPS)
+        p = self.params
+        self.kind = kind
+        self.ctrl = assembly.controller(kind, p)
+        if hasattr(self.ctrl, 'keep_plans'):
+            self.ctrl.keep_plans = False
+        self.h_min = p['scenario.control_period_min']
+        self.n_steps = int(round(p['scenario.duration_min'] / self.h_min))
+        self.lockstep = p['graph.mode'] == 'lockstep'
+        self.k = 0
+        self.infused_ml, self.infused_msgs = 0.0, 0
+        self.pending: tuple[float, float] | None = None      # (value, arrival monotonic)
+        self.last_step_k = -1
+        self.last_sample_wall = time.monotonic()
+        self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_DATA)
+        self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
+        self.create_subscription(Float64, c.MEASURED_BV, self.on_measurement, c.QOS_DATA)
+        self.create_subscription(Float64, c.INFUSED, self.on_infused, c.QOS_DATA)
+        self.create_timer(0.05, self.tick)
+
+    def on_params_changed(self, params: dict) -> None:
+        self.ctrl.target_bv_ml = params['scenario.target_bv_ml']
+        self.diagnose(c.WARN, f"target changed to {params['scenario.target_bv_ml']} mL")
+
+    def on_infused(self, msg: Float64) -> None:
+        v = float(msg.data)
+        if not (math.isfinite(v) and v >= 0.0):
+            self.diagnose(c.WARN, f'rejected infused-volume report {v!r}')
+            return
+        self.infused_ml, self.infused_msgs = v, self.infused_msgs + 1
+        self.try_step()
+
+    def on_measurement(self, msg: Float64) -> None:
+        self.last_sample_wall = time.monotonic()
+        self.pending = (float(msg.data), time.monotonic())
+        self.try_step()
+
+    def try_step(self, force: bool = False) -> None:
+        if self.pending is None:
+            return
+        if self.lockstep and self.infused_msgs < self.k and not force:
+            return                              # wait for the previous period's volume
+        z, _ = self.pending
+        self.pending = None
+        if self.lockstep:
+            k = self.k
+        else:
+            now_min = self.get_clock().now().nanoseconds / 60e9
+            k = int(round(now_min / self.h_min))
+            if k <= self.last_step_k:
+                self.diagnose(c.WARN, f'stale measurement for t = {k * self.h_min:g} min ignored')
+                return
+        self.step(k, z)
+
+    def step(self, k: int, z: float | None) -> None:
+        if k >= self.n_steps:
+            return
+        t = k * self.h_min
+        dec = self.ctrl.step(t, z, self.infused_ml)
+        self.pub_cmd.publish(Float64(data=float(dec.rate_ml_min)))
+        self.k, self.last_step_k = k + 1, k
+        values = {'t_min': f'{t:.9g}', 'command_ml_min': repr(dec.rate_ml_min),
+                  'status': dec.status, 'compute_time_ms': repr(dec.compute_time_s * 1e3),
+                  'measurement_ml': repr(z), 'accepted': dec.measurement_accepted,
+                  'estimate_bv_ml': repr(dec.estimate_bv_ml)}
+        if dec.plan is not None:
+            self.publish_plan(dec.plan)
+            values['plan_fidelity_ml'] = repr(dec.plan.fidelity_ml(
+                self.params['rhc.hemorrhage_estimate_ml_min']))
+        level = {DEGRADED: c.WARN, FALLBACK: c.ERROR}.get(dec.status, c.OK)
+        self.diagnose(level, 'decision' + (': ' + '; '.join(dec.reasons) if dec.reasons else ''),
+                      **values)
+
+    def publish_plan(self, plan) -> None:
+        """Layout (msg_docs/topics.md): [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]."""
+        n = max(2, int(round(plan.horizon_min * PLAN_SAMPLES_PER_MIN)) + 1)
+        dt = plan.horizon_min / (n - 1)
+        t = plan.t0_min + dt * np.arange(n)
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label='header', size=3, stride=3 + 2 * n),
+                          MultiArrayDimension(label='u_ml_min', size=n, stride=n),
+                          MultiArrayDimension(label='bv_pred_ml', size=n, stride=n)]
+        msg.data = [plan.t0_min, dt, float(n), *map(float, plan.u_ml_min(t)),
+                    *map(float, plan.bv_ml(t))]
+        self.pub_plan.publish(msg)
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        if self.lockstep:
+            if self.pending is not None and now - self.pending[1] > 1.0:
+                self.diagnose(c.WARN, 'volume report late; stepping with the last one')
+                self.try_step(force=True)
+            return
+        period_wall = self.h_min * 60.0 / self.params['graph.real_time_factor']
+        if now - self.last_sample_wall > 1.5 * period_wall and self.k < self.n_steps:
+            self.last_sample_wall = now
+            now_min = self.get_clock().now().nanoseconds / 60e9
+            k = max(self.last_step_k + 1, int(round(now_min / self.h_min)))
+            self.step(k, None)                  # missing sample: the gate reports it
+
+
+def main_rhc(args: list[str] | None = None) -> int:
+    """Entry point: ``ros2 run fluid_ros controller``."""
+    return c.run(lambda: ControllerNode('rhc'), args)
+
+
+def main_pid(args: list[str] | None = None) -> int:
+    """Entry point: ``ros2 run fluid_ros pid_controller``."""
+    return c.run(lambda: ControllerNode('pid'), args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main_rhc())

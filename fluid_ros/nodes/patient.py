@@ -1,0 +1,193 @@
+"""``patient``: the simulated patient and its blood-volume sensor; owns sim time.
+
+Integrates eq. (7) exactly (``sim.Patient``) under the delivered rate reported on
+``pump/infusion_rate`` and the scenario's hemorrhage; publishes measured BV
+(with the scenario's noise), true BV, hemorrhage rate and ``/clock``.
+
+lockstep (deterministic): at each control instant t_k publish /clock, true and
+measured BV, then wait for the pump's delivered rate; one delivered-rate message
+releases exactly one control period [t_k, t_k + Δ]. No rate within
+``graph.handshake_timeout_s`` (wall) is a fault: ERROR diagnostic, exit 3.
+
+paced: sim time runs at ``graph.real_time_factor`` × wall time; the latest
+delivered rate is integrated exactly between changes; BV is sampled every Δ.
+
+Per control period it publishes a ``step`` diagnostic (t, true/measured BV, the
+rate it integrated over the period): the run's ground-truth record for metrics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+
+from fluid_ros import assembly
+from fluid_ros.nodes import common as c
+from fluid_ros.sim import Patient
+
+
+class PatientNode(c.FluidNode):
+    """Simulated patient + sensor; publisher of /clock."""
+
+    def __init__(self) -> None:
+        super().__init__('patient', ('scenario', 'patient', 'hemorrhage', 'sensor', 'graph',
+                                     'pump'))
+        p = self.params
+        self.body = Patient(assembly.model(p), assembly.hemorrhage(p), p['scenario.initial_bv_ml'])
+        self.sensor = assembly.sensor(p)
+        self.h_min = p['scenario.control_period_min']
+        self.n_steps = int(round(p['scenario.duration_min'] / self.h_min))
+        self.u_max = p['pump.u_max_ml_min']
+        self.mode = p['graph.mode']
+        self.k = 0
+        self.rate = 0.0                    # delivered rate being integrated [mL/min]
+        self.infused_ml = 0.0              # as last reported by the pump
+        self.done, self.exit_code = Future(), 0
+        self.pub_meas = self.create_publisher(Float64, c.MEASURED_BV, c.QOS_DATA)
+        self.pub_true = self.create_publisher(Float64, c.TRUE_BV, c.QOS_DATA)
+        self.pub_bleed = self.create_publisher(Float64, c.HEMORRHAGE, c.QOS_DATA)
+        self.pub_clock = self.create_publisher(Clock, '/clock', c.QOS_CLOCK)
+        self.create_subscription(Float64, c.DELIVERED, self.on_delivered, c.QOS_DATA)
+        self.create_subscription(Float64, c.INFUSED, self.on_infused, c.QOS_DATA)
+        self._awaiting = False
+        self._t_wait = 0.0
+        self._started_at: float | None = None
+        self._created = time.monotonic()
+        self._peers_seen: float | None = None
+        self._wall0 = 0.0
+        self.timer = self.create_timer(0.005 if self.mode == 'lockstep' else 0.02, self.tick)
+
+    # ----- helpers -----
+    def publish_clock(self, t_min: float) -> None:
+        ns = int(round(t_min * 60e9))
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        self.pub_clock.publish(msg)
+
+    def sample(self) -> None:
+        """Publish the state at the control instant t_k (the sensor samples here)."""
+        t = self.k * self.h_min
+        self.publish_clock(t)
+        true_bv = self.body.bv_ml
+        self._z = self.sensor.measure(true_bv)
+        self.pub_true.publish(Float64(data=true_bv))
+        self.pub_meas.publish(Float64(data=self._z))
+        self.pub_bleed.publish(Float64(data=self.body.bleed.rate_ml_min(t)))
+        self._true_k = true_bv
+
+    def record_step(self) -> None:
+        """The per-period ground-truth record (read by the metrics from a bag)."""
+        self.diagnose(c.OK, 'step', t_min=f'{self.k * self.h_min:.9g}',
+                      true_bv_ml=repr(self._true_k), measured_bv_ml=repr(self._z),
+                      delivered_ml_min=repr(self.rate),
+                      hemorrhage_ml_min=repr(self.body.bleed.rate_ml_min(self.k * self.h_min)))
+
+    def finish(self, code: int = 0) -> None:
+        """End of session: final clock and true BV, then stop."""
+        t = self.k * self.h_min
+        self.publish_clock(t)
+        self.pub_true.publish(Float64(data=self.body.bv_ml))
+        self.diagnose(c.OK if code == 0 else c.ERROR, 'session end',
+                      t_min=f'{t:.9g}', true_bv_ml=repr(self.body.bv_ml),
+                      infused_ml=repr(self.infused_ml))
+        self.exit_code = code
+        self.timer.cancel()
+        # let the last messages leave before the process ends
+        self.create_timer(0.5, lambda: self.done.done() or self.done.set_result(code))
+
+    def peers_ready(self) -> bool:
+        return (self.count_subscribers(c.MEASURED_BV) >= 1
+                and self.count_publishers(c.DELIVERED) >= 1
+                and self.count_publishers(c.COMMAND) >= 1
+                and self.count_subscribers(c.COMMAND) >= 1
+                and (not self.params['graph.expect_recorder']
+                     or self.count_subscribers(c.TRUE_BV) >= 1))
+
+    # ----- callbacks -----
+    def on_infused(self, msg: Float64) -> None:
+        if math.isfinite(msg.data) and msg.data >= 0.0:
+            self.infused_ml = float(msg.data)
+
+    def on_delivered(self, msg: Float64) -> None:
+        r = float(msg.data)
+        if not (math.isfinite(r) and 0.0 <= r <= self.u_max + 1e-9):
+            self.diagnose(c.ERROR, f'pump reported an impossible rate {r!r} mL/min; '
+                          'integrating 0', reported=repr(r))
+            r = 0.0
+        if self.mode == 'lockstep':
+            if not self._awaiting:
+                return                       # not our turn: one message per period
+            self._awaiting = False
+            self.rate = r
+            self.record_step()
+            self.body.advance(r, self.h_min)
+            self.k += 1
+            if self.k >= self.n_steps:
+                self.finish()
+            else:
+                self.sample()
+                self._awaiting, self._t_wait = True, time.monotonic()
+        else:
+            self.advance_to_now()
+            self.rate = r
+
+    def sim_now_min(self) -> float:
+        elapsed = time.monotonic() - self._wall0
+        return min(elapsed * self.params['graph.real_time_factor'] / 60.0,
+                   self.n_steps * self.h_min)
+
+    def advance_to_now(self) -> None:
+        """paced: integrate to the current sim time, sampling at control instants."""
+        target = self.sim_now_min()
+        while self.k < self.n_steps and (self.k + 1) * self.h_min <= target + 1e-12:
+            self.body.advance(self.rate, (self.k + 1) * self.h_min - self.body.t_min)
+            self.record_step()
+            self.k += 1
+            if self.k < self.n_steps:
+                self.sample()
+        if target > self.body.t_min:
+            self.body.advance(self.rate, target - self.body.t_min)
+        self.publish_clock(target)
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        p = self.params
+        if self._started_at is None:
+            if not self.peers_ready():
+                self._peers_seen = None
+                if now - self._created > p['graph.discovery_timeout_s']:
+                    self.diagnose(c.ERROR, 'peers not found: need a controller and a pump')
+                    self.finish(c.EXIT_FAULT)
+                return
+            if self._peers_seen is None:     # let endpoint matching settle
+                self._peers_seen = now
+                return
+            if now - self._peers_seen < 0.5:
+                return
+            self._started_at = self._wall0 = now
+            self.get_logger().info(f'starting {self.n_steps} steps ({self.mode})')
+            self.sample()
+            self._awaiting, self._t_wait = True, now
+            return
+        if self.mode == 'lockstep':
+            if self._awaiting and now - self._t_wait > p['graph.handshake_timeout_s']:
+                self.diagnose(c.ERROR, f'lockstep: no delivered rate for step {self.k} within '
+                              f"{p['graph.handshake_timeout_s']} s", step=self.k)
+                self.finish(c.EXIT_FAULT)
+        else:
+            self.advance_to_now()
+            if self.k >= self.n_steps:
+                self.finish()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: ``ros2 run fluid_ros patient``."""
+    return c.run(PatientNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,104 @@
+"""``recorder``: every fluid_ros topic of one loop to a rosbag2 MCAP bag.
+
+Subscribes *raw* (serialized CDR, stored as received — nothing is deserialized
+and re-serialized), logs on the node clock (sim time in simulation), takes each
+channel's ``offered_qos_profiles`` and ``topic_type_hash`` from the publishers
+it discovers. Chunks are closed and flushed every ``recorder.flush_period_s``
+(wall) or ``recorder.chunk_bytes``, so a crash loses at most the chunk in
+progress; SIGINT/SIGTERM finish the file properly (``on_shutdown``).
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.task import Future
+from std_msgs.msg import Float64, Float64MultiArray
+
+from fluid_ros import bag
+from fluid_ros.nodes import common as c
+
+TOPICS: tuple[tuple[str, type], ...] = (
+    (c.MEASURED_BV, Float64), (c.TRUE_BV, Float64), (c.HEMORRHAGE, Float64),
+    (c.COMMAND, Float64), (c.DELIVERED, Float64), (c.INFUSED, Float64),
+    (c.PLAN, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray))
+
+_POLICY = {1: 'reliable', 2: 'best_effort'}
+_DURABILITY = {1: 'transient_local', 2: 'volatile'}
+_HISTORY = {1: 'keep_last', 2: 'keep_all'}
+
+
+def _type_name(cls: type) -> str:
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+
+
+def offered_qos(qos: QoSProfile) -> str:
+    """rosbag2's YAML for one offered QoS profile."""
+    return bag.qos_yaml(_POLICY.get(int(qos.reliability), 'reliable'),
+                        _DURABILITY.get(int(qos.durability), 'volatile'), int(qos.depth),
+                        _HISTORY.get(int(qos.history), 'keep_last'))
+
+
+class RecorderNode(Node):
+    """Raw subscriptions → bag.BagWriter."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        ro = ParameterDescriptor(read_only=True)
+        out = self.declare_parameter('recorder.output_dir', '', ro).value
+        chunk = self.declare_parameter('recorder.chunk_bytes', 64 * 1024, ro).value
+        period = self.declare_parameter('recorder.flush_period_s', 1.0, ro).value
+        if not out:
+            raise c.ParameterError('recorder.output_dir: must name the bag directory to create')
+        try:
+            self.writer = bag.BagWriter(out, chunk_bytes=int(chunk), flush_period_s=float(period))
+        except bag.BagError as exc:
+            raise c.ParameterError(f'recorder.output_dir: {exc}') from None
+        self.done, self.exit_code = Future(), 0
+        self._types: dict[str, str] = {}
+        for rel, cls in TOPICS:
+            name = self.resolve_topic_name(rel)
+            self._types[name] = _type_name(cls)
+            self.create_subscription(cls, name, lambda data, n=name: self.on_message(n, data),
+                                     c.QOS_DIAG, raw=True)
+        self.create_timer(0.25, self.tick)
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        if self.done.done():
+            return
+        if topic not in self.writer.topics:
+            infos = self.get_publishers_info_by_topic(topic)
+            qos = offered_qos(infos[0].qos_profile) if infos else None
+            thash = str(getattr(infos[0], 'topic_type_hash', '')) if infos else ''
+            self.writer.add_topic(topic, self._types[topic], qos, thash)
+        t = self.get_clock().now().nanoseconds
+        try:
+            self.writer.write(topic, data, t)
+        except bag.BagError as exc:                # e.g. disk full: stop cleanly, loudly
+            self.get_logger().fatal(str(exc))
+            self.exit_code = c.EXIT_FAULT
+            self.done.set_result(False)
+
+    def tick(self) -> None:
+        """Keep the crash-loss bound even when no messages arrive."""
+        if not self.done.done():
+            try:
+                self.writer.maybe_flush()
+            except bag.BagError as exc:
+                self.get_logger().fatal(str(exc))
+                self.exit_code = c.EXIT_FAULT
+                self.done.set_result(False)
+
+    def on_shutdown(self) -> None:
+        self.writer.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: ``ros2 run fluid_ros recorder --ros-args -p recorder.output_dir:=DIR``."""
+    return c.run(RecorderNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
