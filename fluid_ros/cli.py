@@ -233,7 +233,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         try:
             recs = records.from_bag(out / c / 'bag')
             summary['controllers'][c] = records.summary(recs[c], params)
-        except (KeyError, RuntimeError) as exc:
+        except (KeyError, RuntimeError, ValueError) as exc:
             bad.append(f'{c}: no usable recording ({exc})')
     write_json(out / 'summary.json', summary)
     if summary['controllers']:

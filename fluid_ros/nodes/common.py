@@ -20,6 +20,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -32,6 +33,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from fluid_ros import scenarios
 from fluid_ros.physiology import ParameterError
+
+# Lockstep start-up is a readiness chain, so no sample is published before its reader is
+# matched: patient subscribes pump/infusion_rate → the pump, once matched, subscribes the
+# command → the controller, once its command is matched, subscribes the measurement → the
+# patient, once its measurement (and, with a recorder, the true BV) is matched, starts.
+# The recorder subscribes the true BV last, once it has matched the loop's publishers.
 
 # Topic contract (msg_docs/topics.md). Relative names: a loop lives in a namespace.
 MEASURED_BV = 'patient/blood_volume'
@@ -52,12 +59,17 @@ QOS_DATA = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+# /diagnostics: transient-local, so a monitor or recorder that joins late still gets the
+# last 100 statuses of every node.
 QOS_DIAG = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 LIVE_PARAMETERS = frozenset({'scenario.target_bv_ml'})
+ROS_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service',
+                            'start_parameter_event_publisher'})
 EXIT_BAD_PARAMETERS = 2
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 EXIT_FAULT = 3
 
 
@@ -79,7 +91,8 @@ def _descriptor(spec: scenarios.ParamSpec) -> ParameterDescriptor:
 class FluidNode(Node):
     """Base node: schema parameters, validation on set, diagnostics."""
 
-    def __init__(self, name: str, groups: Iterable[str]) -> None:
+    def __init__(self, name: str, groups: Iterable[str],
+                 extra_names: Iterable[str] = ()) -> None:
         super().__init__(name)
         groups = tuple(groups)
         self.specs = [s for s in scenarios.SCHEMA if s.name.split('.')[0] in groups]
@@ -98,10 +111,27 @@ class FluidNode(Node):
             if spec.kind is list:
                 v = [] if v is None else list(v)
             values[spec.name] = v
+        self._check_overrides(extra_names)
         self.params = scenarios.validate(values)     # cross-field rules, clear errors
         self.add_on_set_parameters_callback(self._on_set)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS_DIAG)
         self._diag_name = f'{self.get_namespace().rstrip("/")}/{name}'.lstrip('/')
+
+    def _check_overrides(self, extra_names: Iterable[str]) -> None:
+        """Every value the parameter file gives must be known and valid, even for other nodes.
+
+        rclpy silently ignores overrides for undeclared names, which would hide a typo
+        in a scenario file; the overrides are read from rclpy's node internals.
+        """
+        declared = {s.name for s in self.specs} | set(extra_names)
+        for name, param in getattr(self, '_parameter_overrides', {}).items():
+            if name in declared or name in ROS_PARAMETERS or name.startswith('qos_overrides.'):
+                continue
+            spec = scenarios.SPEC_BY_NAME.get(name)
+            if spec is None:
+                raise ParameterError(f'{name}: unknown parameter')
+            spec.validate(param.value if spec.kind is not list or param.value is not None
+                          else [])
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
         new = dict(self.params)
@@ -117,6 +147,10 @@ class FluidNode(Node):
         self.params = new
         self.on_params_changed(new)
         return SetParametersResult(successful=True)
+
+    def steady_timer(self, period_s: float, callback: Callable[[], None]):
+        """A timer on the steady clock: runs whatever sim time does (watchdogs, start-up)."""
+        return self.create_timer(period_s, callback, clock=STEADY)
 
     def on_params_changed(self, params: dict[str, Any]) -> None:
         """Hook for live parameters (default: nothing)."""
@@ -150,7 +184,12 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     node = None
     code = 0
     try:
-        with rclpy.init(args=args if args is not None else sys.argv):
+        ctx = rclpy.init(args=args if args is not None else sys.argv)
+    except Exception as exc:  # noqa: BLE001 - rcl reports bad --ros-args / params files so
+        print(f'fluid_ros: cannot start: {exc}', file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
+    try:
+        with ctx:
             try:
                 node = factory()
             except ParameterError as exc:

@@ -49,9 +49,16 @@ class ControllerNode(c.FluidNode):
         self.last_sample_wall = time.monotonic()
         self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_DATA)
         self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
-        self.create_subscription(Float64, c.MEASURED_BV, self.on_measurement, c.QOS_DATA)
-        self.create_subscription(Float64, c.INFUSED, self.on_infused, c.QOS_DATA)
-        self.create_timer(0.05, self.tick)
+        self.vol_sub = self.create_subscription(Float64, c.INFUSED, self.on_infused,
+                                                c.QOS_DATA)
+        self.meas_sub = None
+        if not self.lockstep:
+            self.arm()
+        self.steady_timer(0.05, self.tick)
+
+    def arm(self) -> None:
+        self.meas_sub = self.create_subscription(Float64, c.MEASURED_BV, self.on_measurement,
+                                                 c.QOS_DATA)
 
     def on_params_changed(self, params: dict) -> None:
         self.ctrl.target_bv_ml = params['scenario.target_bv_ml']
@@ -121,6 +128,11 @@ class ControllerNode(c.FluidNode):
 
     def tick(self) -> None:
         now = time.monotonic()
+        if self.meas_sub is None:           # lockstep readiness chain (common.py)
+            if (self.pub_cmd.get_subscription_count() >= 1
+                    and self.vol_sub.get_publisher_count() >= 1):
+                self.arm()
+            return
         if self.lockstep:
             if self.pending is not None and now - self.pending[1] > 1.0:
                 self.diagnose(c.WARN, 'volume report late; stepping with the last one')

@@ -51,7 +51,8 @@ class PatientNode(c.FluidNode):
         self.pub_true = self.create_publisher(Float64, c.TRUE_BV, c.QOS_DATA)
         self.pub_bleed = self.create_publisher(Float64, c.HEMORRHAGE, c.QOS_DATA)
         self.pub_clock = self.create_publisher(Clock, '/clock', c.QOS_CLOCK)
-        self.create_subscription(Float64, c.DELIVERED, self.on_delivered, c.QOS_DATA)
+        self.sub_delivered = self.create_subscription(Float64, c.DELIVERED, self.on_delivered,
+                                                      c.QOS_DATA)
         self.create_subscription(Float64, c.INFUSED, self.on_infused, c.QOS_DATA)
         self._awaiting = False
         self._t_wait = 0.0
@@ -59,7 +60,7 @@ class PatientNode(c.FluidNode):
         self._created = time.monotonic()
         self._peers_seen: float | None = None
         self._wall0 = 0.0
-        self.timer = self.create_timer(0.005 if self.mode == 'lockstep' else 0.02, self.tick)
+        self.timer = self.steady_timer(0.005 if self.mode == 'lockstep' else 0.02, self.tick)
 
     # ----- helpers -----
     def publish_clock(self, t_min: float) -> None:
@@ -97,15 +98,14 @@ class PatientNode(c.FluidNode):
         self.exit_code = code
         self.timer.cancel()
         # let the last messages leave before the process ends
-        self.create_timer(0.5, lambda: self.done.done() or self.done.set_result(code))
+        self.steady_timer(0.5, lambda: self.done.done() or self.done.set_result(code))
 
     def peers_ready(self) -> bool:
-        return (self.count_subscribers(c.MEASURED_BV) >= 1
-                and self.count_publishers(c.DELIVERED) >= 1
-                and self.count_publishers(c.COMMAND) >= 1
-                and self.count_subscribers(c.COMMAND) >= 1
+        """Matched (not merely discovered) readers and writers: see common.py."""
+        return (self.pub_meas.get_subscription_count() >= 1
+                and self.sub_delivered.get_publisher_count() >= 1
                 and (not self.params['graph.expect_recorder']
-                     or self.count_subscribers(c.TRUE_BV) >= 1))
+                     or self.pub_true.get_subscription_count() >= 1))
 
     # ----- callbacks -----
     def on_infused(self, msg: Float64) -> None:
@@ -118,6 +118,9 @@ class PatientNode(c.FluidNode):
             self.diagnose(c.ERROR, f'pump reported an impossible rate {r!r} mL/min; '
                           'integrating 0', reported=repr(r))
             r = 0.0
+        if self._started_at is None:
+            self.rate = r                    # before the session: remember, do not integrate
+            return
         if self.mode == 'lockstep':
             if not self._awaiting:
                 return                       # not our turn: one message per period
@@ -166,7 +169,7 @@ class PatientNode(c.FluidNode):
             if self._peers_seen is None:     # let endpoint matching settle
                 self._peers_seen = now
                 return
-            if now - self._peers_seen < 0.5:
+            if now - self._peers_seen < 0.2:
                 return
             self._started_at = self._wall0 = now
             self.get_logger().info(f'starting {self.n_steps} steps ({self.mode})')

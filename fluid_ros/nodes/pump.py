@@ -45,8 +45,11 @@ class PumpNode(c.FluidNode):
         self._last_report = time.monotonic()
         self.pub_rate = self.create_publisher(Float64, c.DELIVERED, c.QOS_DATA)
         self.pub_vol = self.create_publisher(Float64, c.INFUSED, c.QOS_DATA)
-        self.create_subscription(Float64, c.COMMAND, self.on_command, c.QOS_DATA)
-        self.create_timer(0.05, self.tick)
+        self.cmd_sub = None
+        if not self.lockstep:
+            self.cmd_sub = self.create_subscription(Float64, c.COMMAND, self.on_command,
+                                                    c.QOS_DATA)
+        self.steady_timer(0.05, self.tick)
 
     def sim_s(self) -> float:
         return self.get_clock().now().nanoseconds / 1e9
@@ -92,6 +95,11 @@ class PumpNode(c.FluidNode):
         self.apply(acc.rate_ml_min)
 
     def tick(self) -> None:
+        if self.cmd_sub is None:            # lockstep readiness chain (common.py)
+            if self.pub_rate.get_subscription_count() >= 1:
+                self.cmd_sub = self.create_subscription(Float64, c.COMMAND, self.on_command,
+                                                        c.QOS_DATA)
+            return
         if self.commanded_once and self.watchdog.tripped:
             safe = self.safety.cap_rate(self.limits.safe_rate_ml_min, self.h_min)
             if not self.tripped:

@@ -58,12 +58,27 @@ class RecorderNode(Node):
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
         self.done, self.exit_code = Future(), 0
         self._types: dict[str, str] = {}
+        self._subs: dict[str, object] = {}
         for rel, cls in TOPICS:
-            name = self.resolve_topic_name(rel)
-            self._types[name] = _type_name(cls)
-            self.create_subscription(cls, name, lambda data, n=name: self.on_message(n, data),
-                                     c.QOS_DIAG, raw=True)
-        self.create_timer(0.25, self.tick)
+            if rel != c.TRUE_BV:
+                self.subscribe(rel, cls)
+        self.armed = False
+        self.create_timer(0.05, self.tick, clock=c.STEADY)
+
+    def subscribe(self, rel: str, cls: type) -> None:
+        name = self.resolve_topic_name(rel)
+        self._types[name] = _type_name(cls)
+        qos = c.QOS_DIAG if rel == c.DIAGNOSTICS else c.QOS_DATA
+        self._subs[rel] = self.create_subscription(
+            cls, name, lambda data, n=name: self.on_message(n, data), qos, raw=True)
+
+    def arm(self) -> None:
+        """Subscribe the true BV once the loop's writers are matched (common.py chain)."""
+        needed = (c.COMMAND, c.DELIVERED, c.INFUSED, c.MEASURED_BV)
+        if all(self._subs[t].get_publisher_count() >= 1 for t in needed) and \
+                self._subs[c.DIAGNOSTICS].get_publisher_count() >= 3:
+            self.subscribe(c.TRUE_BV, Float64)
+            self.armed = True
 
     def on_message(self, topic: str, data: bytes) -> None:
         if self.done.done():
@@ -82,7 +97,9 @@ class RecorderNode(Node):
             self.done.set_result(False)
 
     def tick(self) -> None:
-        """Keep the crash-loss bound even when no messages arrive."""
+        """Arm when ready; keep the crash-loss bound even when no messages arrive."""
+        if not self.armed:
+            self.arm()
         if not self.done.done():
             try:
                 self.writer.maybe_flush()

@@ -1,0 +1,98 @@
+"""Helpers for tests that start DDS: loopback only, one isolated domain per test."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from fluid_ros import launcher, scenarios
+
+_used: set[int] = set()
+
+
+def fresh_domain() -> int:
+    """A domain id no other test of this run used (and unlikely for a parallel run)."""
+    rng = random.SystemRandom()
+    while True:
+        d = rng.randint(1, 200)
+        if d not in _used:
+            _used.add(d)
+            return d
+
+
+def env_for(domain: int) -> dict[str, str]:
+    env = launcher.ros_env(domain, dict(os.environ))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def params_file(tmp: Path, name: str = 'params.yaml', **overrides: Any) -> Path:
+    """A complete effective parameter file from the paper scenario plus overrides."""
+    vals = scenarios.validate({k.replace('__', '.'): v for k, v in overrides.items()})
+    f = tmp / name
+    f.write_text(scenarios.render_yaml(vals))
+    return f
+
+
+class Nodes:
+    """Node processes started for one test; all stopped at the end."""
+
+    def __init__(self, tmp: Path, domain: int) -> None:
+        self.tmp, self.env, self.procs = tmp, env_for(domain), {}
+
+    def start(self, exe: str, params: Path, ns: str = '/t', extra: tuple[str, ...] = ()):
+        log = open(self.tmp / f'{exe}.log', 'w')
+        p = subprocess.Popen(launcher.node_command(exe, ns, params, extra), env=self.env,
+                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.procs[exe] = p
+        return p
+
+    def log(self, exe: str) -> str:
+        return (self.tmp / f'{exe}.log').read_text()
+
+    def stop_all(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10
+        for p in self.procs.values():
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@contextmanager
+def ros_context(domain: int) -> Iterator[tuple[Any, SingleThreadedExecutor]]:
+    """An rclpy context + node in the test process on ``domain`` (loopback only)."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('test_probe', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        yield node, ex
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def spin_until(ex: SingleThreadedExecutor, cond: Callable[[], bool], timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.02)
+        if cond():
+            return True
+    return cond()

@@ -1,0 +1,256 @@
+"""The node graph on real DDS (loopback, an isolated domain per test)."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until
+from std_msgs.msg import Float64
+
+from fluid_ros import records, scenarios, sim
+from fluid_ros.nodes import common as c
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def fluid_ros(args, env, timeout=300):
+    exe = Path(sys.executable).parent / 'fluid-ros'
+    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
+    return subprocess.run(cmd + args, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope='module')
+def lockstep_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp('launch')
+    d = fresh_domain()
+    r = fluid_ros(['launch', '--scenario', 'paper-noise', '--controllers', 'rhc,pid',
+                   '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d)], env_for(d))
+    return r, out
+
+
+def test_launch_runs_the_paper_scenario_through_the_graph(lockstep_run):
+    r, out = lockstep_run
+    assert r.returncode == 0, r.stdout + r.stderr
+    s = json.loads((out / 'summary.json').read_text())
+    for ctrl in ('rhc', 'pid'):
+        m = s['controllers'][ctrl]
+        assert m['steps_recorded'] == 60
+        assert m['bound_violations'] == 0
+        assert abs(m['final_error_pct']) < 4.0
+        assert (out / ctrl / 'bag' / 'metadata.yaml').exists()
+    assert s['controllers']['rhc']['plan_fidelity_ml'] <= 1.0
+
+
+@pytest.mark.parametrize('ctrl', ['rhc', 'pid'])
+def test_lockstep_graph_reproduces_in_process_run(lockstep_run, ctrl):
+    """Same scenario and seed: the graph equals the in-process simulator to solver tolerance."""
+    _, out = lockstep_run
+    p = scenarios.load('paper-noise')
+    ref = sim.run(p, ctrl).series()
+    got = records.from_bag(out / ctrl / 'bag')[ctrl].series()
+    assert got['t_min'].shape == ref['t_min'].shape
+    assert np.array_equal(got['measured_bv_ml'], ref['measured_bv_ml'])   # same noise draws
+    assert np.max(np.abs(got['delivered_ml_min'] - ref['delivered_ml_min'])) < 1e-9
+    assert np.max(np.abs(got['true_bv_ml'] - ref['true_bv_ml'])) < 1e-6
+    assert np.max(np.abs(got['command_ml_min'] - ref['command_ml_min'])) < 1e-9
+    ref_sum = sim.summary(sim.run(p, ctrl), p)
+    got_sum = json.loads((out / 'summary.json').read_text())['controllers'][ctrl]
+    for k in ('final_bv_ml', 'total_volume_ml', 'iae_ml_min', 'mdape_pct'):
+        assert got_sum[k] == pytest.approx(ref_sum[k], rel=1e-9, abs=1e-6), k
+
+
+def _collect(node, topic_type, topic, into, qos=c.QOS_DATA):
+    return node.create_subscription(topic_type, topic, lambda m: into.append(m), qos)
+
+
+def test_bad_commands_never_leave_pump_limits(tmp_path):
+    d = fresh_domain()
+    # lockstep: one report per command, and each command commits one period of volume,
+    # so a burst drives the pump into its volume cap as well
+    p = params_file(tmp_path, pump__volume_cap_enabled=True, pump__volume_cap_ml=500.0)
+    lim = scenarios.load(str(p))
+    nodes = Nodes(tmp_path, d)
+    nodes.start('pump', p)
+    delivered, volume, diags = [], [], []
+    try:
+        with ros_context(d) as (node, ex):
+            _collect(node, Float64, '/t/pump/infusion_rate', delivered)
+            _collect(node, Float64, '/t/pump/infused_volume', volume)
+            _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
+            pub = node.create_publisher(Float64, '/t/infusion_rate/command', c.QOS_DATA)
+            assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 20)
+            spin_until(ex, lambda: False, 0.5)
+            bad = [math.nan, math.inf, -math.inf, -5.0, 1e9, 30.0]
+            for v in bad:
+                pub.publish(Float64(data=v))
+                spin_until(ex, lambda: False, 0.05)
+            rng = np.random.default_rng(0)
+            burst = rng.choice([math.nan, -5.0, 1e9, 20.0, 58.0, 1e308], size=10_000)
+            for v in burst:
+                pub.publish(Float64(data=float(v)))
+                ex.spin_once(timeout_sec=0)
+            # keep-last-10 QoS may drop part of a burst (by design); wait until it drains
+            last = [-1]
+
+            def quiet():
+                n = len(delivered)
+                settled = n == last[0]
+                last[0] = n
+                return settled and n > 0
+            while not spin_until(ex, quiet, 1.0):
+                pass
+            n_burst = len(delivered)
+            pub.publish(Float64(data=12.0))          # still alive and obeying afterwards
+            assert spin_until(ex, lambda: len(delivered) > n_burst, 10)
+    finally:
+        nodes.stop_all()
+    rates = np.array([m.data for m in delivered])
+    assert len(rates) > 100                      # the burst did reach the pump
+    assert volume[-1].data == pytest.approx(500.0)     # the burst exhausted the cap ...
+    assert rates[-1] == 0.0                            # ... so the last valid command gets 0
+    assert np.all(np.isfinite(rates))
+    assert rates.min() >= 0.0 and rates.max() <= lim['pump.u_max_ml_min']
+    assert max(m.data for m in volume) <= 500.0 + 1e-9
+    texts = [s.message for a in diags for s in a.status if s.name == 't/pump']
+    assert any('rejected non-finite' in t for t in texts)
+    assert any('rejected negative' in t for t in texts)
+    assert any('clamped' in t for t in texts)
+    assert any('volume cap' in t for t in texts)
+
+
+def test_killed_controller_puts_pump_in_safe_state_within_timeout(tmp_path):
+    d = fresh_domain()
+    timeout = 1.5
+    p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=120.0,
+                    pump__command_timeout_s=timeout, pump__safe_rate_ml_min=1.0,
+                    pump__publish_period_s=0.1)
+    nodes = Nodes(tmp_path, d)
+    for exe in ('pump', 'controller', 'patient'):
+        nodes.start(exe, p)
+    delivered, diags = [], []
+    try:
+        with ros_context(d) as (node, ex):
+            node.create_subscription(Float64, '/t/pump/infusion_rate',
+                                     lambda m: delivered.append((time.monotonic(), m.data)),
+                                     c.QOS_DATA)
+            node.create_subscription(DiagnosticArray, '/diagnostics',
+                                     lambda m: diags.append((time.monotonic(), m)), c.QOS_DIAG)
+            # wait until the loop runs: a few non-zero doses delivered
+            assert spin_until(ex, lambda: sum(1 for _, r in delivered if r > 5.0) >= 3, 60), \
+                nodes.log('patient') + nodes.log('controller')
+            t_kill = time.monotonic()
+            nodes.procs['controller'].send_signal(signal.SIGKILL)
+
+            def safe_seen():
+                return any(t > t_kill and r == 1.0 for t, r in delivered)
+            assert spin_until(ex, safe_seen, timeout + 5.0)
+    finally:
+        nodes.stop_all()
+    t_safe = min(t for t, r in delivered if t > t_kill and r == 1.0)
+    # the last command came before the kill, so the trip happens ≤ timeout after it
+    assert t_safe - t_kill <= timeout + 0.3
+    trip = [t for t, a in diags for s in a.status
+            if s.name == 't/pump' and 'safe state' in s.message]
+    assert trip and trip[0] - t_kill <= timeout + 0.3
+
+
+@pytest.mark.parametrize('exe', ['controller', 'pid_controller'])
+def test_bad_measurements_rejected_and_reported(tmp_path, exe):
+    d = fresh_domain()
+    p = params_file(tmp_path)
+    nodes = Nodes(tmp_path, d)
+    nodes.start(exe, p)
+    commands, diags = [], []
+    try:
+        with ros_context(d) as (node, ex):
+            _collect(node, Float64, '/t/infusion_rate/command', commands)
+            _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
+            meas = node.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
+            vol = node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)
+            assert spin_until(ex, lambda: meas.get_subscription_count() > 0
+                              and vol.get_subscription_count() > 0, 30)
+            spin_until(ex, lambda: False, 0.5)
+            values = [3940.0, math.nan, -100.0, 1e7, math.inf, 3950.0]
+            for i, v in enumerate(values):
+                meas.publish(Float64(data=v))
+                assert spin_until(ex, lambda i=i: len(commands) > i, 10), nodes.log(exe)
+                vol.publish(Float64(data=10.0 * (i + 1)))     # play the pump's part
+                spin_until(ex, lambda: False, 0.05)
+    finally:
+        nodes.stop_all()
+    rates = [m.data for m in commands]
+    assert all(math.isfinite(r) and 0.0 <= r <= 58.34 for r in rates)
+    name = 't/controller' if exe == 'controller' else 't/pid_controller'
+    dec = [s for a in diags for s in a.status if s.name == name and
+           s.message.startswith('decision')]
+    assert len(dec) == len(values)
+    text = [s.message for s in dec]
+    assert 'non-finite measurement nan' in text[1]
+    assert 'below plausible minimum' in text[2]
+    assert 'above plausible maximum' in text[3]
+    assert 'non-finite measurement inf' in text[4]
+    assert 'measurements lost' in text[4]       # 4th reject in a row > max (3): fallback
+    assert dec[4].level == c.ERROR and dec[1].level == c.WARN and dec[0].level == c.OK
+    assert dec[5].level == c.OK                 # recovers on a good sample
+
+
+def test_missing_measurements_reported_in_paced_mode(tmp_path):
+    from rosgraph_msgs.msg import Clock
+    d = fresh_domain()
+    p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=600.0)
+    nodes = Nodes(tmp_path, d)
+    nodes.start('controller', p)
+    commands, diags = [], []
+    try:
+        with ros_context(d) as (node, ex):
+            _collect(node, Float64, '/t/infusion_rate/command', commands)
+            _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
+            clock = node.create_publisher(Clock, '/t/clock', c.QOS_CLOCK)
+            t0 = time.monotonic()
+
+            def tick():
+                msg = Clock()
+                ns = int((time.monotonic() - t0) * 600.0 * 1e9)
+                msg.clock.sec, msg.clock.nanosec = ns // 10**9, ns % 10**9
+                clock.publish(msg)
+                return len(commands) >= 5
+            deadline = time.monotonic() + 30
+            while not tick() and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.01)
+    finally:
+        nodes.stop_all()
+    msgs = [s.message for a in diags for s in a.status if s.name == 't/controller']
+    assert sum('no measurement this period' in m for m in msgs) >= 4
+    assert any('measurements lost' in m for m in msgs)
+    limit = scenarios.validate({})['measurement.max_consecutive_rejects']
+    rates = [m.data for m in commands]
+    # up to the limit the RHC doses on the observer's prediction (degraded), then falls back
+    assert all(math.isfinite(r) and 0.0 <= r <= 58.34 for r in rates[:limit])
+    assert all(r == 0.0 for r in rates[limit:])
+
+
+@pytest.mark.parametrize('body, match', [
+    ('/**:\n  ros__parameters:\n    patient:\n      K_per_min: -1.0\n', 'patient.K_per_min'),
+    ('/**:\n  ros__parameters:\n    patient:\n      alpha: big\n', 'patient.alpha'),
+    ('/**:\n  ros__parameters:\n    pump:\n      typo_ml: 3.0\n', 'pump.typo_ml'),
+    ('/**:\n  ros__parameters:\n    pump:\n      u_max_ml_min: .nan\n', 'pump.u_max_ml_min'),
+    ('/**:\n  ros__parameters:\n    patient: {K_per_min: -1.0\n', 'params file'),
+])
+@pytest.mark.parametrize('exe', ['patient', 'controller', 'pump'])
+def test_invalid_parameter_files_give_a_clear_error(tmp_path, body, match, exe):
+    f = tmp_path / 'bad.yaml'
+    f.write_text(body)
+    from fluid_ros import launcher
+    r = subprocess.run(launcher.node_command(exe, '/t', f), env=env_for(fresh_domain()),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert match in r.stderr and 'Traceback' not in r.stderr
