@@ -7,3 +7,4 @@ venv=$("$root/scripts/setup-venv.sh")
 . "$root/scripts/ros-env.sh"
 cd "$root"
 "$venv/bin/python" bench/bench_core.py "$@"
+"$venv/bin/python" bench/bench_graph.py

@@ -58,6 +58,8 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
     elif 'ROS_DOMAIN_ID' not in env:
         env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(10, 200))
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS'):   # see fluid_ros/nodes/__init__.py
+        env.setdefault(var, '1')
     env['PYTHONUNBUFFERED'] = '1'
     return env
 

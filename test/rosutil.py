@@ -73,12 +73,17 @@ class Nodes:
 
 
 @contextmanager
-def ros_context(domain: int) -> Iterator[tuple[Any, SingleThreadedExecutor]]:
-    """An rclpy context + node in the test process on ``domain`` (loopback only)."""
+def ros_context(domain: int, name: str = 'test_probe',
+                namespace: str | None = None) -> Iterator[tuple[Any, SingleThreadedExecutor]]:
+    """An rclpy context + node in the test process on ``domain`` (loopback only).
+
+    ``name``/``namespace`` let the probe play a peer's part in the start-up chain
+    (e.g. ``pump`` in ``/t`` when a controller is tested alone).
+    """
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
-    node = rclpy.create_node('test_probe', context=ctx)
+    node = rclpy.create_node(name, namespace=namespace, context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     try:

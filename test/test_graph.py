@@ -82,7 +82,7 @@ def test_bad_commands_never_leave_pump_limits(tmp_path):
     nodes.start('pump', p)
     delivered, volume, diags = [], [], []
     try:
-        with ros_context(d) as (node, ex):
+        with ros_context(d, 'patient', '/t') as (node, ex):     # the probe plays the patient
             _collect(node, Float64, '/t/pump/infusion_rate', delivered)
             _collect(node, Float64, '/t/pump/infused_volume', volume)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
@@ -171,7 +171,7 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
     nodes.start(exe, p)
     commands, diags = [], []
     try:
-        with ros_context(d) as (node, ex):
+        with ros_context(d, 'pump', '/t') as (node, ex):        # the probe plays the pump
             _collect(node, Float64, '/t/infusion_rate/command', commands)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
             meas = node.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
@@ -211,10 +211,11 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
     nodes.start('controller', p)
     commands, diags = [], []
     try:
-        with ros_context(d) as (node, ex):
+        with ros_context(d, 'pump', '/t') as (node, ex):        # the probe plays the pump
             _collect(node, Float64, '/t/infusion_rate/command', commands)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
             clock = node.create_publisher(Clock, '/t/clock', c.QOS_CLOCK)
+            node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)  # pump's part
             t0 = time.monotonic()
 
             def tick():

@@ -34,10 +34,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from fluid_ros import scenarios
 from fluid_ros.physiology import ParameterError
 
-# Lockstep start-up is a readiness chain, so no sample is published before its reader is
-# matched: patient subscribes pump/infusion_rate → the pump, once matched, subscribes the
-# command → the controller, once its command is matched, subscribes the measurement → the
-# patient, once its measurement (and, with a recorder, the true BV) is matched, starts.
+# Start-up is a readiness chain, so no sample is published before the reader that must act
+# on it is matched (see ``FluidNode.peer_matched``): the patient subscribes
+# pump/infusion_rate → the pump, once the patient is matched, subscribes the command → the
+# controller, once the pump is matched on its command, subscribes the measurement → the
+# patient, once the controller (and, with a recorder, the recorder) is matched, starts.
 # The recorder subscribes the true BV last, once it has matched the loop's publishers.
 
 # Topic contract (msg_docs/topics.md). Relative names: a loop lives in a namespace.
@@ -86,6 +87,29 @@ def _descriptor(spec: scenarios.ParamSpec) -> ParameterDescriptor:
     if spec.choices:
         d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
     return d
+
+
+def peer_matched(node: Node, endpoint: Any, topic: str, peers: Iterable[str]) -> bool:
+    """Whether a named peer is on ``topic`` and every endpoint there is matched.
+
+    True when a node named in ``peers`` (this namespace) has an endpoint on ``topic``
+    and every endpoint discovered there is matched with ``endpoint`` (a publisher or
+    subscription of ``node``).
+
+    Discovery (graph) and matching (DDS) are separate; requiring both makes sure the
+    one reader that has to act on the first sample will get it.
+    """
+    full = node.resolve_topic_name(topic)
+    if hasattr(endpoint, 'get_subscription_count'):
+        infos, matched = node.get_subscriptions_info_by_topic(full), \
+            endpoint.get_subscription_count()
+    else:
+        infos, matched = node.get_publishers_info_by_topic(full), \
+            endpoint.get_publisher_count()
+    ns = node.get_namespace()
+    return matched >= len(infos) and any(
+        i.node_name in set(peers) and i.node_namespace == ns for i in infos)
+
 
 
 class FluidNode(Node):

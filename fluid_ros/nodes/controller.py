@@ -46,14 +46,13 @@ class ControllerNode(c.FluidNode):
         self.infused_ml, self.infused_msgs = 0.0, 0
         self.pending: tuple[float, float] | None = None      # (value, arrival monotonic)
         self.last_step_k = -1
+        self.last_step_wall = -float('inf')
         self.last_sample_wall = time.monotonic()
         self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_DATA)
         self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
         self.vol_sub = self.create_subscription(Float64, c.INFUSED, self.on_infused,
                                                 c.QOS_DATA)
-        self.meas_sub = None
-        if not self.lockstep:
-            self.arm()
+        self.meas_sub = None                 # subscribed once the pump is matched
         self.steady_timer(0.05, self.tick)
 
     def arm(self) -> None:
@@ -87,12 +86,18 @@ class ControllerNode(c.FluidNode):
         if self.lockstep:
             k = self.k
         else:
-            now_min = self.get_clock().now().nanoseconds / 60e9
-            k = int(round(now_min / self.h_min))
-            if k <= self.last_step_k:
-                self.diagnose(c.WARN, f'stale measurement for t = {k * self.h_min:g} min ignored')
+            # A second sample within half a period is stale; the sim clock only tells how
+            # many periods were skipped (it may lag the sample by a callback or two).
+            if time.monotonic() - self.last_step_wall < 0.5 * self.period_wall_s():
+                self.diagnose(c.WARN, 'stale measurement (second one this period) ignored',
+                              measurement_ml=repr(z))
                 return
+            now_min = self.get_clock().now().nanoseconds / 60e9
+            k = max(self.last_step_k + 1, int(round(now_min / self.h_min)))
         self.step(k, z)
+
+    def period_wall_s(self) -> float:
+        return self.h_min * 60.0 / self.params['graph.real_time_factor']
 
     def step(self, k: int, z: float | None) -> None:
         if k >= self.n_steps:
@@ -100,7 +105,7 @@ class ControllerNode(c.FluidNode):
         t = k * self.h_min
         dec = self.ctrl.step(t, z, self.infused_ml)
         self.pub_cmd.publish(Float64(data=float(dec.rate_ml_min)))
-        self.k, self.last_step_k = k + 1, k
+        self.k, self.last_step_k, self.last_step_wall = k + 1, k, time.monotonic()
         values = {'t_min': f'{t:.9g}', 'command_ml_min': repr(dec.rate_ml_min),
                   'status': dec.status, 'compute_time_ms': repr(dec.compute_time_s * 1e3),
                   'measurement_ml': repr(z), 'accepted': dec.measurement_accepted,
@@ -128,9 +133,9 @@ class ControllerNode(c.FluidNode):
 
     def tick(self) -> None:
         now = time.monotonic()
-        if self.meas_sub is None:           # lockstep readiness chain (common.py)
-            if (self.pub_cmd.get_subscription_count() >= 1
-                    and self.vol_sub.get_publisher_count() >= 1):
+        if self.meas_sub is None:           # readiness chain (common.py)
+            if (c.peer_matched(self, self.pub_cmd, c.COMMAND, ('pump',))
+                    and c.peer_matched(self, self.vol_sub, c.INFUSED, ('pump',))):
                 self.arm()
             return
         if self.lockstep:
@@ -138,8 +143,7 @@ class ControllerNode(c.FluidNode):
                 self.diagnose(c.WARN, 'volume report late; stepping with the last one')
                 self.try_step(force=True)
             return
-        period_wall = self.h_min * 60.0 / self.params['graph.real_time_factor']
-        if now - self.last_sample_wall > 1.5 * period_wall and self.k < self.n_steps:
+        if now - self.last_sample_wall > 1.5 * self.period_wall_s() and self.k < self.n_steps:
             self.last_sample_wall = now
             now_min = self.get_clock().now().nanoseconds / 60e9
             k = max(self.last_step_k + 1, int(round(now_min / self.h_min)))

@@ -92,9 +92,10 @@ class PatientNode(c.FluidNode):
         t = self.k * self.h_min
         self.publish_clock(t)
         self.pub_true.publish(Float64(data=self.body.bv_ml))
+        wall = time.monotonic() - self._started_at if self._started_at is not None else 0.0
         self.diagnose(c.OK if code == 0 else c.ERROR, 'session end',
                       t_min=f'{t:.9g}', true_bv_ml=repr(self.body.bv_ml),
-                      infused_ml=repr(self.infused_ml))
+                      infused_ml=repr(self.infused_ml), session_wall_s=f'{wall:.6f}')
         self.exit_code = code
         self.timer.cancel()
         # let the last messages leave before the process ends
@@ -102,10 +103,11 @@ class PatientNode(c.FluidNode):
 
     def peers_ready(self) -> bool:
         """Matched (not merely discovered) readers and writers: see common.py."""
-        return (self.pub_meas.get_subscription_count() >= 1
-                and self.sub_delivered.get_publisher_count() >= 1
+        controllers = ('controller', 'pid_controller')
+        return (c.peer_matched(self, self.pub_meas, c.MEASURED_BV, controllers)
+                and c.peer_matched(self, self.sub_delivered, c.DELIVERED, ('pump',))
                 and (not self.params['graph.expect_recorder']
-                     or self.pub_true.get_subscription_count() >= 1))
+                     or c.peer_matched(self, self.pub_true, c.TRUE_BV, ('recorder',))))
 
     # ----- callbacks -----
     def on_infused(self, msg: Float64) -> None:

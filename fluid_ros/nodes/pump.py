@@ -45,10 +45,7 @@ class PumpNode(c.FluidNode):
         self._last_report = time.monotonic()
         self.pub_rate = self.create_publisher(Float64, c.DELIVERED, c.QOS_DATA)
         self.pub_vol = self.create_publisher(Float64, c.INFUSED, c.QOS_DATA)
-        self.cmd_sub = None
-        if not self.lockstep:
-            self.cmd_sub = self.create_subscription(Float64, c.COMMAND, self.on_command,
-                                                    c.QOS_DATA)
+        self.cmd_sub = None                  # subscribed once the patient is matched
         self.steady_timer(0.05, self.tick)
 
     def sim_s(self) -> float:
@@ -95,8 +92,8 @@ class PumpNode(c.FluidNode):
         self.apply(acc.rate_ml_min)
 
     def tick(self) -> None:
-        if self.cmd_sub is None:            # lockstep readiness chain (common.py)
-            if self.pub_rate.get_subscription_count() >= 1:
+        if self.cmd_sub is None:            # readiness chain (common.py)
+            if c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)):
                 self.cmd_sub = self.create_subscription(Float64, c.COMMAND, self.on_command,
                                                         c.QOS_DATA)
             return

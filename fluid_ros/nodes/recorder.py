@@ -74,9 +74,10 @@ class RecorderNode(Node):
 
     def arm(self) -> None:
         """Subscribe the true BV once the loop's writers are matched (common.py chain)."""
-        needed = (c.COMMAND, c.DELIVERED, c.INFUSED, c.MEASURED_BV)
-        if all(self._subs[t].get_publisher_count() >= 1 for t in needed) and \
-                self._subs[c.DIAGNOSTICS].get_publisher_count() >= 3:
+        needed = ((c.COMMAND, ('controller', 'pid_controller')), (c.DELIVERED, ('pump',)),
+                  (c.INFUSED, ('pump',)), (c.MEASURED_BV, ('patient',)))
+        if all(c.peer_matched(self, self._subs[t], t, who) for t, who in needed) \
+                and self._subs[c.DIAGNOSTICS].get_publisher_count() >= 3:
             self.subscribe(c.TRUE_BV, Float64)
             self.armed = True
 

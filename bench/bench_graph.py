@@ -1,0 +1,122 @@
+"""Graph benchmark: lockstep wall time vs in-process, and paced measurement→command latency.
+
+    python bench/bench_graph.py [--reps N]
+
+Everything runs on loopback in a fresh ROS_DOMAIN_ID per run. Printed: medians over
+the repetitions, and the ratio graph / in-process measured in the same invocation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fluid_ros import launcher, records, scenarios, sim
+
+HERE = Path(__file__).resolve().parent
+
+
+def fluid_ros(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'fluid_ros.cli', *args], env=env,
+                          capture_output=True, text=True, timeout=900)
+
+
+def in_process_s(params) -> float:
+    t0 = time.perf_counter()
+    for c in ('rhc', 'pid'):
+        sim.run(params, c)
+    return time.perf_counter() - t0
+
+
+def lockstep_once(tmp: Path) -> tuple[float, dict[str, float]]:
+    d = random.SystemRandom().randint(10, 200)
+    out = tmp / f'lock{d}'
+    r = fluid_ros(['launch', '--scenario', 'paper', '--controllers', 'rhc,pid',
+                   '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d)],
+                  launcher.ros_env(d))
+    if r.returncode != 0:
+        raise SystemExit(f'launch failed:\n{r.stdout}\n{r.stderr}')
+    wall = json.loads((out / 'summary.json').read_text())['wall_time_s']
+    session = {c: float(records.from_bag(out / c / 'bag')[c].end.get('session_wall_s', 0.0))
+               for c in ('rhc', 'pid')}
+    return wall, session
+
+
+def paced_latency(tmp: Path, rate: float, minutes: float) -> np.ndarray:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64
+
+    from fluid_ros.nodes import common as c
+    d = random.SystemRandom().randint(10, 200)
+    env = launcher.ros_env(d)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=d)
+    node = rclpy.create_node('bench_probe', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    meas, cmd = [], []
+    node.create_subscription(Float64, '/rhc/patient/blood_volume',
+                             lambda m: meas.append(time.perf_counter()), c.QOS_DATA)
+    node.create_subscription(Float64, '/rhc/infusion_rate/command',
+                             lambda m: cmd.append(time.perf_counter()), c.QOS_DATA)
+    proc = subprocess.Popen([sys.executable, '-m', 'fluid_ros.cli', 'launch', '--controllers',
+                             'rhc', '--mode', 'paced', '--rate', str(rate), '--out',
+                             str(tmp / f'paced{d}'), '--domain-id', str(d), '--set',
+                             f'scenario.duration_min={minutes}'], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    while proc.poll() is None:
+        ex.spin_once(timeout_sec=0.005)
+    ex.shutdown()
+    rclpy.shutdown(context=ctx)
+    if proc.returncode != 0:
+        raise SystemExit(f'paced launch failed:\n{proc.stdout.read()}')
+    # Pair each command with the latest measurement before it, unless another command came
+    # in between (then the probe missed this period's command: its two subscriptions may
+    # match at different moments at start-up).
+    lat = []
+    m = np.array(meas)
+    for tc in cmd:
+        before = m[m <= tc]
+        if before.size and not any(before[-1] <= t2 < tc for t2 in cmd):
+            lat.append(tc - before[-1])
+    return np.array(lat)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--reps', type=int, default=3)
+    ap.add_argument('--paced-rate', type=float, default=60.0, help='real-time factor')
+    ap.add_argument('--paced-minutes', type=float, default=20.0, help='sim minutes')
+    args = ap.parse_args()
+    params = scenarios.load('paper')
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        inproc = [in_process_s(params) for _ in range(args.reps)]
+        runs = [lockstep_once(tmp) for _ in range(args.reps)]
+        walls = [w for w, _ in runs]
+        sess = [max(s.values()) for _, s in runs]
+        print('60-minute paper scenario, RHC and PID loops, lockstep')
+        print(f'  in-process (sim.run, both controllers)    median {np.median(inproc):8.3f} s')
+        print(f'  graph, whole launch (spawn to stop)       median {np.median(walls):8.3f} s '
+              f'(target <= 10 s)   ratio {np.median(walls) / np.median(inproc):6.1f}x')
+        print(f'  graph, session only (first sample to end) median {np.median(sess):8.3f} s '
+              f'  ratio {np.median(sess) / np.median(inproc):6.1f}x')
+        lat = paced_latency(tmp, args.paced_rate, args.paced_minutes) * 1e3
+        print(f'Paced mode (rate {args.paced_rate:g}, {args.paced_minutes:g} sim-min, RHC loop)')
+        print(f'  measurement -> command latency, n={lat.size}: median {np.median(lat):.2f} ms, '
+              f'p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms')
+
+
+if __name__ == '__main__':
+    main()
