@@ -104,9 +104,18 @@ def print_summary(summary: dict[str, Any], stream: Any = sys.stdout) -> None:
         f"{ctrls[c]['solve_time_ms']['median']:>12.3f}" for c in ctrls), file=stream)
 
 
+def write_report(series: dict[str, Any], params: dict[str, Any], out: Path) -> None:
+    """trajectory.csv and the Fig. 1/2-style figure.png for a set of runs."""
+    from fluid_ros import report
+    report.write_trajectory_csv(series, out / 'trajectory.csv')
+    report.figure(series, params['scenario.target_bv_ml'],
+                  f"{params['scenario.name']}: blood volume and infusion rate", out / 'figure.png',
+                  show_measured=params['sensor.noise'] != 'none')
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """In-process closed loop; writes summary.json, trajectory.csv, figure.png."""
-    from fluid_ros import report, sim
+    from fluid_ros import sim
     params = load_params(args.scenario, args.set)
     names = _controllers(args.controllers)
     seed = params['sensor.seed'] if args.seed is None else args.seed
@@ -114,13 +123,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     runs = {c: sim.run(params, c, seed=seed) for c in names}
     summary = {'scenario': params['scenario.name'], 'seed': seed,
                'controllers': {c: sim.summary(r, params) for c, r in runs.items()}}
-    series = {c: r.series() for c, r in runs.items()}
     write_json(out / 'summary.json', summary)
-    report.write_trajectory_csv(series, out / 'trajectory.csv')
-    noisy = params['sensor.noise'] != 'none'
-    report.figure(series, params['scenario.target_bv_ml'],
-                  f"{params['scenario.name']}: blood volume and infusion rate", out / 'figure.png',
-                  show_measured=noisy)
+    write_report({c: r.series() for c, r in runs.items()}, params, out)
     print_summary(summary)
     print(f'wrote {out}/summary.json, trajectory.csv, figure.png')
     return 0
@@ -229,16 +233,21 @@ def cmd_launch(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {'scenario': params['scenario.name'],
                                'seed': params['sensor.seed'], 'mode': params['graph.mode'],
                                'wall_time_s': wall, 'controllers': {}}
+    series = {}
     for c in names:
         try:
-            recs = records.from_bag(out / c / 'bag')
-            summary['controllers'][c] = records.summary(recs[c], params)
+            rec = records.from_bag(out / c / 'bag')[c]
+            summary['controllers'][c] = records.summary(rec, params)
+            series[c] = rec.series()
         except (KeyError, RuntimeError, ValueError) as exc:
             bad.append(f'{c}: no usable recording ({exc})')
     write_json(out / 'summary.json', summary)
+    if series:
+        write_report(series, params, out)
     if summary['controllers']:
         print_summary(summary)
-    print(f'wall time {wall:.2f} s; wrote {out}/summary.json, bags in {out}/<controller>/bag')
+    print(f'wall time {wall:.2f} s; wrote {out}/summary.json, trajectory.csv, figure.png; '
+          f'bags in {out}/<controller>/bag')
     for b in bad:
         print(f'fluid-ros launch: FAILED {b}', file=sys.stderr)
     return 1 if bad else 0
