@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 import sys
 import time
 from dataclasses import dataclass, field
@@ -89,13 +90,17 @@ def message_definition(full_type: str) -> str:
 
 def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth: int = 10,
              history: str = 'keep_last') -> str:
-    """``offered_qos_profiles`` in rosbag2's YAML form (one profile)."""
+    """``offered_qos_profiles`` as rosbag2 stores it in MCAP channel metadata (YAML text)."""
     never = {'sec': 9223372036, 'nsec': 854775807}
     prof = {'history': history, 'depth': depth, 'reliability': reliability,
             'durability': durability, 'deadline': never, 'lifespan': never,
             'liveliness': 'automatic', 'liveliness_lease_duration': never,
             'avoid_ros_namespace_conventions': False}
     return yaml.safe_dump([prof], sort_keys=False)
+
+
+QOS_DATA = qos_yaml()                                        # msg_docs/topics.md: data
+QOS_DIAG = qos_yaml(durability='transient_local', depth=100)  # /diagnostics
 
 
 @dataclass
@@ -154,6 +159,10 @@ class BagWriter:
         self.topics[name] = t
         return t
 
+    def add_record(self, name: str, data: dict[str, str]) -> None:
+        """An MCAP metadata record (e.g. the run's parameters as ``fluid_ros``)."""
+        self._mcap.add_metadata(name, data)
+
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Append one serialized message; flushes a chunk when it is due."""
@@ -192,9 +201,10 @@ class BagWriter:
             'starting_time': {'nanoseconds_since_epoch': start},
             'message_count': total,
             'topics_with_message_count': [
+                # version 9: the QoS profiles are a YAML list here (a string in the MCAP)
                 {'topic_metadata': {'name': t.name, 'type': t.type,
                                     'serialization_format': 'cdr',
-                                    'offered_qos_profiles': t.qos,
+                                    'offered_qos_profiles': yaml.safe_load(t.qos) or [],
                                     'type_description_hash': t.type_hash},
                  'message_count': t.count} for t in self.topics.values()],
             'compression_format': '',
@@ -214,11 +224,12 @@ class BagWriter:
             return
         self.closed = True
         meta = self.metadata()
-        text = yaml.safe_dump(meta, sort_keys=False)
-        self._mcap.add_metadata('rosbag2', {'serialized_metadata': text,
-                                            'ROS_DISTRO': meta['rosbag2_bagfile_information']
-                                            ['ros_distro']})
+        info = meta['rosbag2_bagfile_information']
+        self._mcap.add_metadata('rosbag2', {
+            'serialized_metadata': yaml.safe_dump(info, sort_keys=False),
+            'ROS_DISTRO': info['ros_distro']})
         self._mcap.finish()
+        text = yaml.safe_dump(meta, sort_keys=False)
         self._fh.close()
         tmp = self.path / 'metadata.yaml.tmp'
         tmp.write_text(text, encoding='utf-8')
@@ -249,21 +260,85 @@ class Message:
     data: bytes
 
 
-def read(bag: str | Path, topics: set[str] | None = None) -> Iterator[Message]:
-    """Decoded messages in log-time order; clear BagError on a bad file."""
+def read(bag: str | Path, topics: set[str] | None = None,
+         validate_crcs: bool = True) -> Iterator[Message]:
+    """Decoded messages in log-time order (chunk CRCs checked); BagError on a bad file."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     path = mcap_file(bag)
     try:
         with open(path, 'rb') as fh:
-            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            reader = make_reader(fh, validate_crcs=validate_crcs,
+                                 decoder_factories=[DecoderFactory()])
             for schema, channel, message, decoded in reader.iter_decoded_messages(
                     topics=sorted(topics) if topics else None, log_time_order=True):
                 yield Message(channel.topic, schema.name if schema else '', message.log_time,
                               decoded, message.data)
-    except (McapError, EOFError, ValueError, KeyError, AssertionError) as exc:
-        raise BagError(f'{path}: unreadable or truncated MCAP ({type(exc).__name__}: {exc}); '
-                       'try fluid-ros bag-recover') from None
+    except (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error) as exc:
+        raise BagError(f'{path}: unreadable, truncated or corrupted MCAP '
+                       f'({type(exc).__name__}: {exc}); an unfinished recording can be '
+                       'rescued with: fluid-ros bag-recover BAG OUT') from None
     except OSError as exc:
         raise BagError(f'{path}: {exc.strerror}') from None
+
+
+def info(bag: str | Path) -> dict[str, Any]:
+    """The bag's metadata.yaml (``rosbag2_bagfile_information``), checked to exist."""
+    p = Path(bag)
+    meta = (p if p.is_dir() else p.parent) / 'metadata.yaml'
+    try:
+        doc = yaml.safe_load(meta.read_text(encoding='utf-8'))
+        return doc['rosbag2_bagfile_information']
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise BagError(f'{meta}: missing or malformed rosbag2 metadata ({exc})') from None
+
+
+def records_of(bag: str | Path, name: str) -> list[dict[str, str]]:
+    """The MCAP metadata records called ``name`` (e.g. ``rosbag2``, ``fluid_ros``)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    path = mcap_file(bag)
+    try:
+        with open(path, 'rb') as fh:
+            return [dict(m.metadata) for m in make_reader(fh).iter_metadata() if m.name == name]
+    except (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error) as exc:
+        raise BagError(f'{path}: unreadable MCAP ({type(exc).__name__}: {exc})') from None
+
+
+def recover(src: str | Path, dst: str | Path) -> dict[str, int]:
+    """Rewrite every complete record of a (possibly unfinished) bag into a new, complete bag.
+
+    Streams the file from the start and stops at the first incomplete or corrupt record:
+    after a SIGKILL that is the chunk that was being written. Returns per-topic counts.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Metadata, Schema
+    from mcap.records import Message as McapMessage
+    from mcap.stream_reader import StreamReader
+    path = mcap_file(src)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    out = BagWriter(Path(dst))
+    try:
+        with open(path, 'rb') as fh:
+            try:
+                for rec in StreamReader(fh, skip_magic=False).records:
+                    if isinstance(rec, Schema):
+                        schemas[rec.id] = rec
+                    elif isinstance(rec, Channel):
+                        channels[rec.id] = rec
+                    elif isinstance(rec, Metadata) and rec.name != 'rosbag2':
+                        out.add_record(rec.name, dict(rec.metadata))
+                    elif isinstance(rec, McapMessage) and rec.channel_id in channels:
+                        ch = channels[rec.channel_id]
+                        if ch.topic not in out.topics:
+                            out.add_topic(ch.topic, schemas[ch.schema_id].name,
+                                          ch.metadata.get('offered_qos_profiles'),
+                                          ch.metadata.get('topic_type_hash', ''))
+                        out.write(ch.topic, rec.data, rec.log_time, rec.publish_time)
+            except (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error):
+                pass                                   # the torn tail: stop here
+    finally:
+        out.close()
+    return {t.name: t.count for t in out.topics.values()}

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -18,6 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from fluid_ros import assembly, scenarios
+from fluid_ros.bag import BagError
 from fluid_ros.physiology import ParameterError
 
 EXIT_USAGE = 2
@@ -121,6 +123,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     seed = params['sensor.seed'] if args.seed is None else args.seed
     out = _out_dir(args.out)
     runs = {c: sim.run(params, c, seed=seed) for c in names}
+    if args.bag:
+        from fluid_ros import records
+        for c, r in runs.items():
+            records.write_run_bag(r, dict(params, **{'sensor.seed': seed}),
+                                  Path(args.bag) / c / 'bag', c)
     summary = {'scenario': params['scenario.name'], 'seed': seed,
                'controllers': {c: sim.summary(r, params) for c, r in runs.items()}}
     write_json(out / 'summary.json', summary)
@@ -253,6 +260,104 @@ def cmd_launch(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def _bag_dirs(paths: Sequence[str]) -> list[Path]:
+    """Bags named directly, or every ``<ctrl>/bag`` under a run directory."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if (p / 'metadata.yaml').exists() or p.suffix == '.mcap':
+            out.append(p)
+        elif sorted(p.glob('*/bag')):
+            out += sorted(p.glob('*/bag'))
+        else:
+            raise BagError(f'{p}: neither a bag nor a run directory with <controller>/bag')
+    return out
+
+
+def _params_for(bag_path: Path, given: str | None) -> dict[str, Any]:
+    from fluid_ros import records
+    if given:
+        return scenarios.load(given)
+    p = records.params_from_bag(bag_path)
+    if p is None:
+        raise ParameterError(f'{bag_path}: no parameters embedded; pass --params FILE')
+    return p
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Summary metrics, trajectory.csv and the figure from recorded bags (graph or in-process)."""
+    from fluid_ros import records
+    bags = _bag_dirs(args.bags)
+    out = _out_dir(args.out)
+    params = _params_for(bags[0], args.params)
+    summary: dict[str, Any] = {'scenario': params['scenario.name'], 'seed': params['sensor.seed'],
+                               'bags': [str(b) for b in bags], 'controllers': {}}
+    series = {}
+    for b in bags:
+        for ns, rec in records.from_bag(b).items():
+            summary['controllers'][ns] = records.summary(rec, params)
+            series[ns] = rec.series()
+    write_json(out / 'summary.json', summary)
+    write_report(series, params, out)
+    print_summary(summary)
+    print(f'wrote {out}/summary.json, trajectory.csv, figure.png')
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Per-topic differences between two bags (max, RMS, first divergence)."""
+    from fluid_ros.redrive import compare
+    rep = compare(args.bag_a, args.bag_b, args.tol)
+    if args.json:
+        print(json.dumps(_jsonable(rep)))
+        return 0
+    print(f"{'topic':<28}{'n_a':>6}{'n_b':>6}{'max |diff|':>14}{'rms':>12}{'diverges at min':>17}")
+    for topic, r in rep.items():
+        mx, rms, first = r.get('max_abs_diff'), r.get('rms_diff'), r.get('first_divergence_min')
+        print(f"{topic:<28}{r['count_a']:>6}{r['count_b']:>6}"
+              f"{'' if mx is None else f'{mx:.3e}':>14}{'' if rms is None else f'{rms:.3e}':>12}"
+              f"{'' if first is None else f'{first:g}':>17}")
+    return 0
+
+
+def cmd_redrive(args: argparse.Namespace) -> int:
+    """Feed a bag's measurements to a controller (open loop); record its commands."""
+    from fluid_ros.redrive import redrive
+    src = _bag_dirs([args.bag])
+    if len(src) != 1:
+        raise BagError(f'{args.bag}: name one bag (found {len(src)})')
+    params = _params_for(src[0], args.params)
+    out = _out_dir(args.out)
+    res = redrive(src[0], args.controller, params, out / 'bag')
+    write_json(out / 'redrive.json', res)
+    print(f"redrive {args.controller}: {res['steps']} steps; command vs recorded: max |diff| "
+          f"{res['max_abs_diff']:.3e} mL/min, RMS {res['rms_diff']:.3e}, first divergence "
+          f"{res['first_divergence_min']} min; wrote {out}/bag, {out}/redrive.json")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Republish a bag with its timing and /clock (loopback, like ros2 bag play)."""
+    from fluid_ros import launcher
+    from fluid_ros.nodes import replay
+    bag = _bag_dirs([args.bag])[0]
+    env = launcher.ros_env(args.domain_id)
+    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
+    ros_args = ['fluid-ros-replay', '--ros-args', '-p', f'replay.bag:={bag}',
+                '-p', f'replay.rate:={float(args.rate)}']
+    if args.topics:
+        ros_args += ['-p', 'replay.topics:=[' + ','.join(f"'{t}'" for t in args.topics) + ']']
+    print(f"replaying {bag} at {args.rate}x on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}")
+    return replay.main(ros_args)
+
+
+def cmd_bag_recover(args: argparse.Namespace) -> int:
+    """Rescue an unfinished recording (e.g. after SIGKILL) into a complete bag."""
+    from fluid_ros import bag
+    counts = bag.recover(args.bag, args.out)
+    print(f'recovered {sum(counts.values())} messages on {len(counts)} topics into {args.out}')
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse tree (also used by the docs test)."""
     ap = argparse.ArgumentParser(prog='fluid-ros', description=__doc__.splitlines()[0])
@@ -270,6 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--controllers', default='rhc,pid', help='comma list of rhc,pid')
     p.add_argument('--out', default='out', help='output directory (default: out)')
     p.add_argument('--seed', type=int, default=None, help='noise seed (default: sensor.seed)')
+    p.add_argument('--bag', default=None, metavar='DIR',
+                   help='also record each run as DIR/<controller>/bag (same format as launch)')
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser('ocp', help='one open-loop RBF-Galerkin solve, or --convergence',
@@ -296,6 +403,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or a fresh one)')
     p.set_defaults(func=cmd_launch)
+
+    p = sub.add_parser('report', help='metrics and figure from bags',
+                       description=cmd_report.__doc__)
+    p.add_argument('bags', nargs='+', help='bag directories, or a run directory')
+    p.add_argument('--out', default='out/report', help='output directory')
+    p.add_argument('--params', default=None, help="parameter file (default: the bag's own)")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser('compare', help='differences between two bags',
+                       description=cmd_compare.__doc__)
+    p.add_argument('bag_a')
+    p.add_argument('bag_b')
+    p.add_argument('--tol', type=float, default=1e-9, help='divergence threshold')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser('redrive', help='open-loop controller on a recorded session',
+                       description=cmd_redrive.__doc__)
+    p.add_argument('bag')
+    p.add_argument('--controller', choices=('rhc', 'pid'), required=True)
+    p.add_argument('--params', default=None, help="parameter file (default: the bag's own)")
+    p.add_argument('--out', default='out/redrive')
+    p.set_defaults(func=cmd_redrive)
+
+    p = sub.add_parser('replay', help='republish a bag with /clock',
+                       description=cmd_replay.__doc__)
+    p.add_argument('bag')
+    p.add_argument('--rate', type=float, default=1.0, help='time scale (default 1.0)')
+    p.add_argument('--topics', nargs='*', default=None, help='only these topics')
+    p.add_argument('--domain-id', type=int, default=None)
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser('bag-recover', help='rescue an unfinished recording',
+                       description=cmd_bag_recover.__doc__)
+    p.add_argument('bag', help='the damaged bag (directory or .mcap)')
+    p.add_argument('out', help='new bag directory to create')
+    p.set_defaults(func=cmd_bag_recover)
     return ap
 
 
@@ -304,7 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except ParameterError as exc:
+    except (ParameterError, BagError) as exc:
         print(f'fluid-ros {args.verb}: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -48,12 +48,21 @@ class Controller(ABC):
         if not (bounds.u_min_ml_min <= fallback_rate_ml_min <= bounds.u_max_ml_min):
             raise ParameterError('fallback_rate_ml_min must lie within the rate bounds')
         self.fallback_rate_ml_min = float(fallback_rate_ml_min)
-        self.last_rate_ml_min = 0.0
+        self.last_rate_ml_min = 0.0          # what this controller last asked for
+        self.applied_rate_ml_min = 0.0       # what was delivered over the last period
 
     def step(self, t_min: float, measurement_ml: float | None, infused_volume_ml: float,
-             stale: bool = False) -> Decision:
-        """One control period: gate the measurement, compute, limit the output."""
+             stale: bool = False, applied_rate_ml_min: float | None = None) -> Decision:
+        """One control period: gate the measurement, compute, limit the output.
+
+        ``applied_rate_ml_min`` is the rate the pump reports having delivered over the
+        previous period (it differs from the command by the pump's resolution, its limits,
+        or a fault); without it the controller assumes its own last command.
+        """
         t_start = time.perf_counter()
+        self.applied_rate_ml_min = (self.last_rate_ml_min if applied_rate_ml_min is None
+                                    or not math.isfinite(applied_rate_ml_min)
+                                    else float(applied_rate_ml_min))
         g = self.gate.check(measurement_ml, stale=stale)
         reasons = [] if g.accepted else [g.reason]
         if self.gate.lost:

@@ -89,7 +89,8 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
         ns = f'/{ctrl}'
         nodes: list[tuple[str, list[str]]] = []
         if record:
-            nodes.append(('recorder', ['-p', f'recorder.output_dir:={out / ctrl / "bag"}']))
+            nodes.append(('recorder', ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
+                                       '-p', f'recorder.params_file:={params_file}']))
         nodes += [('pump', []), (CONTROLLER_EXE[ctrl], []),
                   ('patient', ['-p', f'graph.expect_recorder:={str(record).lower()}'])]
         for exe, extra in nodes:

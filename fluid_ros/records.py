@@ -17,6 +17,52 @@ from typing import Any, Mapping
 import numpy as np
 
 from fluid_ros import assembly, bag, metrics
+from fluid_ros.control import DEGRADED, FALLBACK, Decision
+
+# DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
+LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
+CONTROLLER_NODE = {'rhc': 'controller', 'pid': 'pid_controller'}
+
+
+def step_values(t_min: float, true_bv_ml: float, measured_bv_ml: float,
+                delivered_ml_min: float, hemorrhage_ml_min: float) -> dict[str, str]:
+    """KeyValues of the patient's ``step`` record (exact float round trip)."""
+    return {'t_min': f'{t_min:.9g}', 'true_bv_ml': repr(float(true_bv_ml)),
+            'measured_bv_ml': repr(float(measured_bv_ml)),
+            'delivered_ml_min': repr(float(delivered_ml_min)),
+            'hemorrhage_ml_min': repr(float(hemorrhage_ml_min))}
+
+
+def end_values(t_min: float, true_bv_ml: float, infused_ml: float,
+               session_wall_s: float) -> dict[str, str]:
+    """KeyValues of the patient's ``session end`` record."""
+    return {'t_min': f'{t_min:.9g}', 'true_bv_ml': repr(float(true_bv_ml)),
+            'infused_ml': repr(float(infused_ml)), 'session_wall_s': f'{session_wall_s:.6f}'}
+
+
+def decision_record(dec: Decision, fidelity_ml: float | None) -> tuple[int, str, dict[str, str]]:
+    """(level, message, KeyValues) of a controller ``decision`` record."""
+    values = {'t_min': f'{dec.t_min:.9g}', 'command_ml_min': repr(float(dec.rate_ml_min)),
+              'status': dec.status, 'compute_time_ms': repr(dec.compute_time_s * 1e3),
+              'measurement_ml': repr(dec.measurement_ml),
+              'accepted': str(dec.measurement_accepted),
+              'estimate_bv_ml': repr(dec.estimate_bv_ml)}
+    if fidelity_ml is not None:
+        values['plan_fidelity_ml'] = repr(float(fidelity_ml))
+    level = {DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}.get(dec.status, LEVEL_OK)
+    message = 'decision' + (': ' + '; '.join(dec.reasons) if dec.reasons else '')
+    return level, message, values
+
+
+def plan_array(plan: Any, samples_per_min: int = 1) -> tuple[list[tuple[str, int, int]],
+                                                             list[float]]:
+    """``controller/plan`` layout: dims and data [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]."""
+    n = max(2, int(round(plan.horizon_min * samples_per_min)) + 1)
+    dt = plan.horizon_min / (n - 1)
+    t = plan.t0_min + dt * np.arange(n)
+    dims = [('header', 3, 3 + 2 * n), ('u_ml_min', n, n), ('bv_pred_ml', n, n)]
+    data = [plan.t0_min, dt, float(n), *map(float, plan.u_ml_min(t)), *map(float, plan.bv_ml(t))]
+    return dims, data
 
 
 @dataclass
@@ -90,3 +136,92 @@ def summary(rec: Record, params: Mapping[str, Any]) -> dict[str, Any]:
         out['plan_fidelity_ml'] = float(max(fid))
     out['steps_recorded'] = len(rec.steps)
     return out
+
+
+def params_record(params: Mapping[str, Any]) -> dict[str, str]:
+    """The ``fluid_ros`` MCAP metadata record: the run's effective parameters."""
+    from fluid_ros import scenarios
+    return {'parameters_yaml': scenarios.render_yaml(scenarios.validate(dict(params)))}
+
+
+def params_from_bag(path: str | Path) -> dict[str, Any] | None:
+    """Parameters embedded in a bag (None if it has none)."""
+    import yaml
+
+    from fluid_ros import scenarios
+    recs = bag.records_of(path, 'fluid_ros')
+    if not recs or 'parameters_yaml' not in recs[0]:
+        return None
+    doc = yaml.safe_load(recs[0]['parameters_yaml'])
+    return scenarios.validate(scenarios.flatten(doc['/**']['ros__parameters']))
+
+
+def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
+                  namespace: str) -> Path:
+    """Record an in-process ``sim.Run`` as the graph's recorder would (same topics, records).
+
+    Serialised with rosbags' ROS 2 Kilted typestore (byte-identical CDR to rclpy's);
+    log times are sim time, t = 0 at the session start.
+    """
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_KILTED)
+    T = ts.types
+    f64, diag_t = 'std_msgs/msg/Float64', 'diagnostic_msgs/msg/DiagnosticArray'
+    ns = '/' + namespace.strip('/')
+    topics = {k: f'{ns}/{k}' for k in ('patient/blood_volume', 'patient/blood_volume_true',
+                                       'patient/hemorrhage_rate', 'infusion_rate/command',
+                                       'pump/infusion_rate', 'pump/infused_volume',
+                                       'controller/plan')}
+    w = bag.BagWriter(Path(path))
+    for k, name in topics.items():
+        w.add_topic(name, 'std_msgs/msg/Float64MultiArray' if k == 'controller/plan' else f64,
+                    bag.QOS_DATA)
+    w.add_topic('/diagnostics', diag_t, bag.QOS_DIAG)
+    w.add_record('fluid_ros', params_record(params))
+
+    def stamp(t_ns: int) -> Any:
+        return T['builtin_interfaces/msg/Time'](sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+
+    def put(key: str, value: float, t_ns: int) -> None:
+        w.write(topics[key], ts.serialize_cdr(T[f64](data=float(value)), f64), t_ns)
+
+    def diag(node: str, level: int, message: str, values: dict[str, str], t_ns: int) -> None:
+        st = T['diagnostic_msgs/msg/DiagnosticStatus'](
+            level=level, name=f'{ns.strip("/")}/{node}', message=message[:500],
+            hardware_id=f'{ns}/{node}',
+            values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=v) for k, v in values.items()])
+        hdr = T['std_msgs/msg/Header'](stamp=stamp(t_ns), frame_id='')
+        w.write('/diagnostics', ts.serialize_cdr(T[diag_t](header=hdr, status=[st]), diag_t),
+                t_ns)
+
+    node = CONTROLLER_NODE.get(run.controller, run.controller)
+    mlt = 'std_msgs/msg/Float64MultiArray'
+    for st, dec in zip(run.steps, run.decisions):
+        t_ns = int(round(st.t_min * 60e9))
+        put('patient/blood_volume_true', st.true_bv_ml, t_ns)
+        put('patient/blood_volume', st.measured_bv_ml, t_ns)
+        put('patient/hemorrhage_rate', st.hemorrhage_ml_min, t_ns)
+        put('infusion_rate/command', dec.rate_ml_min, t_ns)
+        fidelity = None
+        if dec.plan is not None:
+            dims, data = plan_array(dec.plan)
+            layout = T['std_msgs/msg/MultiArrayLayout'](dim=[
+                T['std_msgs/msg/MultiArrayDimension'](label=lb, size=n, stride=s)
+                for lb, n, s in dims], data_offset=0)
+            w.write(topics['controller/plan'],
+                    ts.serialize_cdr(T[mlt](layout=layout, data=np.array(data)), mlt), t_ns)
+            fidelity = dec.plan.fidelity_ml(params['rhc.hemorrhage_estimate_ml_min'])
+        level, message, values = decision_record(dec, fidelity)
+        diag(node, level, message, values, t_ns)
+        put('pump/infused_volume', st.infused_ml, t_ns)
+        put('pump/infusion_rate', st.delivered_ml_min, t_ns)
+        diag('patient', LEVEL_OK, 'step', step_values(st.t_min, st.true_bv_ml, st.measured_bv_ml,
+                                                      st.delivered_ml_min,
+                                                      st.hemorrhage_ml_min), t_ns)
+    t_end = int(round(run.final_t_min * 60e9))
+    put('patient/blood_volume_true', run.final_true_bv_ml, t_end)
+    diag('patient', LEVEL_OK, 'session end',
+         end_values(run.final_t_min, run.final_true_bv_ml,
+                    run.steps[-1].infused_ml if run.steps else 0.0, 0.0), t_end)
+    w.close()
+    return Path(path)

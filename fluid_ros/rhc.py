@@ -62,7 +62,7 @@ class RecedingHorizonController(Controller):
 
     def _compute(self, t_min: float, g: GateResult, infused_volume_ml: float) -> Decision:
         if self._t_last is not None:            # propagate the estimate under what was applied
-            self.observer.predict(self.last_rate_ml_min - self.v_hat)
+            self.observer.predict(self.applied_rate_ml_min - self.v_hat)
         self._t_last = t_min
         if g.accepted:
             self.observer.update(g.value_ml)

@@ -102,7 +102,8 @@ def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None
         t = k * h
         true_bv = patient.bv_ml
         z = sensor.measure(true_bv)
-        dec = ctrl.step(t, z, pump.infused_ml)
+        applied = out.steps[-1].delivered_ml_min if out.steps else None
+        dec = ctrl.step(t, z, pump.infused_ml, applied_rate_ml_min=applied)
         acc = pump.accept(dec.rate_ml_min, h)
         pump.deliver(acc.rate_ml_min, h)
         patient.advance(acc.rate_ml_min, h)

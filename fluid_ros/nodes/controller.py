@@ -7,9 +7,10 @@ observer, OCP, fallbacks, output limits — is in the core controller.
 
 lockstep: each measurement is the next control instant t_k = kΔ (the patient
 publishes exactly one per period); the step waits (≤ 1 s wall) until the pump's
-volume report for the previous command has arrived, so the volume cap sees the
-same numbers as in-process. paced: t is the sim clock rounded to the control grid;
-a period without a measurement (steady-clock watchdog) is a missing sample.
+report (delivered rate and volume) for the previous command has arrived, so the
+observer and the volume cap see the same numbers as in-process. paced: t is the
+sim clock rounded to the control grid; a period without a measurement
+(steady-clock watchdog) is a missing sample.
 """
 
 from __future__ import annotations
@@ -17,16 +18,13 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from fluid_ros import assembly
-from fluid_ros.control import DEGRADED, FALLBACK
+from fluid_ros import assembly, records
 from fluid_ros.nodes import common as c
 
 GROUPS = ('scenario', 'patient', 'pump', 'measurement', 'observer', 'rhc', 'pid', 'sensor',
           'graph')
-PLAN_SAMPLES_PER_MIN = 1
 
 
 class ControllerNode(c.FluidNode):
@@ -52,6 +50,9 @@ class ControllerNode(c.FluidNode):
         self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
         self.vol_sub = self.create_subscription(Float64, c.INFUSED, self.on_infused,
                                                 c.QOS_DATA)
+        self.delivered: float | None = None
+        self.delivered_msgs = 0
+        self.create_subscription(Float64, c.DELIVERED, self.on_delivered, c.QOS_DATA)
         self.meas_sub = None                 # subscribed once the pump is matched
         self.steady_timer(0.05, self.tick)
 
@@ -71,6 +72,14 @@ class ControllerNode(c.FluidNode):
         self.infused_ml, self.infused_msgs = v, self.infused_msgs + 1
         self.try_step()
 
+    def on_delivered(self, msg: Float64) -> None:
+        v = float(msg.data)
+        if math.isfinite(v) and v >= 0.0:
+            self.delivered, self.delivered_msgs = v, self.delivered_msgs + 1
+            self.try_step()
+        else:
+            self.diagnose(c.WARN, f'rejected delivered-rate report {v!r}')
+
     def on_measurement(self, msg: Float64) -> None:
         self.last_sample_wall = time.monotonic()
         self.pending = (float(msg.data), time.monotonic())
@@ -79,8 +88,8 @@ class ControllerNode(c.FluidNode):
     def try_step(self, force: bool = False) -> None:
         if self.pending is None:
             return
-        if self.lockstep and self.infused_msgs < self.k and not force:
-            return                              # wait for the previous period's volume
+        if self.lockstep and min(self.infused_msgs, self.delivered_msgs) < self.k and not force:
+            return                              # wait for the pump's report of the last period
         z, _ = self.pending
         self.pending = None
         if self.lockstep:
@@ -103,33 +112,19 @@ class ControllerNode(c.FluidNode):
         if k >= self.n_steps:
             return
         t = k * self.h_min
-        dec = self.ctrl.step(t, z, self.infused_ml)
+        dec = self.ctrl.step(t, z, self.infused_ml, applied_rate_ml_min=self.delivered)
         self.pub_cmd.publish(Float64(data=float(dec.rate_ml_min)))
         self.k, self.last_step_k, self.last_step_wall = k + 1, k, time.monotonic()
-        values = {'t_min': f'{t:.9g}', 'command_ml_min': repr(dec.rate_ml_min),
-                  'status': dec.status, 'compute_time_ms': repr(dec.compute_time_s * 1e3),
-                  'measurement_ml': repr(z), 'accepted': dec.measurement_accepted,
-                  'estimate_bv_ml': repr(dec.estimate_bv_ml)}
+        fidelity = None
         if dec.plan is not None:
-            self.publish_plan(dec.plan)
-            values['plan_fidelity_ml'] = repr(dec.plan.fidelity_ml(
-                self.params['rhc.hemorrhage_estimate_ml_min']))
-        level = {DEGRADED: c.WARN, FALLBACK: c.ERROR}.get(dec.status, c.OK)
-        self.diagnose(level, 'decision' + (': ' + '; '.join(dec.reasons) if dec.reasons else ''),
-                      **values)
-
-    def publish_plan(self, plan) -> None:
-        """Layout (msg_docs/topics.md): [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]."""
-        n = max(2, int(round(plan.horizon_min * PLAN_SAMPLES_PER_MIN)) + 1)
-        dt = plan.horizon_min / (n - 1)
-        t = plan.t0_min + dt * np.arange(n)
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label='header', size=3, stride=3 + 2 * n),
-                          MultiArrayDimension(label='u_ml_min', size=n, stride=n),
-                          MultiArrayDimension(label='bv_pred_ml', size=n, stride=n)]
-        msg.data = [plan.t0_min, dt, float(n), *map(float, plan.u_ml_min(t)),
-                    *map(float, plan.bv_ml(t))]
-        self.pub_plan.publish(msg)
+            dims, data = records.plan_array(dec.plan)
+            msg = Float64MultiArray(data=data)
+            msg.layout.dim = [MultiArrayDimension(label=lb, size=n, stride=st)
+                              for lb, n, st in dims]
+            self.pub_plan.publish(msg)
+            fidelity = dec.plan.fidelity_ml(self.params['rhc.hemorrhage_estimate_ml_min'])
+        level, message, values = records.decision_record(dec, fidelity)
+        self.diagnose(bytes([level]), message, **values)
 
     def tick(self) -> None:
         now = time.monotonic()

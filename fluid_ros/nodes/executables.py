@@ -9,6 +9,7 @@ ENTRY: dict[str, str] = {
     'pid_controller': 'fluid_ros.nodes.controller:main_pid',
     'pump': 'fluid_ros.nodes.pump:main',
     'recorder': 'fluid_ros.nodes.recorder:main',
+    'replay': 'fluid_ros.nodes.replay:main',
 }
 
 

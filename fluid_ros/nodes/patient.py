@@ -25,7 +25,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from fluid_ros import assembly
+from fluid_ros import assembly, records
 from fluid_ros.nodes import common as c
 from fluid_ros.sim import Patient
 
@@ -82,10 +82,9 @@ class PatientNode(c.FluidNode):
 
     def record_step(self) -> None:
         """The per-period ground-truth record (read by the metrics from a bag)."""
-        self.diagnose(c.OK, 'step', t_min=f'{self.k * self.h_min:.9g}',
-                      true_bv_ml=repr(self._true_k), measured_bv_ml=repr(self._z),
-                      delivered_ml_min=repr(self.rate),
-                      hemorrhage_ml_min=repr(self.body.bleed.rate_ml_min(self.k * self.h_min)))
+        t = self.k * self.h_min
+        self.diagnose(c.OK, 'step', **records.step_values(
+            t, self._true_k, self._z, self.rate, self.body.bleed.rate_ml_min(t)))
 
     def finish(self, code: int = 0) -> None:
         """End of session: final clock and true BV, then stop."""
@@ -94,8 +93,7 @@ class PatientNode(c.FluidNode):
         self.pub_true.publish(Float64(data=self.body.bv_ml))
         wall = time.monotonic() - self._started_at if self._started_at is not None else 0.0
         self.diagnose(c.OK if code == 0 else c.ERROR, 'session end',
-                      t_min=f'{t:.9g}', true_bv_ml=repr(self.body.bv_ml),
-                      infused_ml=repr(self.infused_ml), session_wall_s=f'{wall:.6f}')
+                      **records.end_values(t, self.body.bv_ml, self.infused_ml, wall))
         self.exit_code = code
         self.timer.cancel()
         # let the last messages leave before the process ends

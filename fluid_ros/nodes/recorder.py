@@ -50,12 +50,17 @@ class RecorderNode(Node):
         out = self.declare_parameter('recorder.output_dir', '', ro).value
         chunk = self.declare_parameter('recorder.chunk_bytes', 64 * 1024, ro).value
         period = self.declare_parameter('recorder.flush_period_s', 1.0, ro).value
+        params_file = self.declare_parameter('recorder.params_file', '', ro).value
         if not out:
             raise c.ParameterError('recorder.output_dir: must name the bag directory to create')
         try:
             self.writer = bag.BagWriter(out, chunk_bytes=int(chunk), flush_period_s=float(period))
         except bag.BagError as exc:
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
+        if params_file:                     # make the bag self-describing
+            from fluid_ros import records, scenarios
+            self.writer.add_record('fluid_ros',
+                                   records.params_record(scenarios.load_file(params_file)))
         self.done, self.exit_code = Future(), 0
         self._types: dict[str, str] = {}
         self._subs: dict[str, object] = {}

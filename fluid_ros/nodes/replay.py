@@ -1,0 +1,107 @@
+"""``replay``: republish a bag with its original timing and a /clock, like ``ros2 bag play``.
+
+Messages go out as the serialized bytes that were recorded, on publishers whose QoS
+follows the recorded ``offered_qos_profiles``. ``replay.rate`` scales time;
+``replay.topics`` (empty = all) selects topics. /clock carries the bag's log time.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+
+import yaml
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+
+from fluid_ros import bag
+from fluid_ros.nodes import common as c
+
+
+def _msg_class(type_name: str) -> type:
+    pkg, _, name = type_name.partition('/msg/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def _qos(text: str | None) -> QoSProfile:
+    prof = (yaml.safe_load(text) or [{}])[0] if text else {}
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=int(prof.get('depth', 10) or 10),
+        reliability=(ReliabilityPolicy.BEST_EFFORT if prof.get('reliability') == 'best_effort'
+                     else ReliabilityPolicy.RELIABLE),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL
+                    if prof.get('durability') == 'transient_local'
+                    else DurabilityPolicy.VOLATILE))
+
+
+class ReplayNode(Node):
+    """Bag → topics at the recorded pace × rate."""
+
+    def __init__(self) -> None:
+        super().__init__('replay')
+        ro = ParameterDescriptor(read_only=True)
+        path = self.declare_parameter('replay.bag', '', ro).value
+        self.rate = float(self.declare_parameter('replay.rate', 1.0, ro).value)
+        topics = self.declare_parameter('replay.topics', Parameter.Type.STRING_ARRAY, ro).value
+        self.wait_s = float(self.declare_parameter('replay.wait_for_subscribers_s', 5.0,
+                                                   ro).value)
+        if not path:
+            raise c.ParameterError('replay.bag: name the bag to play')
+        if not (0.0 < self.rate <= 1e6):
+            raise c.ParameterError(f'replay.rate: must be in (0, 1e6], got {self.rate}')
+        wanted = set(topics or [])
+        try:
+            qos = {t['topic_metadata']['name']: t['topic_metadata']
+                   for t in bag.info(path)['topics_with_message_count']}
+            self.messages = [m for m in bag.read(path) if not wanted or m.topic in wanted]
+        except bag.BagError as exc:
+            raise c.ParameterError(f'replay.bag: {exc}') from None
+        if not self.messages:
+            raise c.ParameterError(f'replay.bag: {path} has no messages on {sorted(wanted)}')
+        self.pubs = {}
+        for m in self.messages:
+            if m.topic not in self.pubs:
+                q = qos.get(m.topic, {}).get('offered_qos_profiles')
+                self.pubs[m.topic] = self.create_publisher(
+                    _msg_class(m.type), m.topic, _qos(yaml.safe_dump(q) if q else None))
+        self.clock_pub = self.create_publisher(Clock, '/clock', c.QOS_CLOCK)
+        self.t0 = self.messages[0].log_time_ns
+        self.i = 0
+        self.start: float | None = None
+        self.created = time.monotonic()
+        self.done, self.exit_code = Future(), 0
+        self.create_timer(0.002, self.tick, clock=c.STEADY)
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        if self.start is None:               # give subscribers a moment to match
+            matched = all(p.get_subscription_count() > 0 for p in self.pubs.values())
+            if not matched and now - self.created < self.wait_s:
+                return
+            self.start = now
+        bag_now = self.t0 + int((now - self.start) * self.rate * 1e9)
+        while self.i < len(self.messages) and self.messages[self.i].log_time_ns <= bag_now:
+            m = self.messages[self.i]
+            self.pubs[m.topic].publish(m.data)
+            self.i += 1
+        msg = Clock()
+        t = min(bag_now, self.messages[-1].log_time_ns)
+        msg.clock.sec, msg.clock.nanosec = t // 10**9, t % 10**9
+        self.clock_pub.publish(msg)
+        if self.i >= len(self.messages) and not self.done.done():
+            self.create_timer(0.5, lambda: self.done.done() or self.done.set_result(True),
+                              clock=c.STEADY)
+            self.i += 1                      # set the stop timer once
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: ``ros2 run fluid_ros replay --ros-args -p replay.bag:=BAG``."""
+    return c.run(ReplayNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
