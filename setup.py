@@ -41,11 +41,13 @@ setup(
         'matplotlib>=3.7',
         'mcap>=1.2,<2',
         'mcap-ros2-support>=0.5,<1',
+        'zstandard>=0.21',
+        'rosbags==0.11.9',          # typestore: CDR for bags recorded without rclpy
     ],
     extras_require={
         'ros-wheels': ROS_WHEELS,
         # colcon + ament_package: the test that builds the package the way a ROS 2 user does
-        'test': ['pytest>=8', 'ruff==0.17.7', 'rosbags==0.11.9', 'colcon-core==0.21.3',
+        'test': ['pytest>=8', 'ruff==0.17.7', 'colcon-core==0.21.3',
                  'colcon-ros==0.5.0', 'ros-ament-package==0.17.2'],
         'bench': ['do-mpc==5.1.2'],
     },

@@ -99,7 +99,7 @@ def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth:
     return yaml.safe_dump([prof], sort_keys=False)
 
 
-QOS_DATA = qos_yaml()                                        # msg_docs/topics.md: data
+QOS_DATA = qos_yaml(depth=100)                               # msg_docs/topics.md: data
 QOS_DIAG = qos_yaml(durability='transient_local', depth=100)  # /diagnostics
 
 
@@ -122,6 +122,7 @@ class BagWriter:
     path: Path
     chunk_bytes: int = 64 * 1024
     flush_period_s: float = 1.0
+    defer_flush: bool = False      # True: the owner calls maybe_flush() (off the hot path)
     topics: dict[str, Topic] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -173,7 +174,8 @@ class BagWriter:
         t.count += 1
         self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
         self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
-        self.maybe_flush()
+        if not self.defer_flush:
+            self.maybe_flush()
 
     def maybe_flush(self) -> None:
         """Flush if the chunk in progress is older than ``flush_period_s``."""
@@ -260,10 +262,17 @@ class Message:
     data: bytes
 
 
+def _decode_errors() -> tuple[type[BaseException], ...]:
+    """What a damaged MCAP raises while being read (framing, CRC, decompression)."""
+    import zstandard
+    from mcap.exceptions import McapError
+    return (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error,
+            zstandard.ZstdError)
+
+
 def read(bag: str | Path, topics: set[str] | None = None,
          validate_crcs: bool = True) -> Iterator[Message]:
     """Decoded messages in log-time order (chunk CRCs checked); BagError on a bad file."""
-    from mcap.exceptions import McapError
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     path = mcap_file(bag)
@@ -275,7 +284,7 @@ def read(bag: str | Path, topics: set[str] | None = None,
                     topics=sorted(topics) if topics else None, log_time_order=True):
                 yield Message(channel.topic, schema.name if schema else '', message.log_time,
                               decoded, message.data)
-    except (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error) as exc:
+    except _decode_errors() as exc:
         raise BagError(f'{path}: unreadable, truncated or corrupted MCAP '
                        f'({type(exc).__name__}: {exc}); an unfinished recording can be '
                        'rescued with: fluid-ros bag-recover BAG OUT') from None
@@ -296,13 +305,12 @@ def info(bag: str | Path) -> dict[str, Any]:
 
 def records_of(bag: str | Path, name: str) -> list[dict[str, str]]:
     """The MCAP metadata records called ``name`` (e.g. ``rosbag2``, ``fluid_ros``)."""
-    from mcap.exceptions import McapError
     from mcap.reader import make_reader
     path = mcap_file(bag)
     try:
         with open(path, 'rb') as fh:
             return [dict(m.metadata) for m in make_reader(fh).iter_metadata() if m.name == name]
-    except (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error) as exc:
+    except _decode_errors() as exc:
         raise BagError(f'{path}: unreadable MCAP ({type(exc).__name__}: {exc})') from None
 
 
@@ -312,7 +320,6 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, int]:
     Streams the file from the start and stops at the first incomplete or corrupt record:
     after a SIGKILL that is the chunk that was being written. Returns per-topic counts.
     """
-    from mcap.exceptions import McapError
     from mcap.records import Channel, Metadata, Schema
     from mcap.records import Message as McapMessage
     from mcap.stream_reader import StreamReader
@@ -337,7 +344,7 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, int]:
                                           ch.metadata.get('offered_qos_profiles'),
                                           ch.metadata.get('topic_type_hash', ''))
                         out.write(ch.topic, rec.data, rec.log_time, rec.publish_time)
-            except (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error):
+            except _decode_errors():
                 pass                                   # the torn tail: stop here
     finally:
         out.close()

@@ -23,3 +23,24 @@ def paper_noise() -> dict:
 @pytest.fixture(scope='session')
 def model(paper):
     return assembly.model(paper)
+
+
+def fluid_ros_cli(args, env=None, timeout=300):
+    """Run the ``fluid-ros`` console script (or the module) and capture its output."""
+    import subprocess
+    exe = Path(sys.executable).parent / 'fluid-ros'
+    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
+    return subprocess.run(cmd + list(args), env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope='session')
+def lockstep_run(tmp_path_factory):
+    """One graph run of paper-noise, both loops, lockstep (shared by graph and bag tests)."""
+    from rosutil import env_for, fresh_domain
+    out = tmp_path_factory.mktemp('launch')
+    d = fresh_domain()
+    r = fluid_ros_cli(['launch', '--scenario', 'paper-noise', '--controllers', 'rhc,pid',
+                       '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d)],
+                      env_for(d))
+    return r, out

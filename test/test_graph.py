@@ -6,9 +6,7 @@ import json
 import math
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,21 +18,6 @@ from fluid_ros import records, scenarios, sim
 from fluid_ros.nodes import common as c
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-
-def fluid_ros(args, env, timeout=300):
-    exe = Path(sys.executable).parent / 'fluid-ros'
-    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
-    return subprocess.run(cmd + args, env=env, capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture(scope='module')
-def lockstep_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp('launch')
-    d = fresh_domain()
-    r = fluid_ros(['launch', '--scenario', 'paper-noise', '--controllers', 'rhc,pid',
-                   '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d)], env_for(d))
-    return r, out
 
 
 def test_launch_runs_the_paper_scenario_through_the_graph(lockstep_run):

@@ -51,9 +51,10 @@ INFUSED = 'pump/infused_volume'
 PLAN = 'controller/plan'
 DIAGNOSTICS = '/diagnostics'
 
-# Every data topic: reliable, volatile, keep last 10 — a lost sample is a fault, and a
-# late joiner must not act on old values.
-QOS_DATA = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+# Every data topic: reliable, volatile, keep last 100 — a lost sample is a fault (the depth
+# absorbs a busy reader, e.g. the recorder, in a fast lockstep run; with 10 the PID loop's
+# recorder lost samples), and a late joiner must not act on old values.
+QOS_DATA = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 # /clock: reliable writer, depth 1 (rclpy's time source reads it best-effort).

@@ -51,10 +51,15 @@ class RecorderNode(Node):
         chunk = self.declare_parameter('recorder.chunk_bytes', 64 * 1024, ro).value
         period = self.declare_parameter('recorder.flush_period_s', 1.0, ro).value
         params_file = self.declare_parameter('recorder.params_file', '', ro).value
+        # True: wait for the loop's patient/controller/pump before subscribing the true BV
+        # (the start-up chain); False: everything at once (e.g. recording a replay).
+        self.wait_for_loop = bool(self.declare_parameter('recorder.wait_for_loop', True,
+                                                         ro).value)
         if not out:
             raise c.ParameterError('recorder.output_dir: must name the bag directory to create')
         try:
-            self.writer = bag.BagWriter(out, chunk_bytes=int(chunk), flush_period_s=float(period))
+            self.writer = bag.BagWriter(out, chunk_bytes=int(chunk), flush_period_s=float(period),
+                                        defer_flush=True)   # fsync from the timer, not here
         except bag.BagError as exc:
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
         if params_file:                     # make the bag self-describing
@@ -65,9 +70,9 @@ class RecorderNode(Node):
         self._types: dict[str, str] = {}
         self._subs: dict[str, object] = {}
         for rel, cls in TOPICS:
-            if rel != c.TRUE_BV:
+            if rel != c.TRUE_BV or not self.wait_for_loop:
                 self.subscribe(rel, cls)
-        self.armed = False
+        self.armed = not self.wait_for_loop
         self.create_timer(0.05, self.tick, clock=c.STEADY)
 
     def subscribe(self, rel: str, cls: type) -> None:

@@ -1,0 +1,297 @@
+"""Recordings: rosbag2 compatibility, replay, redrive, crash safety, bad files, bags/."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import fluid_ros_cli
+from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until
+from std_msgs.msg import Float64
+
+from fluid_ros import bag, records, scenarios
+from fluid_ros.nodes import common as c
+from fluid_ros.redrive import compare
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA_TOPICS = ['patient/blood_volume', 'patient/blood_volume_true', 'patient/hemorrhage_rate',
+               'infusion_rate/command', 'pump/infusion_rate', 'pump/infused_volume']
+
+
+def same(a, b, what):
+    """Equal to float precision (None, e.g. never settled, must match None)."""
+    if a is None or b is None:
+        assert a is b, what
+    else:
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-9), what
+
+
+@pytest.fixture(scope='module')
+def graph_bags(lockstep_run):
+    r, out = lockstep_run
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out
+
+
+@pytest.fixture(scope='module')
+def inproc_bags(tmp_path_factory):
+    out = tmp_path_factory.mktemp('sim')
+    r = fluid_ros_cli(['simulate', '--scenario', 'paper-noise', '--out', str(out),
+                       '--bag', str(out / 'bags')])
+    assert r.returncode == 0, r.stderr
+    return out / 'bags'
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('ctrl', ['rhc', 'pid'])
+def test_graph_bag_reads_with_rosbags_and_mcap(graph_bags, ctrl):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    path = graph_bags / ctrl / 'bag'
+    counts: dict[str, int] = {}
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as rd:
+        for con, _, raw in rd.messages():
+            rd.deserialize(raw, con.msgtype)            # every message decodes
+            counts[con.topic] = counts.get(con.topic, 0) + 1
+        qos = {con.topic: con.ext.offered_qos_profiles[0] for con in rd.connections}
+        hashes = {con.topic: con.digest for con in rd.connections}
+    ns = f'/{ctrl}/'
+    expected = {ns + t for t in DATA_TOPICS} | {'/diagnostics'}
+    if ctrl == 'rhc':
+        expected.add(ns + 'controller/plan')
+    assert set(counts) == expected
+    assert counts[ns + 'patient/blood_volume'] == 60
+    assert counts[ns + 'patient/blood_volume_true'] == 61
+    assert counts[ns + 'infusion_rate/command'] == 60
+    assert counts[ns + 'pump/infusion_rate'] == 60
+    assert counts['/diagnostics'] >= 121
+    for t in expected - {'/diagnostics'}:
+        # (depth is not part of DDS discovery: offered profiles report 0, as ros2 bag's do)
+        assert qos[t].reliability.name == 'RELIABLE' and qos[t].durability.name == 'VOLATILE'
+    assert qos['/diagnostics'].durability.name == 'TRANSIENT_LOCAL'
+    assert all(h.startswith('RIHS01_') for h in hashes.values())
+    # mcap's own reader with chunk CRCs checked agrees
+    mc: dict[str, int] = {}
+    for m in bag.read(path, validate_crcs=True):
+        mc[m.topic] = mc.get(m.topic, 0) + 1
+    assert mc == counts
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('ctrl', ['rhc', 'pid'])
+def test_metadata_yaml_matches_the_mcap(graph_bags, ctrl):
+    from mcap.reader import make_reader
+    path = graph_bags / ctrl / 'bag'
+    info = bag.info(path)
+    assert info['version'] == bag.ROSBAG2_VERSION and info['storage_identifier'] == 'mcap'
+    times, counts = [], {}
+    with open(bag.mcap_file(path), 'rb') as fh:
+        reader = make_reader(fh)
+        for _, ch, msg in reader.iter_messages():
+            times.append(msg.log_time)
+            counts[ch.topic] = counts.get(ch.topic, 0) + 1
+        rosbag2 = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
+        profile = reader.get_header().profile
+    assert profile == 'ros2'
+    assert info['message_count'] == sum(counts.values())
+    assert {t['topic_metadata']['name']: t['message_count']
+            for t in info['topics_with_message_count']} == counts
+    assert info['starting_time']['nanoseconds_since_epoch'] == min(times)
+    assert info['duration']['nanoseconds'] == max(times) - min(times)
+    assert info['relative_file_paths'] == [bag.mcap_file(path).name]
+    assert yaml.safe_load(rosbag2[0].metadata['serialized_metadata'])['message_count'] == \
+        info['message_count']
+    # log times are sim time: the session spans 60 min
+    assert max(times) - min(times) == pytest.approx(60 * 60e9, abs=1e6)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('ctrl', ['rhc', 'pid'])
+def test_in_process_bag_equals_graph_bag(graph_bags, inproc_bags, ctrl):
+    rep = compare(graph_bags / ctrl / 'bag', inproc_bags / ctrl / 'bag')
+    for t in DATA_TOPICS:
+        assert rep[t]['count_a'] == rep[t]['count_b'], t
+        assert rep[t]['max_abs_diff'] <= 1e-6, t
+    assert rep['/diagnostics']['count_a'] >= rep['/diagnostics']['count_b']
+
+
+def test_redrive_reproduces_the_recorded_commands(inproc_bags, tmp_path):
+    for ctrl in ('rhc', 'pid'):
+        r = fluid_ros_cli(['redrive', str(inproc_bags / ctrl / 'bag'), '--controller', ctrl,
+                           '--out', str(tmp_path / ctrl)])
+        assert r.returncode == 0, r.stderr
+        res = json.loads((tmp_path / ctrl / 'redrive.json').read_text())
+        assert res['steps'] == 60 and res['max_abs_diff'] <= 1e-9
+        assert res['first_divergence_min'] is None
+    # a different controller on the same recording diverges at once, and says when
+    r = fluid_ros_cli(['redrive', str(inproc_bags / 'rhc' / 'bag'), '--controller', 'pid',
+                       '--out', str(tmp_path / 'x')])
+    res = json.loads((tmp_path / 'x' / 'redrive.json').read_text())
+    assert res['first_divergence_min'] == 0.0 and res['max_abs_diff'] > 1.0
+
+
+def test_report_from_bags_matches_the_simulator(inproc_bags, tmp_path):
+    r = fluid_ros_cli(['report', str(inproc_bags), '--out', str(tmp_path)])
+    assert r.returncode == 0, r.stderr
+    got = json.loads((tmp_path / 'summary.json').read_text())['controllers']
+    want = json.loads((inproc_bags.parent / 'summary.json').read_text())['controllers']
+    for ctrl in ('rhc', 'pid'):
+        for k in ('final_bv_ml', 'overshoot_pct', 'settling_time_min', 'iae_ml_min',
+                  'mdpe_pct', 'mdape_pct', 'wobble_pct', 'divergence_pct_per_h',
+                  'total_volume_ml', 'peak_rate_ml_min', 'first_dose_ml_min',
+                  'bound_violations'):
+            same(got[ctrl][k], want[ctrl][k], (ctrl, k))
+    assert (tmp_path / 'figure.png').stat().st_size > 10000
+
+
+@pytest.mark.parametrize('scenario', ['paper', 'paper-noise'])
+def test_example_bags_are_readable_and_reproduce_their_summary(scenario, tmp_path):
+    d = ROOT / 'bags' / scenario
+    for ctrl in ('rhc', 'pid'):
+        assert bag.mcap_file(d / ctrl / 'bag').stat().st_size < 1_000_000
+    stored = json.loads((d / 'summary.json').read_text())['controllers']
+    for ctrl in ('rhc', 'pid'):
+        rec = records.from_bag(d / ctrl / 'bag')[ctrl]
+        p = records.params_from_bag(d / ctrl / 'bag')
+        assert p['scenario.name'] == scenario
+        got = records.summary(rec, p)
+        keys = ['final_bv_ml', 'iae_ml_min', 'mdape_pct', 'total_volume_ml',
+                'first_dose_ml_min', 'bound_violations', 'settling_time_min']
+        for k in keys + (['plan_fidelity_ml'] if ctrl == 'rhc' else []):
+            same(got[k], stored[ctrl][k], (ctrl, k))
+
+
+@pytest.mark.ros
+def test_replay_into_a_fresh_graph_reproduces_the_messages(inproc_bags, tmp_path):
+    d = fresh_domain()
+    src = inproc_bags / 'rhc' / 'bag'
+    out = tmp_path / 'replayed'
+    rec = subprocess.Popen([sys.executable, '-m', 'fluid_ros.nodes', 'recorder', '--ros-args',
+                            '-r', '__ns:=/rhc', '-p', 'use_sim_time:=true',
+                            '-p', f'recorder.output_dir:={out}',
+                            '-p', 'recorder.wait_for_loop:=false'], env=env_for(d),
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(1.0)
+        r = fluid_ros_cli(['replay', str(src), '--rate', '300', '--domain-id', str(d)],
+                          env_for(d), timeout=120)         # 60 sim-min in 12 s
+        assert r.returncode == 0, r.stdout + r.stderr
+    finally:
+        rec.send_signal(signal.SIGINT)
+        rec.communicate(timeout=20)
+    assert rec.returncode == 0
+    rep = compare(src, out)
+    for t in DATA_TOPICS + ['controller/plan']:
+        assert rep[t]['count_b'] == rep[t]['count_a'], t
+    for t in DATA_TOPICS:
+        assert rep[t]['max_abs_diff'] == 0.0, t
+    # original timing: log times (sim, from the replayed /clock) within 0.05 min
+    a = [m.log_time_ns for m in bag.read(src, {'/rhc/patient/blood_volume'})]
+    b = [m.log_time_ns for m in bag.read(out, {'/rhc/patient/blood_volume'})]
+    assert np.max(np.abs(np.array(a) - np.array(b))) / 60e9 < 0.05
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_sigkill_of_the_recorder_loses_at_most_the_last_chunk(tmp_path):
+    d = fresh_domain()
+    rate = 60.0
+    p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=rate,
+                    graph__expect_recorder=True)
+    out = tmp_path / 'bag'
+    nodes = Nodes(tmp_path, d)
+    nodes.start('recorder', p, extra=('-p', f'recorder.output_dir:={out}',
+                                      '-p', 'recorder.flush_period_s:=0.2'))
+    for exe in ('pump', 'controller', 'patient'):
+        nodes.start(exe, p)
+    seen = []
+    try:
+        with ros_context(d) as (node, ex):
+            node.create_subscription(Float64, '/t/patient/blood_volume',
+                                     lambda m: seen.append(m.data), c.QOS_DATA)
+            assert spin_until(ex, lambda: len(seen) >= 6, 60), nodes.log('patient')
+            nodes.procs['recorder'].send_signal(signal.SIGKILL)
+            n_at_kill = len(seen)
+            nodes.procs['recorder'].wait(10)
+    finally:
+        nodes.stop_all()
+    # the unfinished file is refused with a pointer to the rescue command ...
+    with pytest.raises(bag.BagError, match='bag-recover'):
+        list(bag.read(out))
+    r = fluid_ros_cli(['bag-recover', str(out), str(tmp_path / 'rescued')])
+    assert r.returncode == 0, r.stderr
+    got = [m.msg.data for m in bag.read(tmp_path / 'rescued', {'/t/patient/blood_volume'})]
+    # ... which keeps everything but at most one flush period (0.2 s wall = 0.2 sim-min here);
+    # the probe may have joined after the first samples, the recorder did not
+    start = got.index(seen[0])
+    assert got[start:] == seen[:len(got) - start]
+    assert len(got) - start >= n_at_kill - 1
+
+
+def test_truncated_corrupted_and_missing_bags_give_clear_errors(tmp_path):
+    good = ROOT / 'bags' / 'paper' / 'rhc' / 'bag'
+    trunc = tmp_path / 'trunc'
+    shutil.copytree(good, trunc)
+    f = bag.mcap_file(trunc)
+    data = f.read_bytes()
+    f.write_bytes(data[: len(data) // 2])
+    corrupt = tmp_path / 'corrupt'
+    shutil.copytree(good, corrupt)
+    f = bag.mcap_file(corrupt)
+    b = bytearray(f.read_bytes())
+    for i in range(len(b) // 2, len(b) // 2 + 64):     # inside a message chunk
+        b[i] ^= 0xFF
+    f.write_bytes(bytes(b))
+    for path, match in ((trunc, 'truncated'), (corrupt, 'corrupted'),
+                        (tmp_path / 'nope', 'no such bag')):
+        with pytest.raises(bag.BagError, match=match):
+            list(bag.read(path))
+        r = fluid_ros_cli(['report', str(path), '--out', str(tmp_path / 'r')])
+        assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
+
+
+def test_recorder_refuses_unwritable_or_existing_output(tmp_path):
+    blocker = tmp_path / 'file'
+    blocker.write_text('x')
+    busy = tmp_path / 'busy'
+    busy.mkdir()
+    (busy / 'something').write_text('x')
+    for target, match in ((blocker / 'bag', 'cannot create bag'), (busy, 'not empty')):
+        r = subprocess.run([sys.executable, '-m', 'fluid_ros.nodes', 'recorder', '--ros-args',
+                            '-p', f'recorder.output_dir:={target}'],
+                           env=env_for(fresh_domain()), capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 2 and match in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_disk_full_is_a_clear_error(tmp_path):
+    import errno
+
+    class FullDisk:
+        def __init__(self, fh):
+            self.fh = fh
+
+        def write(self, b):
+            raise OSError(errno.ENOSPC, 'No space left on device')
+
+        def __getattr__(self, name):
+            return getattr(self.fh, name)
+    w = bag.BagWriter(tmp_path / 'b', flush_period_s=3600)
+    w.add_topic('/x', 'std_msgs/msg/Float64')
+    w.write('/x', b'\x00\x01\x00\x00' + bytes(8), 0)
+    w._mcap._Writer__stream = FullDisk(w._fh)   # the stream mcap writes into
+    with pytest.raises(bag.BagError, match='No space left'):
+        w.flush()
+
+
+def test_parameters_are_embedded_and_validated():
+    p = records.params_from_bag(ROOT / 'bags' / 'paper-noise' / 'rhc' / 'bag')
+    assert p == scenarios.load('paper-noise')
