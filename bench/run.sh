@@ -8,3 +8,4 @@ venv=$("$root/scripts/setup-venv.sh")
 cd "$root"
 "$venv/bin/python" bench/bench_core.py "$@"
 "$venv/bin/python" bench/bench_graph.py
+"$venv/bin/python" bench/bench_recorder.py
