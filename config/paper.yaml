@@ -30,6 +30,14 @@
       safe_rate_ml_min: 0.0  # [mL/min] rate in the safe state (0 = stop; >0 keep-vein-open); assumed
       response_lag_s: 0.0  # [s] simulated pump: delay before a new rate takes effect (paced mode); assumed
       publish_period_s: 0.5  # [s] paced/HIL: period of delivered-rate and volume reports (wall clock); assumed
+      backend: simulated  # [-] pump driver backend; -
+      port: ''  # [-] serial: device path (e.g. /dev/ttyUSB0 or a stand-in pty); -
+      baud: 19200  # [baud] serial: line speed; NE-1000 manual (default 19200)
+      reply_timeout_s: 0.5  # [s] serial: wait for each reply before a fault; assumed
+      poll_period_s: 0.5  # [s] serial: period of volume/status polls (wall); assumed
+      syringe_diameter_mm: 29.2  # [mm] serial: syringe inside diameter; BD 60 mL plastic syringe (NE-1000 manual table)
+      device_safe_mode_s: 10  # [s] serial: the pump's own communication watchdog (SAF), 0 = off; NE-1000 manual
+      delivery_tolerance: 0.1  # [-] serial: relative measured-vs-commanded delivery error that counts as a fault; assumed
     graph:
       mode: lockstep  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; DESIGN.md
       real_time_factor: 1.0  # [-] paced mode: sim seconds per wall second; assumed

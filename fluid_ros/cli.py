@@ -220,8 +220,12 @@ def cmd_launch(args: argparse.Namespace) -> int:
         over.append(f'graph.mode={args.mode}')
     if args.rate is not None:
         over.append(f'graph.real_time_factor={args.rate}')
+    if args.pump == 'serial':
+        over += ['pump.backend=serial', f'pump.port={args.port or ""}']
     params = load_params(args.scenario, over)
     names = _controllers(args.controllers)
+    if args.pump == 'serial' and len(names) != 1:
+        raise ParameterError('--pump serial drives one physical pump: name one controller')
     out = _out_dir(args.out)
     env = launcher.ros_env(args.domain_id)
     print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="
@@ -402,6 +406,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default='out/launch', help='output directory')
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or a fresh one)')
+    p.add_argument('--pump', choices=('simulated', 'serial'), default=None,
+                   help="pump backend (default: the scenario's pump.backend)")
+    p.add_argument('--port', default=None, help='serial device for --pump serial')
     p.set_defaults(func=cmd_launch)
 
     p = sub.add_parser('report', help='metrics and figure from bags',

@@ -147,6 +147,24 @@ SCHEMA: tuple[ParamSpec, ...] = (
       read_only=True),
     S('pump.publish_period_s', float, 0.5, 's',
       'paced/HIL: period of delivered-rate and volume reports (wall clock)', ASSUMED, 0.01, 10),
+    S('pump.backend', str, 'simulated', '-', 'pump driver backend', '-',
+      choices=('simulated', 'serial'), read_only=True),
+    S('pump.port', str, '', '-', 'serial: device path (e.g. /dev/ttyUSB0 or a stand-in pty)',
+      '-', read_only=True),
+    S('pump.baud', int, 19200, 'baud', 'serial: line speed', 'NE-1000 manual (default 19200)',
+      300, 115200, read_only=True),
+    S('pump.reply_timeout_s', float, 0.5, 's', 'serial: wait for each reply before a fault',
+      ASSUMED, 0.01, 10, read_only=True),
+    S('pump.poll_period_s', float, 0.5, 's', 'serial: period of volume/status polls (wall)',
+      ASSUMED, 0.05, 10, read_only=True),
+    S('pump.syringe_diameter_mm', float, 29.2, 'mm', 'serial: syringe inside diameter',
+      'BD 60 mL plastic syringe (NE-1000 manual table)', 0.1, 50, read_only=True),
+    S('pump.device_safe_mode_s', int, 10, 's',
+      "serial: the pump's own communication watchdog (SAF), 0 = off", 'NE-1000 manual',
+      0, 255, read_only=True),
+    S('pump.delivery_tolerance', float, 0.10, '-',
+      'serial: relative measured-vs-commanded delivery error that counts as a fault', ASSUMED,
+      0.001, 1, read_only=True),
     S('graph.mode', str, 'lockstep', '-',
       'lockstep: patient waits for each delivery (deterministic); paced: real-time factor',
       'DESIGN.md', choices=('lockstep', 'paced')),
@@ -244,6 +262,14 @@ def validate(values: Mapping[str, Any]) -> dict[str, Any]:
         raise ParameterError('pump.safe_rate_ml_min exceeds pump.u_max_ml_min')
     if m['rhc.fallback_rate_ml_min'] > m['pump.u_max_ml_min']:
         raise ParameterError('rhc.fallback_rate_ml_min exceeds pump.u_max_ml_min')
+    if m['pump.backend'] == 'serial':
+        if not m['pump.port']:
+            raise ParameterError('pump.port: the serial backend needs a device path')
+        if m['graph.mode'] != 'paced':
+            raise ParameterError('pump.backend: serial needs graph.mode paced (real hardware '
+                                 'runs on wall time)')
+    if m['graph.mode'] == 'lockstep' and m['pump.response_lag_s'] > 0:
+        raise ParameterError('pump.response_lag_s: a lag needs graph.mode paced')
     periods = m['scenario.duration_min'] / m['scenario.control_period_min']
     if abs(periods - round(periods)) > 1e-9:
         raise ParameterError('scenario.duration_min must be a whole number of control periods')

@@ -112,6 +112,10 @@ class ControllerNode(c.FluidNode):
         if k >= self.n_steps:
             return
         t = k * self.h_min
+        asked = self.ctrl.last_rate_ml_min
+        if self.delivered is not None and asked > 1.0 and self.delivered < 0.5 * asked:
+            self.diagnose(c.WARN, f'pump reports {self.delivered:g} mL/min delivered while '
+                          f'{asked:g} was commanded: not delivering', delivered=self.delivered)
         dec = self.ctrl.step(t, z, self.infused_ml, applied_rate_ml_min=self.delivered)
         self.pub_cmd.publish(Float64(data=float(dec.rate_ml_min)))
         self.k, self.last_step_k, self.last_step_wall = k + 1, k, time.monotonic()

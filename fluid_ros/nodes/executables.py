@@ -10,6 +10,7 @@ ENTRY: dict[str, str] = {
     'pump': 'fluid_ros.nodes.pump:main',
     'recorder': 'fluid_ros.nodes.recorder:main',
     'replay': 'fluid_ros.nodes.replay:main',
+    'pump_standin': 'fluid_ros.pump_standin:main',
 }
 
 

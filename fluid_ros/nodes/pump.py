@@ -22,6 +22,7 @@ import time
 from std_msgs.msg import Float64
 
 from fluid_ros import assembly
+from fluid_ros import ne1000 as ne
 from fluid_ros.nodes import common as c
 from fluid_ros.pump import CommandWatchdog, PumpBackend, PumpSafety, SimulatedPumpBackend
 
@@ -116,9 +117,117 @@ class PumpNode(c.FluidNode):
         self.backend.stop()
 
 
+
+
+class SerialPumpNode(PumpNode):
+    """The pump node on a real (or stand-in) NE-1000: measured delivery, fault handling.
+
+    Faults (no reply, garbled reply, pump alarm, device unplugged, rate read-back or
+    delivery mismatch) → ERROR diagnostic, best-effort STP, delivered rate reported as 0
+    (nothing is confirmed), commands held. Resume rule: communication must be healthy
+    again (a successful poll; after an unplug, a successful reopen and re-configuration
+    with the pump stopped) *and* a new valid command must arrive after that.
+    """
+
+    def __init__(self) -> None:
+        from fluid_ros.pump_serial import SerialPumpBackend
+        super().__init__()
+        p = self.params
+        self.backend = SerialPumpBackend(
+            p['pump.port'], p['pump.baud'], p['pump.reply_timeout_s'],
+            p['pump.syringe_diameter_mm'], p['pump.device_safe_mode_s'],
+            p['pump.u_max_ml_min'], delivery_tolerance=p['pump.delivery_tolerance'],
+            window_s=3.0 * p['pump.poll_period_s'],        # rate = volume slope over 3 polls
+            time_scale=p['graph.real_time_factor'])
+        self.fault: str | None = None
+        self.healthy_since_fault = False
+        self.wanted = 0.0
+        self._last_reopen = 0.0
+        try:
+            self.backend.open()
+        except ne.ProtocolError as exc:
+            self.on_fault(exc)
+        self.steady_timer(p['pump.poll_period_s'], self.poll)
+
+    def on_fault(self, exc: Exception) -> None:
+        kind = getattr(exc, 'kind', 'error')
+        first = self.fault is None
+        self.fault, self.healthy_since_fault = kind, False
+        self.backend.stop()
+        self.rate = 0.0
+        if first:
+            self.diagnose(c.ERROR, f'pump fault ({kind}): {exc}; stopped, commands held',
+                          fault=kind)
+        self.pub_rate.publish(Float64(data=0.0))
+        self.pub_vol.publish(Float64(data=self.safety.infused_ml))
+
+    def apply(self, rate: float) -> None:
+        self.wanted = rate
+        if self.fault is not None:
+            if not self.healthy_since_fault:
+                self.diagnose(c.WARN, f'command {rate:g} mL/min held: pump fault ({self.fault})')
+                return
+            self.diagnose(c.WARN, f'fault {self.fault} cleared by a new valid command: resuming')
+            self.fault = None
+        try:
+            self.backend.set_rate(rate, self.sim_s())
+            self.rate = rate
+        except ne.ProtocolError as exc:
+            self.on_fault(exc)
+
+    def poll(self) -> None:
+        if self.fault == 'disconnected' and self.backend._ser is None:
+            if time.monotonic() - self._last_reopen < 1.0:
+                return
+            self._last_reopen = time.monotonic()
+            try:
+                self.backend.open()
+                self.healthy_since_fault = True
+                self.diagnose(c.WARN, 'pump reconnected and stopped; waiting for a new command')
+            except ne.ProtocolError:
+                return
+            return
+        try:
+            reading = self.backend.poll()
+        except ne.ProtocolError as exc:
+            self.on_fault(exc)
+            return
+        if self.fault is not None and not self.healthy_since_fault:
+            self.healthy_since_fault = True
+            self.diagnose(c.WARN, f'pump answers again after {self.fault}; waiting for a new '
+                          'command')
+        self.safety.infused_ml = max(self.safety.infused_ml, reading.volume_ml)
+        # the cap, checked against the measured volume one poll ahead
+        period_min = self.params['pump.poll_period_s'] / 60.0 * max(
+            1.0, self.params['graph.real_time_factor'])
+        if self.rate > 0 and self.safety.cap_rate(self.rate, period_min) < self.rate:
+            self.diagnose(c.WARN, 'volume cap reached: stopping the pump')
+            self.apply(0.0)
+        delivered = 0.0 if self.fault else reading.rate_ml_min
+        self.pub_vol.publish(Float64(data=reading.volume_ml))
+        self.pub_rate.publish(Float64(data=delivered))
+
+    def report(self) -> None:
+        """Reports come from polls of the device, not from the commands."""
+
+    def integrate(self) -> None:
+        """The device measures its own volume."""
+
+
 def main(args: list[str] | None = None) -> int:
-    """Entry point: ``ros2 run fluid_ros pump``."""
-    return c.run(PumpNode, args)
+    """Entry point: ``ros2 run fluid_ros pump`` (backend from ``pump.backend``)."""
+    import sys as _sys
+    argv = args if args is not None else _sys.argv
+    serial = any(a.replace(' ', '') in ('pump.backend:=serial',) for a in argv)
+    if not serial:
+        for i, a in enumerate(argv):
+            if a == '--params-file' and i + 1 < len(argv):
+                from fluid_ros import scenarios
+                try:
+                    serial = scenarios.load_file(argv[i + 1])['pump.backend'] == 'serial'
+                except c.ParameterError:
+                    pass                    # the node itself reports the bad file
+    return c.run(SerialPumpNode if serial else PumpNode, args)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,14 @@
+# HIL smoke test: 5 sim-min of the paper scenario, paced at 30x (2 s wall per
+# control period), for a run with a pump in the loop:
+#   pump_standin --link /tmp/pump0 --time-scale 30 &
+#   fluid-ros launch --scenario hil-smoke --controllers rhc --pump serial --port /tmp/pump0
+/**:
+  ros__parameters:
+    scenario:
+      name: hil-smoke  # [-] scenario label; -
+      duration_min: 5.0  # [min] session length; Grant & Mirinejad, Sec. III (60 min)
+    pump:
+      command_timeout_s: 6.0  # [s] command silence before the pump goes to its safe state (steady clock); assumed
+    graph:
+      mode: paced  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; DESIGN.md
+      real_time_factor: 30.0  # [-] paced mode: sim seconds per wall second; assumed
