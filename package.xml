@@ -18,7 +18,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- casadi and mcap are not in rosdep's base keys: pip-installed (see README). -->
+  <exec_depend>python3-serial</exec_depend>
+  <!-- casadi, mcap and rosbags are not in rosdep's base keys: pip-installed (see README). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -41,6 +41,7 @@ setup(
         'matplotlib>=3.7',
         'mcap>=1.2,<2',
         'mcap-ros2-support>=0.5,<1',
+        'pyserial==3.5',
         'zstandard>=0.21',
         'rosbags==0.11.9',          # typestore: CDR for bags recorded without rclpy
     ],

@@ -9,3 +9,4 @@ cd "$root"
 "$venv/bin/python" bench/bench_core.py "$@"
 "$venv/bin/python" bench/bench_graph.py
 "$venv/bin/python" bench/bench_recorder.py
+"$venv/bin/python" bench/bench_hil.py
