@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import random
 import subprocess
 import sys
@@ -52,33 +51,24 @@ def lockstep_once(tmp: Path) -> tuple[float, dict[str, float]]:
 
 
 def paced_latency(tmp: Path, rate: float, minutes: float) -> np.ndarray:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
     d = random.SystemRandom().randint(10, 200)
     env = launcher.ros_env(d)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=d)
-    node = rclpy.create_node('bench_probe', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
     meas, cmd = [], []
-    node.create_subscription(Float64, '/rhc/patient/blood_volume',
-                             lambda m: meas.append(time.perf_counter()), c.QOS_DATA)
-    node.create_subscription(Float64, '/rhc/infusion_rate/command',
-                             lambda m: cmd.append(time.perf_counter()), c.QOS_DATA)
-    proc = subprocess.Popen([sys.executable, '-m', 'fluid_ros.cli', 'launch', '--controllers',
-                             'rhc', '--mode', 'paced', '--rate', str(rate), '--out',
-                             str(tmp / f'paced{d}'), '--domain-id', str(d), '--set',
-                             f'scenario.duration_min={minutes}'], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    while proc.poll() is None:
-        ex.spin_once(timeout_sec=0.005)
-    ex.shutdown()
-    rclpy.shutdown(context=ctx)
+    with c.probe(d, 'bench_probe') as (node, ex):
+        node.create_subscription(Float64, '/rhc/patient/blood_volume',
+                                 lambda m: meas.append(time.perf_counter()), c.QOS_DATA)
+        node.create_subscription(Float64, '/rhc/infusion_rate/command',
+                                 lambda m: cmd.append(time.perf_counter()), c.QOS_DATA)
+        proc = subprocess.Popen([sys.executable, '-m', 'fluid_ros.cli', 'launch',
+                                 '--controllers', 'rhc', '--mode', 'paced', '--rate', str(rate),
+                                 '--out', str(tmp / f'paced{d}'), '--domain-id', str(d),
+                                 '--set', f'scenario.duration_min={minutes}'], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        while proc.poll() is None:
+            ex.spin_once(timeout_sec=0.005)
     if proc.returncode != 0:
         raise SystemExit(f'paced launch failed:\n{proc.stdout.read()}')
     # Pair each command with the latest measurement before it, unless another command came

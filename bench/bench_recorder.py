@@ -11,7 +11,6 @@ recorded in the same invocation (RHC and PID loops).
 from __future__ import annotations
 
 import argparse
-import os
 import random
 import signal
 import subprocess
@@ -24,8 +23,6 @@ from fluid_ros import bag, launcher, records, scenarios, sim
 
 
 def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
@@ -36,29 +33,22 @@ def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
                             '-r', '__ns:=/b', '-p', f'recorder.output_dir:={out}',
                             '-p', 'recorder.wait_for_loop:=false'], env=env,
                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=d)
-    node = rclpy.create_node('bench_pub', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    pub = node.create_publisher(Float64, '/b/patient/blood_volume', c.QOS_DATA)
-    deadline = time.monotonic() + 30
-    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-        ex.spin_once(timeout_sec=0.05)
-    time.sleep(0.5)
-    sent, t0 = 0, time.monotonic()
-    period = 1.0 / rate
-    while (now := time.monotonic()) - t0 < seconds:
-        due = int((now - t0) / period) + 1
-        while sent < due:
-            pub.publish(Float64(data=float(sent)))
-            sent += 1
-        time.sleep(min(period, 0.001))
-    achieved = sent / (time.monotonic() - t0)
-    time.sleep(1.0)                                  # let the recorder drain
-    ex.shutdown()
-    rclpy.shutdown(context=ctx)
+    with c.probe(d, 'bench_pub') as (node, ex):
+        pub = node.create_publisher(Float64, '/b/patient/blood_volume', c.QOS_DATA)
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)
+        sent, t0 = 0, time.monotonic()
+        period = 1.0 / rate
+        while (now := time.monotonic()) - t0 < seconds:
+            due = int((now - t0) / period) + 1
+            while sent < due:
+                pub.publish(Float64(data=float(sent)))
+                sent += 1
+            time.sleep(min(period, 0.001))
+        achieved = sent / (time.monotonic() - t0)
+        time.sleep(1.0)                              # let the recorder drain
     rec.send_signal(signal.SIGINT)
     rec.wait(30)
     got = sum(1 for _ in bag.read(out))

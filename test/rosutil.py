@@ -7,14 +7,13 @@ import random
 import signal
 import subprocess
 import time
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from fluid_ros import launcher, scenarios
+from fluid_ros.nodes.common import probe
 
 _used: set[int] = set()
 
@@ -72,26 +71,28 @@ class Nodes:
                 p.wait()
 
 
-@contextmanager
-def ros_context(domain: int, name: str = 'test_probe',
-                namespace: str | None = None) -> Iterator[tuple[Any, SingleThreadedExecutor]]:
-    """An rclpy context + node in the test process on ``domain`` (loopback only).
+def ros_context(domain: int, name: str = 'test_probe', namespace: str | None = None):
+    """An rclpy probe on ``domain`` (loopback only).
 
-    ``name``/``namespace`` let the probe play a peer's part in the start-up chain
-    (e.g. ``pump`` in ``/t`` when a controller is tested alone).
+    ``name``/``namespace`` let it play a peer's part in the start-up chain (e.g. ``pump``
+    in ``/t`` when a controller is tested alone).
     """
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    node = rclpy.create_node(name, namespace=namespace, context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    try:
-        yield node, ex
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+    return probe(domain, name, namespace)
+
+
+def watch(node: Any) -> tuple[list, list]:
+    """Record (steady time, rate) of /t/pump/infusion_rate and (time, msg) of /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64
+
+    from fluid_ros.nodes import common as c
+    delivered: list = []
+    diags: list = []
+    node.create_subscription(Float64, '/t/pump/infusion_rate',
+                             lambda m: delivered.append((time.monotonic(), m.data)), c.QOS_DATA)
+    node.create_subscription(DiagnosticArray, '/diagnostics',
+                             lambda m: diags.append((time.monotonic(), m)), c.QOS_DIAG)
+    return delivered, diags
 
 
 def spin_until(ex: SingleThreadedExecutor, cond: Callable[[], bool], timeout_s: float) -> bool:

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until
+from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until, watch
 from std_msgs.msg import Float64
 
 from fluid_ros import records, scenarios, sim
@@ -119,14 +119,9 @@ def test_killed_controller_puts_pump_in_safe_state_within_timeout(tmp_path):
     nodes = Nodes(tmp_path, d)
     for exe in ('pump', 'controller', 'patient'):
         nodes.start(exe, p)
-    delivered, diags = [], []
     try:
         with ros_context(d) as (node, ex):
-            node.create_subscription(Float64, '/t/pump/infusion_rate',
-                                     lambda m: delivered.append((time.monotonic(), m.data)),
-                                     c.QOS_DATA)
-            node.create_subscription(DiagnosticArray, '/diagnostics',
-                                     lambda m: diags.append((time.monotonic(), m)), c.QOS_DIAG)
+            delivered, diags = watch(node)
             # wait until the loop runs: a few non-zero doses delivered
             assert spin_until(ex, lambda: sum(1 for _, r in delivered if r > 5.0) >= 3, 60), \
                 nodes.log('patient') + nodes.log('controller')

@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import fluid_ros_cli
-from diagnostic_msgs.msg import DiagnosticArray
-from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until
+from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until, watch
 from std_msgs.msg import Float64
 
 from fluid_ros import ne1000 as ne
@@ -94,14 +93,9 @@ def test_injected_fault_is_detected_and_made_safe(tmp_path, kind):
     nodes = Nodes(tmp_path, d)
     for exe in ('pump', 'controller', 'patient'):
         nodes.start(exe, p)
-    delivered, diags = [], []
     try:
         with ros_context(d) as (node, ex):
-            node.create_subscription(Float64, '/t/pump/infusion_rate',
-                                     lambda m: delivered.append((time.monotonic(), m.data)),
-                                     c.QOS_DATA)
-            node.create_subscription(DiagnosticArray, '/diagnostics',
-                                     lambda m: diags.append((time.monotonic(), m)), c.QOS_DIAG)
+            delivered, diags = watch(node)
             assert spin_until(ex, lambda: any(r > 5.0 for _, r in delivered), 90), \
                 nodes.log('pump')
             t_fault = time.monotonic()
