@@ -41,7 +41,7 @@ def lockstep_once(tmp: Path) -> tuple[float, dict[str, float]]:
     out = tmp / f'lock{d}'
     r = fluid_ros(['launch', '--scenario', 'paper', '--controllers', 'rhc,pid',
                    '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d)],
-                  launcher.ros_env(d))
+                  dict(launcher.ros_env(d), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
     if r.returncode != 0:
         raise SystemExit(f'launch failed:\n{r.stdout}\n{r.stderr}')
     wall = json.loads((out / 'summary.json').read_text())['wall_time_s']
@@ -56,6 +56,7 @@ def paced_latency(tmp: Path, rate: float, minutes: float) -> np.ndarray:
     from fluid_ros.nodes import common as c
     d = random.SystemRandom().randint(10, 200)
     env = launcher.ros_env(d)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # benchmarks never leave loopback
     meas, cmd = [], []
     with c.probe(d, 'bench_probe') as (node, ex):
         node.create_subscription(Float64, '/rhc/patient/blood_volume',

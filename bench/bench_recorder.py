@@ -28,6 +28,7 @@ def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
     from fluid_ros.nodes import common as c
     d = random.SystemRandom().randint(10, 200)
     env = launcher.ros_env(d)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # benchmarks never leave loopback
     out = tmp / f'rec{int(rate)}_{d}'
     rec = subprocess.Popen([sys.executable, '-m', 'fluid_ros.nodes', 'recorder', '--ros-args',
                             '-r', '__ns:=/b', '-p', f'recorder.output_dir:={out}',

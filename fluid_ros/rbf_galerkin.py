@@ -38,7 +38,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Iterator, Literal
+from typing import Any, Iterator, Literal
 
 import casadi as ca
 import numpy as np
@@ -177,7 +177,6 @@ class TranscriptionSettings:
     quad_points: int | None = None     # None: 3·N (Gauss–Legendre)
     solver: str = 'qpoases'
     control_continuity: bool = True    # û(t0) = recent control (paper Sec. II)
-    check_points: int = 500            # fine grid for bound checks
 
     def __post_init__(self) -> None:
         if self.rbf not in RBF_NAMES:
@@ -545,5 +544,3 @@ def fine_grid_bound_violation(plan: Plan, bounds: OcpBounds, n: int = 2001) -> f
     return float(max(np.max(bounds.u_min_ml_min - u, initial=0.0),
                      np.max(u - bounds.u_max_ml_min, initial=0.0)))
 
-
-RateFunction = Callable[[FloatArray], FloatArray]
