@@ -233,3 +233,35 @@ def test_invalid_parameter_files_give_a_clear_error(tmp_path, body, match, exe):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert match in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_runtime_parameter_changes_are_validated(tmp_path):
+    from rcl_interfaces.msg import Parameter as ParamMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    d = fresh_domain()
+    p = params_file(tmp_path)
+    nodes = Nodes(tmp_path, d)
+    nodes.start('controller', p)
+    results = {}
+    try:
+        with ros_context(d) as (node, ex):
+            cli = node.create_client(SetParameters, '/t/controller/set_parameters')
+            assert spin_until(ex, cli.service_is_ready, 30)
+
+            def set_(name, value):
+                v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+                fut = cli.call_async(SetParameters.Request(
+                    parameters=[ParamMsg(name=name, value=v)]))
+                assert spin_until(ex, fut.done, 10)
+                return fut.result().results[0]
+            results['u_max'] = set_('pump.u_max_ml_min', 500.0)        # a safety limit
+            results['nan'] = set_('scenario.target_bv_ml', float('nan'))
+            results['absurd'] = set_('scenario.target_bv_ml', 1e6)
+            results['ok'] = set_('scenario.target_bv_ml', 4800.0)
+    finally:
+        nodes.stop_all()
+    assert not results['u_max'].successful and 'read-only' in results['u_max'].reason.lower()
+    assert not results['nan'].successful and 'target_bv_ml' in results['nan'].reason
+    assert not results['absurd'].successful
+    assert results['ok'].successful
