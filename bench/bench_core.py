@@ -19,10 +19,10 @@ from fluid_ros import assembly, scenarios, sim
 
 
 def closed_loop_step_times(params, solver: str) -> np.ndarray:
-    p = scenarios.with_overrides(params, [('rhc.solver', solver),
-                                          ('rhc.horizon_mode', 'moving'),
+    from dataclasses import replace
+    p = scenarios.with_overrides(params, [('rhc.horizon_mode', 'moving'),
                                           ('rhc.horizon_min', 60.0)])
-    ctrl = assembly.controller('rhc', p)
+    ctrl = assembly.controller('rhc', p, replace(assembly.transcription(p), solver=solver))
     ctrl.keep_plans = False
     run = sim.run(p, 'rhc', controller=ctrl)
     failed = sum(1 for d in run.decisions if d.plan is None)

@@ -88,12 +88,17 @@ def observer(p: P) -> BloodVolumeObserver:
                                p['observer.process_sigma_x2_ml_min'], sigma)
 
 
-def controller(name: str, p: P) -> Controller:
-    """A fresh controller by name (``rhc`` or ``pid``)."""
+def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -> Controller:
+    """A fresh controller by name (``rhc`` or ``pid``).
+
+    ``settings`` overrides the RHC's transcription (benchmarks use it for solvers the
+    scenarios do not offer).
+    """
     if name == 'rhc':
         return RecedingHorizonController(
             model(p), bounds(p), gate(p), observer(p), p['scenario.target_bv_ml'],
-            p['scenario.duration_min'], p['scenario.control_period_min'], transcription(p),
+            p['scenario.duration_min'], p['scenario.control_period_min'],
+            settings or transcription(p),
             weights(p), p['rhc.horizon_mode'], p['rhc.horizon_min'],
             p['rhc.hemorrhage_estimate_ml_min'], p['rhc.fallback_rate_ml_min'])
     if name == 'pid':
