@@ -32,6 +32,9 @@ def closed_loop_step_times(params, solver: str) -> np.ndarray:
 
 
 def do_mpc_step_times(params) -> np.ndarray:
+    import warnings
+    warnings.filterwarnings('ignore', category=UserWarning)     # do-mpc's optional extras
+    warnings.filterwarnings('ignore', category=FutureWarning)   # casadi notice inside do-mpc
     import do_mpc
     m = assembly.model(params)
     w = assembly.weights(params)

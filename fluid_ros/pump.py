@@ -171,3 +171,43 @@ class SimulatedPumpBackend(PumpBackend):
 
     def stop(self) -> None:
         self._rate, self._pending = 0.0, []
+
+
+class FaultLatch:
+    """The HIL resume rule for a pump after a device fault.
+
+    The pump stays stopped until (1) communication is healthy again *and* (2) a new
+    valid command arrives after that.
+
+    Neither alone resumes: a pump that answers again is not yet told what to do, and a
+    command sent while the device is still failing is not confirmed.
+    """
+
+    def __init__(self) -> None:
+        self.fault: str | None = None
+        self.healthy = False
+
+    @property
+    def holding(self) -> bool:
+        """True while commands must not reach the device."""
+        return self.fault is not None
+
+    def trip(self, kind: str) -> bool:
+        """Record a fault; True if it is a new one (not a repeat while holding)."""
+        first = self.fault is None
+        self.fault, self.healthy = kind, False
+        return first
+
+    def communication_ok(self) -> bool:
+        """The device answered; True on the transition to healthy while holding."""
+        if self.fault is not None and not self.healthy:
+            self.healthy = True
+            return True
+        return False
+
+    def valid_command(self) -> str | None:
+        """A valid command arrived; returns the fault it clears, if it resumes delivery."""
+        if self.fault is not None and self.healthy:
+            cleared, self.fault = self.fault, None
+            return cleared
+        return None

@@ -82,6 +82,11 @@ class SerialPumpBackend(PumpBackend):
         self.transact(f'SAF {self.device_safe_mode_s}')
         self.commanded = 0.0
 
+    @property
+    def is_open(self) -> bool:
+        """Whether the port is open (False after an unplug until reopened)."""
+        return self._ser is not None
+
     def close(self) -> None:
         if self._ser is not None:
             try:

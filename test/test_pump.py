@@ -67,3 +67,18 @@ def test_watchdog_uses_injected_monotonic_clock():
 def test_bad_limits_rejected(kw):
     with pytest.raises(ParameterError):
         PumpLimits(**kw)
+
+
+def test_fault_latch_needs_healthy_link_and_a_new_command():
+    from fluid_ros.pump import FaultLatch
+    lat = FaultLatch()
+    assert not lat.holding and lat.valid_command() is None
+    assert lat.trip('timeout') and not lat.trip('timeout')     # repeats are not new
+    assert lat.valid_command() is None and lat.holding         # command while still failing
+    assert lat.communication_ok() and not lat.communication_ok()
+    assert lat.holding                                          # healthy, but not yet told
+    assert lat.valid_command() == 'timeout' and not lat.holding
+    lat.trip('alarm')
+    lat.communication_ok()
+    lat.trip('alarm')                                           # fails again before a command
+    assert lat.valid_command() is None and lat.holding

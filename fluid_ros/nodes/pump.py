@@ -24,7 +24,13 @@ from std_msgs.msg import Float64
 from fluid_ros import assembly
 from fluid_ros import ne1000 as ne
 from fluid_ros.nodes import common as c
-from fluid_ros.pump import CommandWatchdog, PumpBackend, PumpSafety, SimulatedPumpBackend
+from fluid_ros.pump import (
+    CommandWatchdog,
+    FaultLatch,
+    PumpBackend,
+    PumpSafety,
+    SimulatedPumpBackend,
+)
 
 
 class PumpNode(c.FluidNode):
@@ -85,12 +91,16 @@ class PumpNode(c.FluidNode):
         else:
             self.watchdog.kick()
             self.commanded_once = True
+            self.on_valid_command()
             if self.tripped:
                 self.tripped = False
                 self.diagnose(c.WARN, 'valid command after watchdog trip: resuming')
             if acc.reason:
                 self.diagnose(c.WARN, acc.reason, command=repr(msg.data))
         self.apply(acc.rate_ml_min)
+
+    def on_valid_command(self) -> None:
+        """Hook: a command passed PumpSafety without rejection (default: nothing)."""
 
     def tick(self) -> None:
         if self.cmd_sub is None:            # readiness chain (common.py)
@@ -117,8 +127,6 @@ class PumpNode(c.FluidNode):
         self.backend.stop()
 
 
-
-
 class SerialPumpNode(PumpNode):
     """The pump node on a real (or stand-in) NE-1000: measured delivery, fault handling.
 
@@ -139,9 +147,7 @@ class SerialPumpNode(PumpNode):
             p['pump.u_max_ml_min'], delivery_tolerance=p['pump.delivery_tolerance'],
             window_s=3.0 * p['pump.poll_period_s'],        # rate = volume slope over 3 polls
             time_scale=p['graph.real_time_factor'])
-        self.fault: str | None = None
-        self.healthy_since_fault = False
-        self.wanted = 0.0
+        self.latch = FaultLatch()
         self._last_reopen = 0.0
         try:
             self.backend.open()
@@ -151,8 +157,7 @@ class SerialPumpNode(PumpNode):
 
     def on_fault(self, exc: Exception) -> None:
         kind = getattr(exc, 'kind', 'error')
-        first = self.fault is None
-        self.fault, self.healthy_since_fault = kind, False
+        first = self.latch.trip(kind)
         self.backend.stop()
         self.rate = 0.0
         if first:
@@ -161,14 +166,15 @@ class SerialPumpNode(PumpNode):
         self.pub_rate.publish(Float64(data=0.0))
         self.pub_vol.publish(Float64(data=self.safety.infused_ml))
 
+    def on_valid_command(self) -> None:
+        cleared = self.latch.valid_command()
+        if cleared:
+            self.diagnose(c.WARN, f'fault {cleared} cleared by a new valid command: resuming')
+
     def apply(self, rate: float) -> None:
-        self.wanted = rate
-        if self.fault is not None:
-            if not self.healthy_since_fault:
-                self.diagnose(c.WARN, f'command {rate:g} mL/min held: pump fault ({self.fault})')
-                return
-            self.diagnose(c.WARN, f'fault {self.fault} cleared by a new valid command: resuming')
-            self.fault = None
+        if self.latch.holding:
+            self.diagnose(c.WARN, f'{rate:g} mL/min held: pump fault ({self.latch.fault})')
+            return
         try:
             self.backend.set_rate(rate, self.sim_s())
             self.rate = rate
@@ -176,26 +182,25 @@ class SerialPumpNode(PumpNode):
             self.on_fault(exc)
 
     def poll(self) -> None:
-        if self.fault == 'disconnected' and self.backend._ser is None:
+        if self.latch.fault == 'disconnected' and not self.backend.is_open:
             if time.monotonic() - self._last_reopen < 1.0:
                 return
             self._last_reopen = time.monotonic()
             try:
                 self.backend.open()
-                self.healthy_since_fault = True
-                self.diagnose(c.WARN, 'pump reconnected and stopped; waiting for a new command')
             except ne.ProtocolError:
                 return
+            if self.latch.communication_ok():
+                self.diagnose(c.WARN, 'pump reconnected and stopped; waiting for a new command')
             return
         try:
             reading = self.backend.poll()
         except ne.ProtocolError as exc:
             self.on_fault(exc)
             return
-        if self.fault is not None and not self.healthy_since_fault:
-            self.healthy_since_fault = True
-            self.diagnose(c.WARN, f'pump answers again after {self.fault}; waiting for a new '
-                          'command')
+        if self.latch.communication_ok():
+            self.diagnose(c.WARN, f'pump answers again after {self.latch.fault}; waiting for a '
+                          'new command')
         self.safety.infused_ml = max(self.safety.infused_ml, reading.volume_ml)
         # the cap, checked against the measured volume one poll ahead
         period_min = self.params['pump.poll_period_s'] / 60.0 * max(
@@ -203,7 +208,7 @@ class SerialPumpNode(PumpNode):
         if self.rate > 0 and self.safety.cap_rate(self.rate, period_min) < self.rate:
             self.diagnose(c.WARN, 'volume cap reached: stopping the pump')
             self.apply(0.0)
-        delivered = 0.0 if self.fault else reading.rate_ml_min
+        delivered = 0.0 if self.latch.holding else reading.rate_ml_min
         self.pub_vol.publish(Float64(data=reading.volume_ml))
         self.pub_rate.publish(Float64(data=delivered))
 
