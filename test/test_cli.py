@@ -87,12 +87,16 @@ def test_unwritable_out_dir(tmp_path):
     assert r.returncode == 2 and 'not writable' in r.stderr
 
 
-@pytest.mark.parametrize('verb', ['simulate', 'ocp'])
+VERBS = ('simulate', 'ocp', 'launch', 'report', 'compare', 'redrive', 'replay', 'bag-recover')
+
+
+@pytest.mark.parametrize('verb', VERBS)
 def test_help_for_every_verb(verb):
-    assert '--scenario' in fluid_ros(verb, '--help').stdout
+    out = fluid_ros(verb, '--help').stdout
+    assert out.startswith('usage: fluid-ros ' + verb)
 
 
 def test_parser_has_the_contracted_verbs():
     ap = cli.build_parser()
     verbs = ap._subparsers._group_actions[0].choices
-    assert {'simulate', 'ocp'} <= set(verbs)
+    assert set(VERBS) == set(verbs)

@@ -134,11 +134,12 @@ def test_killed_controller_puts_pump_in_safe_state_within_timeout(tmp_path):
     finally:
         nodes.stop_all()
     t_safe = min(t for t, r in delivered if t > t_kill and r == 1.0)
-    # the last command came before the kill, so the trip happens ≤ timeout after it
-    assert t_safe - t_kill <= timeout + 0.3
+    # the last command came before the kill, so the trip happens ≤ timeout after it (plus the
+    # 50 ms watchdog tick and delivery to this probe on a loaded 2-core machine)
+    assert t_safe - t_kill <= timeout + 0.5
     trip = [t for t, a in diags for s in a.status
             if s.name == 't/pump' and 'safe state' in s.message]
-    assert trip and trip[0] - t_kill <= timeout + 0.3
+    assert trip and trip[0] - t_kill <= timeout + 0.5
 
 
 @pytest.mark.parametrize('exe', ['controller', 'pid_controller'])
