@@ -137,6 +137,9 @@ def test_killed_controller_puts_pump_in_safe_state_within_timeout(tmp_path):
     # the last command came before the kill, so the trip happens ≤ timeout after it (plus the
     # 50 ms watchdog tick and delivery to this probe on a loaded 2-core machine)
     assert t_safe - t_kill <= timeout + 0.5
+    # ... and not before: the last command is at most one control period (0.5 s wall at
+    # 120x) older than the kill
+    assert t_safe - t_kill >= timeout - 0.5 - 0.1
     trip = [t for t, a in diags for s in a.status
             if s.name == 't/pump' and 'safe state' in s.message]
     assert trip and trip[0] - t_kill <= timeout + 0.5
