@@ -389,10 +389,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--convergence', action='store_true', help='fidelity and cost versus N')
     p.add_argument('--nodes', type=int, default=None, help='number of nodes N')
-    p.add_argument('--rbf', choices=('gaussian', 'multiquadric', 'inverse_multiquadric'))
-    p.add_argument('--node-family', dest='node_family', choices=('lgl', 'lg', 'cgl', 'equispaced'))
+    spec = scenarios.SPEC_BY_NAME                 # one list of choices: the schema's
+    p.add_argument('--rbf', choices=spec['rhc.rbf'].choices)
+    p.add_argument('--node-family', dest='node_family', choices=spec['rhc.node_family'].choices)
     p.add_argument('--epsilon', type=float, default=None, help='shape parameter (default: guard)')
-    p.add_argument('--solver', choices=('qpoases', 'ipopt'),
+    p.add_argument('--solver', choices=spec['rhc.solver'].choices,
                    help='qpoases (default, QP) or ipopt (same transcription as an NLP)')
     p.set_defaults(func=cmd_ocp)
 

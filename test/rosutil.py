@@ -55,6 +55,11 @@ class Nodes:
         self.procs[exe] = p
         return p
 
+    def start_loop(self, params: Path) -> None:
+        """A loop without recorder: pump, controller, patient (in the chain's order)."""
+        for exe in ('pump', 'controller', 'patient'):
+            self.start(exe, params)
+
     def log(self, exe: str) -> str:
         return (self.tmp / f'{exe}.log').read_text()
 

@@ -117,8 +117,7 @@ def test_killed_controller_puts_pump_in_safe_state_within_timeout(tmp_path):
                     pump__command_timeout_s=timeout, pump__safe_rate_ml_min=1.0,
                     pump__publish_period_s=0.1)
     nodes = Nodes(tmp_path, d)
-    for exe in ('pump', 'controller', 'patient'):
-        nodes.start(exe, p)
+    nodes.start_loop(p)
     try:
         with ros_context(d) as (node, ex):
             delivered, diags = watch(node)

@@ -91,8 +91,7 @@ def test_injected_fault_is_detected_and_made_safe(tmp_path, kind):
                     pump__backend='serial', pump__port=str(tmp_path / 'pump0'),
                     scenario__duration_min=30.0)
     nodes = Nodes(tmp_path, d)
-    for exe in ('pump', 'controller', 'patient'):
-        nodes.start(exe, p)
+    nodes.start_loop(p)
     try:
         with ros_context(d) as (node, ex):
             delivered, diags = watch(node)
