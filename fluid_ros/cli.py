@@ -145,11 +145,9 @@ def _ocp_for(params: dict[str, Any], args: argparse.Namespace, n_nodes: int | No
     over: dict[str, Any] = {}
     if n_nodes is not None or args.nodes is not None:
         over['n_nodes'] = n_nodes if n_nodes is not None else args.nodes
-    for attr, name in (('rbf', 'rbf'), ('node_family', 'node_family'), ('solver', 'solver')):
-        if getattr(args, attr) is not None:
-            over[name] = getattr(args, attr)
-    if args.epsilon is not None:
-        over['epsilon'] = args.epsilon
+    for name in ('rbf', 'node_family', 'solver', 'epsilon'):
+        if getattr(args, name) is not None:
+            over[name] = getattr(args, name)
     s = replace(s, **over)
     return RbfGalerkinOcp(assembly.model(params), assembly.bounds(params), s,
                           assembly.weights(params))

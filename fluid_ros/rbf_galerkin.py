@@ -229,6 +229,7 @@ class Plan:
     solve_time_s: float
     solver: str
     _ocp: 'RbfGalerkinOcp' = field(repr=False)
+    _fidelity: dict[tuple[float, int], float] = field(default_factory=dict, repr=False)
 
     def tau(self, t_min: ArrayLike) -> FloatArray:
         """Map absolute time to τ (eq. 5)."""
@@ -256,11 +257,18 @@ class Plan:
         return float(0.5 * np.dot(w, self.u_ml_min(t)))
 
     def fidelity_ml(self, v_ml_min: float = 0.0, n_grid: int = 501) -> float:
-        """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û."""
-        model = self._ocp.model
-        t = np.linspace(self.t0_min, self.t0_min + self.horizon_min, n_grid)
-        exact = model.response(self.x0, lambda tt: self.u_ml_min(tt) - v_ml_min, t)
-        return float(np.max(np.abs(self.bv_ml(t) - model.blood_volume_ml(exact))))
+        """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û.
+
+        Cached per (v, n_grid): the summary and the bag writer both ask for it.
+        """
+        key = (float(v_ml_min), int(n_grid))
+        if key not in self._fidelity:
+            model = self._ocp.model
+            t = np.linspace(self.t0_min, self.t0_min + self.horizon_min, n_grid)
+            exact = model.response(self.x0, lambda tt: self.u_ml_min(tt) - v_ml_min, t)
+            self._fidelity[key] = float(np.max(np.abs(self.bv_ml(t)
+                                                      - model.blood_volume_ml(exact))))
+        return self._fidelity[key]
 
 
 class SolverFailure(RuntimeError):
