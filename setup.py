@@ -6,8 +6,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = 'fluid_ros'
-# One table of node executables (also used by `python -m fluid_ros.nodes`).
-NODES = runpy.run_path('fluid_ros/nodes/executables.py')['ENTRY']
+# One table of node executables: fluid_ros/graph.py (no imports beyond the standard library).
+NODES = runpy.run_path('fluid_ros/graph.py')['EXECUTABLES']
 
 # rclpy and the message packages come from a ROS 2 install, or — only where there is
 # none — from the PyPI wheels in the ``ros-wheels`` extra (pinned; never installed over

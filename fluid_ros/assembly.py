@@ -13,7 +13,7 @@ from fluid_ros.measurement import MeasurementGate
 from fluid_ros.observer import BloodVolumeObserver
 from fluid_ros.physiology import BighamianModel, HemorrhageProfile, ParameterError
 from fluid_ros.pid import PidController, PidGains, tune
-from fluid_ros.pump import PumpLimits
+from fluid_ros.pump import CommandWatchdog, PumpLimits, wall_ceiling_s
 from fluid_ros.rbf_galerkin import CostWeights, OcpBounds, TranscriptionSettings
 from fluid_ros.rhc import RecedingHorizonController
 from fluid_ros.sensor import BloodVolumeSensor
@@ -55,6 +55,13 @@ def pump_limits(p: P) -> PumpLimits:
                       volume_cap_ml=volume_cap(p), resolution_ml_min=p['pump.resolution_ml_min'],
                       safe_rate_ml_min=p['pump.safe_rate_ml_min'],
                       command_timeout_s=p['pump.command_timeout_s'])
+
+
+def command_watchdog(p: P) -> CommandWatchdog:
+    """The pump's command watchdog: control periods of sim time, a wall ceiling."""
+    periods, h = p['pump.command_timeout_periods'], p['scenario.control_period_min']
+    return CommandWatchdog(periods, h, wall_ceiling_s(
+        p['graph.mode'], periods, h, p['graph.real_time_factor'], p['pump.command_timeout_s']))
 
 
 def gate(p: P) -> MeasurementGate:

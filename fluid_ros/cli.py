@@ -348,7 +348,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 '-p', f'replay.rate:={float(args.rate)}']
     if args.topics:
         ros_args += ['-p', 'replay.topics:=[' + ','.join(f"'{t}'" for t in args.topics) + ']']
-    print(f"replaying {bag} at {args.rate}x on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}")
+    ros_args += ['-p', f'replay.namespace:={args.namespace}',
+                 '-p', f'replay.force:={str(args.into_live).lower()}']
+    print(f"replaying {bag} at {args.rate}x under {args.namespace or '/'} on ROS_DOMAIN_ID="
+          f"{env['ROS_DOMAIN_ID']}")
     return replay.main(ros_args)
 
 
@@ -403,8 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='lockstep (deterministic, default) or paced at --rate')
     p.add_argument('--rate', type=float, default=None, help='paced: real-time factor')
     p.add_argument('--out', default='out/launch', help='output directory')
-    p.add_argument('--domain-id', type=int, default=None,
-                   help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or a fresh one)')
+    p.add_argument('--domain-id', type=domain_id, default=None,
+                   help='ROS_DOMAIN_ID 0-101 (default: $ROS_DOMAIN_ID or a fresh one)')
     p.add_argument('--pump', choices=('simulated', 'serial'), default=None,
                    help="pump backend (default: the scenario's pump.backend)")
     p.add_argument('--port', default=None, help='serial device for --pump serial')
@@ -438,7 +441,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('bag')
     p.add_argument('--rate', type=float, default=1.0, help='time scale (default 1.0)')
     p.add_argument('--topics', nargs='*', default=None, help='only these topics')
-    p.add_argument('--domain-id', type=int, default=None)
+    p.add_argument('--namespace', default='/replay',
+                   help="prefix for every replayed topic (default /replay; '' = as recorded)")
+    p.add_argument('--into-live', action='store_true',
+                   help='replay even if a live loop listens on the topics (the pump still '
+                        'obeys only its controller)')
+    p.add_argument('--domain-id', type=domain_id, default=None)
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser('bag-recover', help='rescue an unfinished recording',
@@ -447,6 +455,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('out', help='new bag directory to create')
     p.set_defaults(func=cmd_bag_recover)
     return ap
+
+
+def domain_id(text: str) -> int:
+    """Argparse type: a ROS domain id in graph.DOMAIN_ID_RANGE."""
+    from fluid_ros import graph
+    try:
+        return graph.check_domain_id(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,6 +1,7 @@
 """``fluid-ros launch``: the node graph as separate OS processes (no rclpy here).
 
-For each controller a complete loop — patient, controller, pump, recorder — runs
+For each controller a complete loop — patient, controller, pump (managed; its
+``supervisor`` configures and activates it), recorder — runs
 in its own namespace (``/rhc``, ``/pid``) with its own sim clock
 (``/clock`` remapped to ``/<ns>/clock``), all from one effective parameter file
 written to ``OUT/params.yaml``. The launcher waits for every patient to end the
@@ -22,9 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from fluid_ros import scenarios
-
-CONTROLLER_EXE = {'rhc': 'controller', 'pid': 'pid_controller'}
+from fluid_ros import graph, scenarios
 
 
 @dataclass
@@ -54,9 +53,14 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
+        env['ROS_DOMAIN_ID'] = str(graph.check_domain_id(domain_id))
     elif 'ROS_DOMAIN_ID' not in env:
-        env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(10, 200))
+        env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(10, graph.DOMAIN_ID_RANGE[1]))
+    else:
+        try:
+            graph.check_domain_id(env['ROS_DOMAIN_ID'])
+        except ValueError as exc:
+            raise scenarios.ParameterError(f'ROS_DOMAIN_ID: {exc}') from None
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS'):   # see fluid_ros/nodes/__init__.py
         env.setdefault(var, '1')
@@ -70,7 +74,7 @@ def node_command(exe: str, namespace: str, params_file: Path,
     cmd = [sys.executable, '-m', 'fluid_ros.nodes', exe, '--ros-args',
            '-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock',
            '--params-file', str(params_file)]
-    if exe != 'patient':               # the patient owns time; everyone else follows it
+    if exe != graph.PATIENT:           # the patient owns time; everyone else follows it
         cmd += ['-p', 'use_sim_time:=true']
     return cmd + list(extra)
 
@@ -87,13 +91,12 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
     g = Graph(out)
     for ctrl in controllers:
         ns = f'/{ctrl}'
-        nodes: list[tuple[str, list[str]]] = []
-        if record:
-            nodes.append(('recorder', ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
-                                       '-p', f'recorder.params_file:={params_file}']))
-        nodes += [('pump', []), (CONTROLLER_EXE[ctrl], []),
-                  ('patient', ['-p', f'graph.expect_recorder:={str(record).lower()}'])]
-        for exe, extra in nodes:
+        extras = {graph.RECORDER: ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
+                                   '-p', f'recorder.params_file:={params_file}'],
+                  graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}'],
+                  graph.PATIENT: ['-p', f'graph.expect_recorder:={str(record).lower()}']}
+        for exe in graph.loop_nodes(ctrl, record):
+            extra = extras.get(exe, [])
             log = out / 'logs' / f'{ctrl}_{exe}.log'
             fh = open(log, 'w')
             popen = subprocess.Popen(node_command(exe, ns, params_file, extra), env=dict(env),
@@ -122,7 +125,7 @@ def stop(g: Graph, grace_s: float = 5.0) -> None:
 
 def wait_for_patients(g: Graph, timeout_s: float) -> bool:
     """True if every patient ended the session before the timeout."""
-    patients = [p.name for p in g.procs if p.name.endswith('/patient')]
+    patients = [p.name for p in g.procs if p.name.endswith('/' + graph.PATIENT)]
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if not g.alive(patients):

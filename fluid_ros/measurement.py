@@ -3,7 +3,9 @@
 A controller never acts on a measurement it cannot trust: non-finite values,
 values outside a plausibility window, and missing or stale samples are rejected
 with a reason (reported as a diagnostic), and after too many rejections in a row
-the controller goes to its fallback. The same gate serves RHC and PID.
+the controller goes to its fallback. A period with no sample at all is sensor loss, not
+noise: the controller goes to its fallback at once (a dead sensor or patient link must
+not leave the pump dosing open loop). The same gate serves RHC and PID.
 """
 
 from __future__ import annotations
@@ -35,10 +37,12 @@ class MeasurementGate:
         self.max_consecutive_rejects = int(max_consecutive_rejects)
         self.consecutive_rejects = 0
         self.total_rejects = 0
+        self.missing = False             # the last period had no sample at all
 
     def check(self, value_ml: float | None, stale: bool = False) -> GateResult:
         """Check one sample; ``None`` means none arrived this period."""
         reason = ''
+        self.missing = value_ml is None
         if value_ml is None:
             reason = 'no measurement this period'
         elif stale:
@@ -58,5 +62,8 @@ class MeasurementGate:
 
     @property
     def lost(self) -> bool:
-        """True once more than ``max_consecutive_rejects`` samples in a row were unusable."""
-        return self.consecutive_rejects > self.max_consecutive_rejects
+        """True if the last period had no sample, or too many in a row were unusable.
+
+        "Too many": more than ``max_consecutive_rejects``.
+        """
+        return self.missing or self.consecutive_rejects > self.max_consecutive_rejects

@@ -56,18 +56,24 @@ class PumpSafety:
         self.limits = limits
         self.infused_ml = 0.0
         self.rejections = 0
+        self._period: int | None = None      # lockstep: period whose volume is committed
+        self._before_period_ml = 0.0         # infused before that period
 
-    def accept(self, command_ml_min: float, period_min: float) -> Accepted:
-        """Rate to run for the next ``period_min`` minutes given a command [mL/min]."""
+    def accept(self, command_ml_min: float, period_min: float,
+               period: int | None = None) -> Accepted:
+        """Rate to run for the next ``period_min`` minutes given a command [mL/min].
+
+        ``period``: lockstep period index the command is for (see :meth:`cap_rate`).
+        """
         lim = self.limits
         if isinstance(command_ml_min, bool) or not isinstance(command_ml_min, (int, float)) \
                 or not math.isfinite(command_ml_min):
             self.rejections += 1
-            return Accepted(self.cap_rate(lim.safe_rate_ml_min, period_min), True,
+            return Accepted(self.cap_rate(lim.safe_rate_ml_min, period_min, period), True,
                             f'rejected non-finite command {command_ml_min!r}')
         if command_ml_min < 0.0:
             self.rejections += 1
-            return Accepted(self.cap_rate(lim.safe_rate_ml_min, period_min), True,
+            return Accepted(self.cap_rate(lim.safe_rate_ml_min, period_min, period), True,
                             f'rejected negative command {command_ml_min:g} mL/min')
         reason = ''
         rate = min(max(float(command_ml_min), lim.u_min_ml_min), lim.u_max_ml_min)
@@ -78,17 +84,53 @@ class PumpSafety:
             # e.g. 583 · 0.1 = 58.300000000000004 > 58.3).
             rate = min(rate, math.floor(rate / lim.resolution_ml_min + 1e-9)
                        * lim.resolution_ml_min)
-        capped = self.cap_rate(rate, period_min)
+        capped = self.cap_rate(rate, period_min, period)
         if capped < rate:
             reason = f'volume cap: rate {rate:g} limited to {capped:g} mL/min'
         return Accepted(capped, False, reason)
 
-    def cap_rate(self, rate_ml_min: float, period_min: float) -> float:
-        """Largest rate ≤ ``rate`` that keeps the volume cap over ``period_min``."""
+    def cap_rate(self, rate_ml_min: float, period_min: float,
+                 period: int | None = None) -> float:
+        """Largest rate ≤ ``rate`` that keeps the volume cap over ``period_min``.
+
+        ``period``: the lockstep period the rate is for; a rate that replaces the one
+        already committed for that period is checked against the volume before it.
+        """
         cap = self.limits.volume_cap_ml
         if cap is None or period_min <= 0.0:
             return rate_ml_min
-        return max(0.0, min(rate_ml_min, (cap - self.infused_ml) / period_min))
+        base = self._before_period_ml if period is not None and period == self._period \
+            else self.infused_ml
+        return max(0.0, min(rate_ml_min, (cap - base) / period_min))
+
+    def deliver_period(self, period: int, rate_ml_min: float, period_min: float) -> float:
+        """lockstep: the rate delivered over control period ``period`` (sim time).
+
+        Volume is accounted per period of sim time, not per message: a second rate for
+        the same period *replaces* the first (the patient integrates one rate per
+        period), so a burst of commands cannot use up the cap. Returns the volume
+        committed for the period [mL].
+        """
+        if self._period is None or period != self._period:
+            if self._period is not None and period < self._period:
+                raise ParameterError(f'pump: period {period} is before period {self._period}')
+            self._period, self._before_period_ml = period, self.infused_ml
+        self.infused_ml = self._before_period_ml
+        return self.deliver(rate_ml_min, period_min)
+
+    def check_measured(self, rate_ml_min: float, stated_accuracy: float) -> str:
+        """A reason if a *measured* rate is impossible for this pump, else ''.
+
+        Above u_max·(1 + stated accuracy) the device delivers more than it may: a fault,
+        not a reading to clip or discard.
+        """
+        limit = self.limits.u_max_ml_min * (1.0 + stated_accuracy)
+        if not math.isfinite(rate_ml_min) or rate_ml_min < 0.0:
+            return f'measured rate {rate_ml_min!r} mL/min is not a rate'
+        if rate_ml_min > limit:
+            return (f'measured rate {rate_ml_min:.2f} mL/min above u_max '
+                    f'{self.limits.u_max_ml_min:g} + {stated_accuracy:.0%} accuracy')
+        return ''
 
     def deliver(self, rate_ml_min: float, period_min: float) -> float:
         """Account for delivery at ``rate`` for ``period_min``; returns volume given [mL]."""
@@ -102,27 +144,55 @@ class PumpSafety:
 
 
 class CommandWatchdog:
-    """Trips when no valid command arrived for ``timeout_s`` on a monotonic clock."""
+    """Trips when no valid command came for too long, in control periods and in wall time.
 
-    def __init__(self, timeout_s: float, clock: Callable[[], float] = time.monotonic) -> None:
-        self.timeout_s = require_range('pump.command_timeout_s', timeout_s, 0.0, 3600.0,
-                                       lo_open=True)
+    Expressed in control periods of sim time (``timeout_periods`` × Δ), so that a healthy
+    run at any real-time factor never trips it, with a wall-clock ceiling on the steady
+    clock (``wall_ceiling_s``, which the caller scales with the real-time factor), so that
+    it still trips when sim time itself stops (lockstep, a dead patient). See
+    :func:`wall_ceiling_s`.
+    """
+
+    def __init__(self, timeout_periods: float, period_min: float, wall_ceiling_s: float,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.timeout_periods = require_range('pump.command_timeout_periods', timeout_periods,
+                                             1.0, 100.0, lo_open=True)
+        self.period_min = require_range('scenario.control_period_min', period_min, 0.0,
+                                        600.0, lo_open=True)
+        self.wall_ceiling_s = require_range('pump.command_timeout_s', wall_ceiling_s, 0.0,
+                                            1e6, lo_open=True)
         self._clock = clock
         self._last = clock()
+        self._last_sim_s: float | None = None
 
-    def kick(self) -> None:
-        """A valid command arrived."""
+    def kick(self, sim_s: float | None = None) -> None:
+        """A valid command arrived (at sim time ``sim_s``, if the caller follows one)."""
         self._last = self._clock()
+        self._last_sim_s = sim_s
 
     @property
     def silence_s(self) -> float:
-        """Seconds since the last valid command."""
+        """Wall seconds since the last valid command."""
         return self._clock() - self._last
 
-    @property
-    def tripped(self) -> bool:
+    def tripped(self, sim_s: float | None = None) -> bool:
         """True when the pump must be in its safe state."""
-        return self.silence_s > self.timeout_s
+        if self.silence_s > self.wall_ceiling_s:
+            return True
+        return (sim_s is not None and self._last_sim_s is not None
+                and sim_s - self._last_sim_s > self.timeout_periods * self.period_min * 60.0)
+
+
+def wall_ceiling_s(mode: str, timeout_periods: float, period_min: float,
+                   real_time_factor: float, slack_s: float) -> float:
+    """The watchdog's wall-clock ceiling [s].
+
+    paced: ``timeout_periods`` control periods of wall time at the real-time factor, plus
+    ``slack_s``; lockstep (sim time advances only with the loop): ``slack_s`` alone.
+    """
+    if mode == 'paced':
+        return timeout_periods * period_min * 60.0 / real_time_factor + slack_s
+    return slack_s
 
 
 class PumpBackend(ABC):
@@ -171,43 +241,3 @@ class SimulatedPumpBackend(PumpBackend):
 
     def stop(self) -> None:
         self._rate, self._pending = 0.0, []
-
-
-class FaultLatch:
-    """The HIL resume rule for a pump after a device fault.
-
-    The pump stays stopped until (1) communication is healthy again *and* (2) a new
-    valid command arrives after that.
-
-    Neither alone resumes: a pump that answers again is not yet told what to do, and a
-    command sent while the device is still failing is not confirmed.
-    """
-
-    def __init__(self) -> None:
-        self.fault: str | None = None
-        self.healthy = False
-
-    @property
-    def holding(self) -> bool:
-        """True while commands must not reach the device."""
-        return self.fault is not None
-
-    def trip(self, kind: str) -> bool:
-        """Record a fault; True if it is a new one (not a repeat while holding)."""
-        first = self.fault is None
-        self.fault, self.healthy = kind, False
-        return first
-
-    def communication_ok(self) -> bool:
-        """The device answered; True on the transition to healthy while holding."""
-        if self.fault is not None and not self.healthy:
-            self.healthy = True
-            return True
-        return False
-
-    def valid_command(self) -> str | None:
-        """A valid command arrived; returns the fault it clears, if it resumes delivery."""
-        if self.fault is not None and self.healthy:
-            cleared, self.fault = self.fault, None
-            return cleared
-        return None

@@ -16,12 +16,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from fluid_ros import assembly, bag, metrics
+from fluid_ros import assembly, bag, graph, metrics
 from fluid_ros.control import DEGRADED, FALLBACK, Decision
 
 # DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
-CONTROLLER_NODE = {'rhc': 'controller', 'pid': 'pid_controller'}
+CONTROLLER_NODE = graph.CONTROLLER_NODE
 
 
 def step_values(t_min: float, true_bv_ml: float, measured_bv_ml: float,
@@ -114,7 +114,7 @@ def from_bag(path: str | Path) -> dict[str, Record]:
                 rec.steps.append(values)
             elif node == 'patient' and st.message == 'session end':
                 rec.end = values
-            elif node in ('controller', 'pid_controller') and st.message.startswith('decision'):
+            elif node in graph.CONTROLLER_NODES and st.message.startswith('decision'):
                 values['status'] = values.get('status', '')
                 rec.decisions.append(values)
     if not out:

@@ -57,7 +57,11 @@ class ParamSpec:
     lo: float | None = None
     hi: float | None = None
     choices: tuple[str, ...] = ()
-    read_only: bool = False     # safety limits: not changeable while a node runs
+    # Not changeable through the parameter service while a node runs: the nodes build their
+    # core objects from the parameters at start-up, so a later change would be silently
+    # ignored. The target BV changes at run time only through the authorised topic
+    # controller/target_request (msg_docs/topics.md).
+    read_only: bool = True
 
     def validate(self, value: Any) -> Any:
         """Return the value coerced to ``kind`` or raise ParameterError naming the parameter."""
@@ -137,9 +141,18 @@ SCHEMA: tuple[ParamSpec, ...] = (
       PAPER + ' (25 mL/kg) at 70 kg', 1, 20000, read_only=True),
     S('pump.resolution_ml_min', float, 0.1, 'mL/min', 'rate resolution of the pump',
       ASSUMED + ' (typical volumetric pump)', 0, 10, read_only=True),
+    S('pump.command_timeout_periods', float, 1.5, 'periods',
+      'command silence (sim time, in control periods Δ) before the pump goes to its safe state',
+      ASSUMED + ' (one missed command plus half a period of jitter)', 1.05, 100),
     S('pump.command_timeout_s', float, 5.0, 's',
-      'command silence before the pump goes to its safe state (steady clock)', ASSUMED, 0.1, 3600,
-      read_only=True),
+      'wall-clock slack of the command watchdog (steady clock): lockstep ceiling; paced ceiling '
+      '= command_timeout_periods·Δ/real_time_factor + this', ASSUMED, 0.1, 3600),
+    S('pump.command_source', str, 'controller', '-',
+      "the one node (in the pump's namespace) whose commands the pump obeys; set by fluid-ros "
+      'launch from fluid_ros.graph', '-'),
+    S('pump.stated_accuracy', float, 0.01, '-',
+      "serial: the pump's stated volumetric accuracy; a measured rate above u_max·(1 + this) "
+      'is a fault', 'NE-1000 manual (±1 %)', 0, 0.5),
     S('pump.safe_rate_ml_min', float, 0.0, 'mL/min',
       'rate in the safe state (0 = stop; >0 keep-vein-open)', ASSUMED, 0, 5, read_only=True),
     S('pump.response_lag_s', float, 0.0, 's',
@@ -165,6 +178,12 @@ SCHEMA: tuple[ParamSpec, ...] = (
     S('pump.delivery_tolerance', float, 0.10, '-',
       'serial: relative measured-vs-commanded delivery error that counts as a fault', ASSUMED,
       0.001, 1, read_only=True),
+    S('supervisor.resume_after_fault', bool, True, '-',
+      'after a pump fault (pump → inactive), request activate again until the device is healthy',
+      ASSUMED),
+    S('supervisor.activate_timeout_s', float, 30.0, 's',
+      'wall time to bring the pump to active at start-up before the launch fails', ASSUMED,
+      0.5, 3600),
     S('graph.mode', str, 'lockstep', '-',
       'lockstep: patient waits for each delivery (deterministic); paced: real-time factor',
       'DESIGN.md', choices=('lockstep', 'paced')),

@@ -3,7 +3,7 @@ import math
 import pytest
 
 from fluid_ros.physiology import ParameterError
-from fluid_ros.pump import CommandWatchdog, PumpLimits, PumpSafety
+from fluid_ros.pump import CommandWatchdog, PumpLimits, PumpSafety, wall_ceiling_s
 
 LIM = PumpLimits(u_max_ml_min=58.3, volume_cap_ml=100.0, resolution_ml_min=0.1,
                  safe_rate_ml_min=1.0, command_timeout_s=5.0)
@@ -49,15 +49,44 @@ def test_deliver_refuses_unsafe_rates():
             p.deliver(bad, 1.0)
 
 
-def test_watchdog_uses_injected_monotonic_clock():
+def test_watchdog_counts_control_periods_of_sim_time_with_a_wall_ceiling():
     now = [100.0]
-    wd = CommandWatchdog(5.0, clock=lambda: now[0])
-    now[0] += 4.9
-    assert not wd.tripped
-    now[0] += 0.2
-    assert wd.tripped
-    wd.kick()
-    assert not wd.tripped and wd.silence_s == 0.0
+    # Δ = 1 min, 1.5 periods; paced at 10× real time: ceiling 9 s + 5 s slack
+    ceiling = wall_ceiling_s('paced', 1.5, 1.0, 10.0, 5.0)
+    assert ceiling == pytest.approx(14.0)
+    wd = CommandWatchdog(1.5, 1.0, ceiling, clock=lambda: now[0])
+    wd.kick(sim_s=600.0)
+    now[0] += 6.0                      # one healthy period at 10×: 60 s sim, 6 s wall
+    assert not wd.tripped(sim_s=660.0)
+    assert not wd.tripped(sim_s=689.9)
+    assert wd.tripped(sim_s=690.1)     # 1.5 periods of sim time without a command
+    wd.kick(sim_s=690.0)
+    now[0] += 14.1                     # sim time stopped (dead patient): the wall ceiling
+    assert wd.tripped(sim_s=690.0)
+    assert wall_ceiling_s('lockstep', 1.5, 1.0, 10.0, 5.0) == 5.0
+
+
+def test_lockstep_volume_is_per_period_not_per_message():
+    p = PumpSafety(PumpLimits(u_max_ml_min=58.3, volume_cap_ml=100.0))
+    for _ in range(10_000):            # a burst within one period replaces, never adds
+        assert p.cap_rate(58.3, 1.0, period=0) == 58.3
+        p.deliver_period(0, 58.3, 1.0)
+    assert p.infused_ml == pytest.approx(58.3)
+    assert p.accept(58.3, 1.0, period=1).rate_ml_min == pytest.approx(100.0 - 58.3)
+    p.deliver_period(1, 41.7, 1.0)
+    assert p.infused_ml == pytest.approx(100.0)
+    p.deliver_period(1, 20.0, 1.0)     # a corrected rate for the same period
+    assert p.infused_ml == pytest.approx(78.3)
+    with pytest.raises(ParameterError):
+        p.deliver_period(0, 1.0, 1.0)  # time does not run backwards
+
+
+def test_measured_rate_above_u_max_beyond_stated_accuracy_is_a_fault():
+    p = PumpSafety(PumpLimits(u_max_ml_min=58.33))
+    assert p.check_measured(58.9, 0.01) == ''
+    assert 'above u_max' in p.check_measured(59.51, 0.01)      # the stand-in's +2 %
+    assert 'above u_max' in p.check_measured(63.60, 0.01)      # drift ×1.07
+    assert p.check_measured(math.nan, 0.01)
 
 
 @pytest.mark.parametrize('kw', [{'u_max_ml_min': 0.0}, {'u_max_ml_min': math.nan},
@@ -67,18 +96,3 @@ def test_watchdog_uses_injected_monotonic_clock():
 def test_bad_limits_rejected(kw):
     with pytest.raises(ParameterError):
         PumpLimits(**kw)
-
-
-def test_fault_latch_needs_healthy_link_and_a_new_command():
-    from fluid_ros.pump import FaultLatch
-    lat = FaultLatch()
-    assert not lat.holding and lat.valid_command() is None
-    assert lat.trip('timeout') and not lat.trip('timeout')     # repeats are not new
-    assert lat.valid_command() is None and lat.holding         # command while still failing
-    assert lat.communication_ok() and not lat.communication_ok()
-    assert lat.holding                                          # healthy, but not yet told
-    assert lat.valid_command() == 'timeout' and not lat.holding
-    lat.trip('alarm')
-    lat.communication_ok()
-    lat.trip('alarm')                                           # fails again before a command
-    assert lat.valid_command() is None and lat.holding

@@ -2,9 +2,9 @@
 
 Parameters are declared from ``fluid_ros.scenarios.SCHEMA`` (one schema for the
 simulator and the graph) with descriptors carrying unit, range and provenance.
-All of them are read-only once the node runs — the core objects are built from
-them at start-up — except ``scenario.target_bv_ml``, which a clinician may change
-and which is re-validated on set.
+All of them are read-only once the node runs (``ParamSpec.read_only``): the core
+objects are built from them at start-up. The target BV changes at run time only
+through ``controller/target_request`` from the authorised source (graph.TARGET_SOURCE).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -31,9 +32,15 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 
-from fluid_ros import scenarios
+from fluid_ros import graph, scenarios
 from fluid_ros.physiology import ParameterError
 
 # Start-up is a readiness chain, so no sample is published before the reader that must act
@@ -43,33 +50,31 @@ from fluid_ros.physiology import ParameterError
 # patient, once the controller (and, with a recorder, the recorder) is matched, starts.
 # The recorder subscribes the true BV last, once it has matched the loop's publishers.
 
-# Topic contract (msg_docs/topics.md). Relative names: a loop lives in a namespace.
-MEASURED_BV = 'patient/blood_volume'
-TRUE_BV = 'patient/blood_volume_true'
-HEMORRHAGE = 'patient/hemorrhage_rate'
-COMMAND = 'infusion_rate/command'
-DELIVERED = 'pump/infusion_rate'
-INFUSED = 'pump/infused_volume'
-PLAN = 'controller/plan'
-DIAGNOSTICS = '/diagnostics'
+# Topic contract (msg_docs/topics.md), from the one table in fluid_ros.graph.
+MEASURED_BV, TRUE_BV, HEMORRHAGE = graph.MEASURED_BV, graph.TRUE_BV, graph.HEMORRHAGE
+COMMAND, TARGET, DELIVERED, INFUSED = graph.COMMAND, graph.TARGET, graph.DELIVERED, graph.INFUSED
+PLAN, DIAGNOSTICS, CLOCK = graph.PLAN, graph.DIAGNOSTICS, graph.CLOCK
 
-# Every data topic: reliable, volatile, keep last 100 — a lost sample is a fault (the depth
-# absorbs a busy reader, e.g. the recorder, in a fast lockstep run; with 10 the PID loop's
-# recorder lost samples), and a late joiner must not act on old values.
-QOS_DATA = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-# /clock: reliable writer, depth 1 (rclpy's time source reads it best-effort).
-QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-# /diagnostics: transient-local, so a monitor or recorder that joins late still gets the
-# last 100 statuses of every node.
-QOS_DIAG = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-LIVE_PARAMETERS = frozenset({'scenario.target_bv_ml'})
+def qos_profile(q: graph.Qos) -> QoSProfile:
+    """The rclpy profile of one of graph.py's QoS rows."""
+    prof = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q.depth,
+                      reliability=(ReliabilityPolicy.RELIABLE if q.reliability == 'reliable'
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL
+                                  if q.durability == 'transient_local'
+                                  else DurabilityPolicy.VOLATILE))
+    if q.lease_s is not None:
+        prof.liveliness = LivelinessPolicy.AUTOMATIC
+        prof.liveliness_lease_duration = Duration(nanoseconds=int(q.lease_s * 1e9))
+    return prof
+
+
+QOS_DATA = qos_profile(graph.QOS_DATA)
+QOS_COMMAND = qos_profile(graph.QOS_COMMAND)
+QOS_CLOCK = qos_profile(graph.QOS_CLOCK)
+QOS_DIAG = qos_profile(graph.QOS_DIAG)
+
 ROS_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service',
                             'start_parameter_event_publisher'})
 EXIT_BAD_PARAMETERS = 2
@@ -81,7 +86,7 @@ def _descriptor(spec: scenarios.ParamSpec) -> ParameterDescriptor:
     d = ParameterDescriptor(
         name=spec.name,
         description=f'{spec.description} [{spec.unit}] ({spec.provenance})',
-        read_only=spec.name not in LIVE_PARAMETERS)
+        read_only=spec.read_only)
     if spec.kind is float and spec.lo is not None and spec.hi is not None:
         d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
                                                      to_value=float(spec.hi), step=0.0)]
@@ -161,26 +166,17 @@ class FluidNode(Node):
                           else [])
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
-        new = dict(self.params)
+        """Second check behind the read-only descriptors (ParamSpec.read_only)."""
         for p in changes:
-            if p.name not in LIVE_PARAMETERS:
+            spec = scenarios.SPEC_BY_NAME.get(p.name)
+            if spec is not None and spec.read_only:
                 return SetParametersResult(successful=False,
                                            reason=f'{p.name} is read-only while running')
-            new[p.name] = p.value
-        try:
-            new = scenarios.validate(new)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        self.params = new
-        self.on_params_changed(new)
         return SetParametersResult(successful=True)
 
     def steady_timer(self, period_s: float, callback: Callable[[], None]):
         """A timer on the steady clock: runs whatever sim time does (watchdogs, start-up)."""
         return self.create_timer(period_s, callback, clock=STEADY)
-
-    def on_params_changed(self, params: dict[str, Any]) -> None:
-        """Hook for live parameters (default: nothing)."""
 
     def diagnose(self, level: bytes, message: str, **values: Any) -> None:
         """Publish one DiagnosticStatus on /diagnostics and mirror WARN/ERROR to the log."""
@@ -221,7 +217,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until it finishes, SIGINT or SIGTERM; clean shutdown; exit status.
 
     A node may set ``node.done`` (an rclpy Future) to end on its own, with
-    ``node.exit_code``. ``node.on_shutdown()`` runs on every exit path; it must not
+    ``node.exit_code``. ``node.last_words()`` runs on every exit path; it must not
     use ROS (the context may already be shut down by a signal) — it is for
     hardware last words such as stopping a pump. Parameter errors print one line
     and return 2.
@@ -249,7 +245,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(getattr(node, 'exit_code', 0)) if node is not None else 0
     finally:
-        hook = getattr(node, 'on_shutdown', None)
+        hook = getattr(node, 'last_words', None)
         if hook is not None:
             try:
                 hook()

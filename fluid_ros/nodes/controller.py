@@ -10,7 +10,10 @@ publishes exactly one per period); the step waits (≤ 1 s wall) until the pump'
 report (delivered rate and volume) for the previous command has arrived, so the
 observer and the volume cap see the same numbers as in-process. paced: t is the
 sim clock rounded to the control grid; a period without a measurement
-(steady-clock watchdog) is a missing sample.
+(steady-clock watchdog, 1.5 Δ after the last one) is a missing sample, and a missing
+sample sends the controller to its fallback rate at once (``measurement.MeasurementGate``).
+Run-time target changes come only on ``controller/target_request`` from
+``graph.TARGET_SOURCE`` and within ``graph.TARGET_RANGE_ML``.
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ import time
 
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from fluid_ros import assembly, records
+from fluid_ros import assembly, graph, records
+from fluid_ros.authority import CommandAuthority, Writer
 from fluid_ros.nodes import common as c
 
 GROUPS = ('scenario', 'patient', 'pump', 'measurement', 'observer', 'rhc', 'pid', 'sensor',
@@ -31,7 +35,7 @@ class ControllerNode(c.FluidNode):
     """Adapter from topics to a core ``Controller`` (``rhc`` or ``pid``)."""
 
     def __init__(self, kind: str) -> None:
-        super().__init__('controller' if kind == 'rhc' else 'pid_controller', GROUPS)
+        super().__init__(graph.CONTROLLER_NODE[kind], GROUPS)
         p = self.params
         self.kind = kind
         self.ctrl = assembly.controller(kind, p)
@@ -46,7 +50,9 @@ class ControllerNode(c.FluidNode):
         self.last_step_k = -1
         self.last_step_wall = -float('inf')
         self.last_sample_wall = time.monotonic()
-        self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_DATA)
+        self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_COMMAND)
+        self.target_authority = CommandAuthority(graph.TARGET_SOURCE, self.get_namespace())
+        self.create_subscription(Float64, c.TARGET, self.on_target, c.QOS_DATA)
         self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
         self.vol_sub = self.create_subscription(Float64, c.INFUSED, self.on_infused,
                                                 c.QOS_DATA)
@@ -60,9 +66,26 @@ class ControllerNode(c.FluidNode):
         self.meas_sub = self.create_subscription(Float64, c.MEASURED_BV, self.on_measurement,
                                                  c.QOS_DATA)
 
-    def on_params_changed(self, params: dict) -> None:
-        self.ctrl.target_bv_ml = params['scenario.target_bv_ml']
-        self.diagnose(c.WARN, f"target changed to {params['scenario.target_bv_ml']} mL")
+    def on_target(self, msg: Float64, info: dict) -> None:
+        """A run-time target change: only from graph.TARGET_SOURCE, only in TARGET_RANGE_ML."""
+        gid = info.get('publisher_gid')
+        self.target_authority.observe(self.writers(c.TARGET))
+        verdict = self.target_authority.check(bytes(gid['data']) if gid else None,
+                                              info.get('publication_sequence_number'))
+        lo, hi = graph.TARGET_RANGE_ML
+        v = float(msg.data)
+        if not verdict.accepted:
+            self.diagnose(c.ERROR, f'target request refused: {verdict.reason}', request=repr(v))
+        elif not (math.isfinite(v) and lo <= v <= hi):
+            self.diagnose(c.ERROR, f'target request {v!r} mL refused: outside the clinical '
+                          f'range [{lo:g}, {hi:g}] mL', request=repr(v))
+        else:
+            self.ctrl.target_bv_ml = v
+            self.diagnose(c.WARN, f'target changed to {v:g} mL by {self.target_authority.who}')
+
+    def writers(self, topic: str) -> list[Writer]:
+        return [Writer(i.node_name, i.node_namespace, bytes(i.endpoint_gid))
+                for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic))]
 
     def on_infused(self, msg: Float64) -> None:
         v = float(msg.data)

@@ -1,17 +1,9 @@
-"""The package's node executables: name → entry point (setup.py reads this table)."""
+"""The package's node executables: name → entry point (the table is fluid_ros.graph)."""
 
 from importlib import import_module
 from typing import Callable
 
-ENTRY: dict[str, str] = {
-    'patient': 'fluid_ros.nodes.patient:main',
-    'controller': 'fluid_ros.nodes.controller:main_rhc',
-    'pid_controller': 'fluid_ros.nodes.controller:main_pid',
-    'pump': 'fluid_ros.nodes.pump:main',
-    'recorder': 'fluid_ros.nodes.recorder:main',
-    'replay': 'fluid_ros.nodes.replay:main',
-    'pump_standin': 'fluid_ros.pump_standin:main',
-}
+from fluid_ros.graph import EXECUTABLES as ENTRY
 
 
 def load(exe: str) -> Callable[[], int]:

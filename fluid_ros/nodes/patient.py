@@ -25,7 +25,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from fluid_ros import assembly, records
+from fluid_ros import assembly, graph, records
 from fluid_ros.nodes import common as c
 from fluid_ros.sim import Patient
 
@@ -34,7 +34,7 @@ class PatientNode(c.FluidNode):
     """Simulated patient + sensor; publisher of /clock."""
 
     def __init__(self) -> None:
-        super().__init__('patient', ('scenario', 'patient', 'hemorrhage', 'sensor', 'graph',
+        super().__init__(graph.PATIENT, ('scenario', 'patient', 'hemorrhage', 'sensor', 'graph',
                                      'pump'))
         p = self.params
         self.body = Patient(assembly.model(p), assembly.hemorrhage(p), p['scenario.initial_bv_ml'])
@@ -101,11 +101,10 @@ class PatientNode(c.FluidNode):
 
     def peers_ready(self) -> bool:
         """Matched (not merely discovered) readers and writers: see common.py."""
-        controllers = ('controller', 'pid_controller')
-        return (c.peer_matched(self, self.pub_meas, c.MEASURED_BV, controllers)
-                and c.peer_matched(self, self.sub_delivered, c.DELIVERED, ('pump',))
+        return (c.peer_matched(self, self.pub_meas, c.MEASURED_BV, graph.CONTROLLER_NODES)
+                and c.peer_matched(self, self.sub_delivered, c.DELIVERED, (graph.PUMP,))
                 and (not self.params['graph.expect_recorder']
-                     or c.peer_matched(self, self.pub_true, c.TRUE_BV, ('recorder',))))
+                     or c.peer_matched(self, self.pub_true, c.TRUE_BV, (graph.RECORDER,))))
 
     # ----- callbacks -----
     def on_infused(self, msg: Float64) -> None:

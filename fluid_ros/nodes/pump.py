@@ -1,206 +1,277 @@
-"""``pump``: the pump-actuator driver, last line of defence before the fluid.
+"""``pump``: the pump-actuator driver, a managed (lifecycle) node and the last line of defence.
 
-Every command on ``infusion_rate/command`` passes ``pump.PumpSafety`` (NaN/inf/
-negative rejected → safe rate; clamped to [u_min, u_max]; floored to the
-resolution; volume cap) before it reaches the backend. A ``CommandWatchdog`` on the
-*steady* clock (never sim time) puts the pump in its safe state
-(``pump.safe_rate_ml_min``: 0 = stop, > 0 keep-vein-open) after
-``pump.command_timeout_s`` without a valid command; the next valid command resumes.
-Publishes the delivered rate [mL/min] and cumulative infused volume [mL].
+Lifecycle (driven by the loop's ``supervisor``, or ``ros2 lifecycle set``):
 
-lockstep: each delivered-rate message stands for one control period Δ, whose
-volume is committed when it is published (exactly as the in-process simulator);
-while the watchdog is tripped the safe rate is published every 50 ms (wall).
-paced: volume is integrated on the node clock and reported every
-``pump.publish_period_s``.
+* configure: build the backend named by the declared ``pump.backend`` (serial: open the
+  port, set the syringe diameter, arm the device's own watchdog, STP). A missing device
+  fails the transition and the process exits 3 — never a silent simulated pump.
+* activate: accept commands (serial: only if the device answers). Releases and re-takes
+  the command lock (``authority.CommandAuthority``).
+* deactivate: STP, report 0, ignore commands. A device fault deactivates the pump
+  itself; only a new ``activate`` resumes it, never the next message.
+* cleanup / shutdown / error: STP and close.
+
+A command is executed only if it comes from the locked writer of ``pump.command_source``
+with a rising DDS sequence number; anything else is ignored with an ERROR diagnostic.
+It then passes ``pump.PumpSafety`` (NaN/inf/negative → safe rate; clamped to
+[u_min, u_max]; floored to the resolution; volume cap). The safe state
+(``pump.safe_rate_ml_min``) is entered when the command watchdog trips
+(``assembly.command_watchdog``: control periods of sim time, a wall ceiling) or the
+controller's liveliness lease (graph.COMMAND_LEASE_S) runs out; the next valid command
+from the locked controller resumes.
+
+Accounting: lockstep — per control period of sim time (a second rate in the same period
+replaces the first); paced — the delivered rate integrated over sim time; serial — the
+device's own dispensed volume.
 """
 
 from __future__ import annotations
 
 import time
+from typing import Any
 
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.task import Future
 from std_msgs.msg import Float64
 
 from fluid_ros import assembly
 from fluid_ros import ne1000 as ne
+from fluid_ros.authority import CommandAuthority, Writer
+from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.nodes import common as c
-from fluid_ros.pump import (
-    CommandWatchdog,
-    FaultLatch,
-    PumpBackend,
-    PumpSafety,
-    SimulatedPumpBackend,
-)
+from fluid_ros.pump import PumpBackend, PumpSafety, SimulatedPumpBackend
+
+OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class PumpNode(c.FluidNode):
-    """Pump driver over a backend."""
+class PumpNode(c.FluidNode, LifecycleNode):
+    """Pump driver over a simulated or NE-1000 serial backend."""
 
-    def __init__(self, backend: PumpBackend | None = None) -> None:
+    def __init__(self) -> None:
         super().__init__('pump', ('scenario', 'pump', 'graph'))
         p = self.params
         self.limits = assembly.pump_limits(p)
         self.safety = PumpSafety(self.limits)
-        self.backend = backend or SimulatedPumpBackend(p['pump.response_lag_s'])
-        self.watchdog = CommandWatchdog(self.limits.command_timeout_s)
+        self.authority = CommandAuthority(p['pump.command_source'], self.get_namespace())
+        self.watchdog = assembly.command_watchdog(p)
         self.h_min = p['scenario.control_period_min']
         self.lockstep = p['graph.mode'] == 'lockstep'
-        self.rate = 0.0                  # idle until the first command
-        self.tripped = False
+        self.serial = p['pump.backend'] == 'serial'
+        self.backend: PumpBackend | None = None
+        self.active = False
+        self.rate = 0.0                     # what the backend was last told [mL/min]
+        self.safe_reason: str | None = None  # set while in the safe state
         self.commanded_once = False
+        self.faults = 0
+        self.done, self.exit_code = Future(), 0
         self._t_last = self.sim_s()
         self._last_report = time.monotonic()
         self.pub_rate = self.create_publisher(Float64, c.DELIVERED, c.QOS_DATA)
         self.pub_vol = self.create_publisher(Float64, c.INFUSED, c.QOS_DATA)
-        self.cmd_sub = None                  # subscribed once the patient is matched
+        self.cmd_sub = None                 # subscribed once active and the patient is matched
         self.steady_timer(0.05, self.tick)
+        if self.serial:
+            self.steady_timer(p['pump.poll_period_s'], self.poll)
 
-    def sim_s(self) -> float:
-        return self.get_clock().now().nanoseconds / 1e9
-
-    def apply(self, rate: float) -> None:
-        """Run at ``rate`` (already limited) and report."""
-        if not self.lockstep:
-            self.integrate()
-        if not self.backend.set_rate(rate, self.sim_s()):
-            self.diagnose(c.ERROR, f'{self.backend.name}: rate {rate:g} not confirmed')
-        self.rate = rate
-        self.report()
-
-    def integrate(self) -> None:
-        """paced: account the volume delivered since the last call."""
-        now = self.sim_s()
-        dt_min = max(0.0, now - self._t_last) / 60.0
-        self._t_last = now
-        self.safety.deliver(min(self.backend.delivered_rate(now), self.limits.u_max_ml_min),
-                            dt_min)
-
-    def report(self) -> None:
-        delivered = self.backend.delivered_rate(self.sim_s())
-        if self.lockstep:
-            self.safety.deliver(delivered, self.h_min)
-        self.pub_vol.publish(Float64(data=self.safety.infused_ml))
-        self.pub_rate.publish(Float64(data=delivered))
-        self._last_report = time.monotonic()
-
-    def on_command(self, msg: Float64) -> None:
-        acc = self.safety.accept(msg.data, self.h_min)
-        if acc.rejected:
-            self.diagnose(c.WARN, f'{acc.reason}; safe rate {acc.rate_ml_min:g} mL/min',
-                          command=repr(msg.data), rejections=self.safety.rejections)
-        else:
-            self.watchdog.kick()
-            self.commanded_once = True
-            self.on_valid_command()
-            if self.tripped:
-                self.tripped = False
-                self.diagnose(c.WARN, 'valid command after watchdog trip: resuming')
-            if acc.reason:
-                self.diagnose(c.WARN, acc.reason, command=repr(msg.data))
-        self.apply(acc.rate_ml_min)
-
-    def on_valid_command(self) -> None:
-        """Hook: a command passed PumpSafety without rejection (default: nothing)."""
-
-    def tick(self) -> None:
-        if self.cmd_sub is None:            # readiness chain (common.py)
-            if c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)):
-                self.cmd_sub = self.create_subscription(Float64, c.COMMAND, self.on_command,
-                                                        c.QOS_DATA)
-            return
-        if self.commanded_once and self.watchdog.tripped:
-            safe = self.safety.cap_rate(self.limits.safe_rate_ml_min, self.h_min)
-            if not self.tripped:
-                self.tripped = True
-                self.diagnose(c.ERROR, f'no valid command for {self.watchdog.silence_s:.2f} s '
-                              f'(timeout {self.limits.command_timeout_s:g} s): safe state '
-                              f'{safe:g} mL/min', silence_s=f'{self.watchdog.silence_s:.3f}')
-                self.apply(safe)
-            elif self.lockstep:
-                self.apply(safe)                 # keep the patient's clock going
-        if not self.lockstep and (time.monotonic() - self._last_report
-                                  >= self.params['pump.publish_period_s']):
-            self.integrate()
-            self.report()
-
-    def on_shutdown(self) -> None:
-        self.backend.stop()
-
-
-class SerialPumpNode(PumpNode):
-    """The pump node on a real (or stand-in) NE-1000: measured delivery, fault handling.
-
-    Faults (no reply, garbled reply, pump alarm, device unplugged, rate read-back or
-    delivery mismatch) → ERROR diagnostic, best-effort STP, delivered rate reported as 0
-    (nothing is confirmed), commands held. Resume rule: communication must be healthy
-    again (a successful poll; after an unplug, a successful reopen and re-configuration
-    with the pump stopped) *and* a new valid command must arrive after that.
-    """
-
-    def __init__(self) -> None:
-        from fluid_ros.pump_serial import SerialPumpBackend
-        super().__init__()
+    # ----- lifecycle -----
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.params
+        if not self.serial:
+            self.backend = SimulatedPumpBackend(p['pump.response_lag_s'])
+            return OK_
+        from fluid_ros.pump_serial import SerialPumpBackend
         self.backend = SerialPumpBackend(
             p['pump.port'], p['pump.baud'], p['pump.reply_timeout_s'],
             p['pump.syringe_diameter_mm'], p['pump.device_safe_mode_s'],
             p['pump.u_max_ml_min'], delivery_tolerance=p['pump.delivery_tolerance'],
             window_s=3.0 * p['pump.poll_period_s'],        # rate = volume slope over 3 polls
             time_scale=p['graph.real_time_factor'])
-        self.latch = FaultLatch()
-        self._last_reopen = 0.0
         try:
             self.backend.open()
         except ne.ProtocolError as exc:
-            self.on_fault(exc)
-        self.steady_timer(p['pump.poll_period_s'], self.poll)
+            self.diagnose(c.ERROR, f'cannot configure the serial pump on {p["pump.port"]!r}: '
+                          f'{exc}; refusing to start', fault=exc.kind)
+            self.backend = None
+            self.exit_code = c.EXIT_FAULT
+            self.steady_timer(0.3, lambda: self.done.done() or self.done.set_result(False))
+            return FAIL
+        return OK_
 
-    def on_fault(self, exc: Exception) -> None:
-        kind = getattr(exc, 'kind', 'error')
-        first = self.latch.trip(kind)
-        self.backend.stop()
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.backend is None:
+            return FAIL
+        if self.serial:
+            try:
+                if not self.backend.is_open:
+                    self.backend.open()         # after an unplug: reopen, re-configure, STP
+                self.backend.poll()
+            except ne.ProtocolError as exc:
+                self.diagnose(c.WARN, f'activate refused: pump not healthy ({exc})')
+                return FAIL
+        self.authority.release()
+        self.watchdog = assembly.command_watchdog(self.params)
+        self.commanded_once, self.safe_reason, self.active = False, None, True
+        self.diagnose(c.OK, f'active: obeying {self.authority.who} only')
+        return OK_
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.halt('deactivated')
+        return OK_
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.halt('cleaned up')
+        self.last_words()
+        self.backend = None
+        return OK_
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
+
+    def halt(self, why: str) -> None:
+        """Stop delivering and ignore commands until the next activation."""
+        self.active = False
+        self.authority.release()
+        if self.backend is not None:
+            try:
+                self.backend.set_rate(0.0, self.sim_s())
+            except ne.ProtocolError:
+                self.backend.stop()
         self.rate = 0.0
-        if first:
-            self.diagnose(c.ERROR, f'pump fault ({kind}): {exc}; stopped, commands held',
-                          fault=kind)
-        self.pub_rate.publish(Float64(data=0.0))
-        self.pub_vol.publish(Float64(data=self.safety.infused_ml))
+        self.publish_report(0.0)
+        self.diagnose(c.WARN, f'{why}: pump stopped, commands ignored until activated')
 
-    def on_valid_command(self) -> None:
-        cleared = self.latch.valid_command()
-        if cleared:
-            self.diagnose(c.WARN, f'fault {cleared} cleared by a new valid command: resuming')
+    # ----- helpers -----
+    def sim_s(self) -> float:
+        return self.get_clock().now().nanoseconds / 1e9
+
+    def period(self) -> int:
+        """lockstep: the control period the sim clock (the patient's) is in."""
+        return int(round(self.sim_s() / (60.0 * self.h_min)))
+
+    def publish_report(self, delivered: float) -> None:
+        self.pub_vol.publish(Float64(data=self.safety.infused_ml))
+        self.pub_rate.publish(Float64(data=delivered))
+        self._last_report = time.monotonic()
 
     def apply(self, rate: float) -> None:
-        if self.latch.holding:
-            self.diagnose(c.WARN, f'{rate:g} mL/min held: pump fault ({self.latch.fault})')
+        """Run at ``rate`` (already limited) and, unless the device reports itself, report."""
+        if self.backend is None:
             return
+        if not self.lockstep and not self.serial:
+            self.integrate()
         try:
             self.backend.set_rate(rate, self.sim_s())
-            self.rate = rate
         except ne.ProtocolError as exc:
             self.on_fault(exc)
+            return
+        self.rate = rate
+        if not self.serial:
+            delivered = self.backend.delivered_rate(self.sim_s())
+            if self.lockstep:
+                self.safety.deliver_period(self.period(), delivered, self.h_min)
+            self.publish_report(delivered)
+
+    def integrate(self) -> None:
+        """paced, simulated: account the volume delivered since the last call (sim time)."""
+        now = self.sim_s()
+        dt_min = max(0.0, now - self._t_last) / 60.0
+        self._t_last = now
+        self.safety.deliver(min(self.backend.delivered_rate(now), self.limits.u_max_ml_min),
+                            dt_min)
+
+    def enter_safe_state(self, why: str) -> None:
+        safe = self.safety.cap_rate(self.limits.safe_rate_ml_min, self.h_min,
+                                    self.period() if self.lockstep else None)
+        if self.safe_reason is None:
+            self.safe_reason = why
+            self.diagnose(c.ERROR, f'{why}: safe state {safe:g} mL/min',
+                          silence_s=f'{self.watchdog.silence_s:.3f}')
+            self.apply(safe)
+        elif self.lockstep:
+            self.apply(safe)                     # keep the patient's clock going
+
+    # ----- commands -----
+    def on_command(self, msg: Float64, info: dict[str, Any]) -> None:
+        if not self.active:
+            return
+        gid = info.get('publisher_gid')
+        verdict = self.authority.check(bytes(gid['data']) if gid else None,
+                                       info.get('publication_sequence_number'))
+        if not verdict.accepted:
+            if verdict.alarm:
+                self.diagnose(c.ERROR, f'command authority: {verdict.reason}; ignored',
+                              command=repr(msg.data), ignored=self.authority.ignored)
+            return
+        acc = self.safety.accept(msg.data, self.h_min, self.period() if self.lockstep else None)
+        if acc.rejected:
+            self.diagnose(c.WARN, f'{acc.reason}; safe rate {acc.rate_ml_min:g} mL/min',
+                          command=repr(msg.data), rejections=self.safety.rejections)
+        else:
+            self.watchdog.kick(None if self.lockstep else self.sim_s())
+            self.commanded_once = True
+            if self.safe_reason is not None:
+                self.diagnose(c.WARN, f'valid command after "{self.safe_reason}": resuming')
+                self.safe_reason = None
+            if acc.reason:
+                self.diagnose(c.WARN, acc.reason, command=repr(msg.data))
+        self.apply(acc.rate_ml_min)
+
+    def on_liveliness(self, event: Any) -> None:
+        """A command writer's lease ran out (e.g. the controller process died)."""
+        if self.active and event.alive_count_change < 0 and self.authority.locked is not None:
+            self.enter_safe_state(f'controller liveliness lost (lease {COMMAND_LEASE_S} s)')
+
+    def tick(self) -> None:
+        if self.cmd_sub is None:            # readiness chain (common.py)
+            if self.active and c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)):
+                self.cmd_sub = self.create_subscription(
+                    Float64, c.COMMAND, self.on_command, c.QOS_COMMAND,
+                    event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
+            return
+        if not self.active:
+            return
+        writers = [Writer(i.node_name, i.node_namespace, bytes(i.endpoint_gid))
+                   for i in self.get_publishers_info_by_topic(self.resolve_topic_name(c.COMMAND))]
+        for alarm in self.authority.observe(writers):
+            self.diagnose(c.ERROR, f'command authority: {alarm}')
+        if self.commanded_once and self.watchdog.tripped(None if self.lockstep else self.sim_s()):
+            self.enter_safe_state(f'no valid command for {self.watchdog.silence_s:.2f} s wall '
+                                  f'/ {self.watchdog.timeout_periods:g} periods')
+        if not self.lockstep and not self.serial and (
+                time.monotonic() - self._last_report >= self.params['pump.publish_period_s']):
+            self.integrate()
+            self.publish_report(self.backend.delivered_rate(self.sim_s()))
+
+    # ----- serial device -----
+    def on_fault(self, exc: Exception) -> None:
+        """Device fault: STP, report 0, deactivate; only a new activation resumes."""
+        kind = getattr(exc, 'kind', 'error')
+        self.faults += 1
+        if self.backend is not None:
+            self.backend.stop()
+        self.rate = 0.0
+        self.diagnose(c.ERROR, f'pump fault ({kind}): {exc}; stopped, deactivating',
+                      fault=kind, faults=self.faults)
+        self.publish_report(0.0)
+        if self.active:
+            self.trigger_deactivate()
 
     def poll(self) -> None:
-        if self.latch.fault == 'disconnected' and not self.backend.is_open:
-            if time.monotonic() - self._last_reopen < 1.0:
-                return
-            self._last_reopen = time.monotonic()
-            try:
-                self.backend.open()
-            except ne.ProtocolError:
-                return
-            if self.latch.communication_ok():
-                self.diagnose(c.WARN, 'pump reconnected and stopped; waiting for a new command')
+        if not self.active or self.backend is None:
             return
         try:
             reading = self.backend.poll()
+            fault = self.safety.check_measured(reading.rate_ml_min,
+                                               self.params['pump.stated_accuracy'])
+            if fault:
+                raise ne.ProtocolError('overrate', fault)
         except ne.ProtocolError as exc:
             self.on_fault(exc)
             return
-        if self.latch.communication_ok():
-            self.diagnose(c.WARN, f'pump answers again after {self.latch.fault}; waiting for a '
-                          'new command')
         self.safety.infused_ml = max(self.safety.infused_ml, reading.volume_ml)
         # the cap, checked against the measured volume one poll ahead
         period_min = self.params['pump.poll_period_s'] / 60.0 * max(
@@ -208,31 +279,19 @@ class SerialPumpNode(PumpNode):
         if self.rate > 0 and self.safety.cap_rate(self.rate, period_min) < self.rate:
             self.diagnose(c.WARN, 'volume cap reached: stopping the pump')
             self.apply(0.0)
-        delivered = 0.0 if self.latch.holding else reading.rate_ml_min
-        self.pub_vol.publish(Float64(data=reading.volume_ml))
-        self.pub_rate.publish(Float64(data=delivered))
+        self.publish_report(reading.rate_ml_min)
 
-    def report(self) -> None:
-        """Reports come from polls of the device, not from the commands."""
-
-    def integrate(self) -> None:
-        """The device measures its own volume."""
+    def last_words(self) -> None:
+        if self.backend is not None:
+            self.backend.stop()
+            close = getattr(self.backend, 'close', None)
+            if close is not None:
+                close()
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point: ``ros2 run fluid_ros pump`` (backend from ``pump.backend``)."""
-    import sys as _sys
-    argv = args if args is not None else _sys.argv
-    serial = any(a.replace(' ', '') in ('pump.backend:=serial',) for a in argv)
-    if not serial:
-        for i, a in enumerate(argv):
-            if a == '--params-file' and i + 1 < len(argv):
-                from fluid_ros import scenarios
-                try:
-                    serial = scenarios.load_file(argv[i + 1])['pump.backend'] == 'serial'
-                except c.ParameterError:
-                    pass                    # the node itself reports the bad file
-    return c.run(SerialPumpNode if serial else PumpNode, args)
+    """Entry point: ``ros2 run fluid_ros pump`` (backend from the declared ``pump.backend``)."""
+    return c.run(PumpNode, args)
 
 
 if __name__ == '__main__':

@@ -5,7 +5,7 @@ and re-serialized), logs on the node clock (sim time in simulation), takes each
 channel's ``offered_qos_profiles`` and ``topic_type_hash`` from the publishers
 it discovers. Chunks are closed and flushed every ``recorder.flush_period_s``
 (wall) or ``recorder.chunk_bytes``, so a crash loses at most the chunk in
-progress; SIGINT/SIGTERM finish the file properly (``on_shutdown``).
+progress; SIGINT/SIGTERM finish the file properly (``last_words``).
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ from rclpy.qos import QoSProfile
 from rclpy.task import Future
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fluid_ros import bag
+from fluid_ros import bag, graph
 from fluid_ros.nodes import common as c
 
-TOPICS: tuple[tuple[str, type], ...] = (
-    (c.MEASURED_BV, Float64), (c.TRUE_BV, Float64), (c.HEMORRHAGE, Float64),
-    (c.COMMAND, Float64), (c.DELIVERED, Float64), (c.INFUSED, Float64),
-    (c.PLAN, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray))
+_CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray,
+            'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
+TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
+                                             for t in graph.TOPICS)
 
 _POLICY = {1: 'reliable', 2: 'best_effort'}
 _DURABILITY = {1: 'transient_local', 2: 'volatile'}
@@ -84,8 +84,8 @@ class RecorderNode(Node):
 
     def arm(self) -> None:
         """Subscribe the true BV once the loop's writers are matched (common.py chain)."""
-        needed = ((c.COMMAND, ('controller', 'pid_controller')), (c.DELIVERED, ('pump',)),
-                  (c.INFUSED, ('pump',)), (c.MEASURED_BV, ('patient',)))
+        needed = ((c.COMMAND, graph.CONTROLLER_NODES), (c.DELIVERED, (graph.PUMP,)),
+                  (c.INFUSED, (graph.PUMP,)), (c.MEASURED_BV, (graph.PATIENT,)))
         if all(c.peer_matched(self, self._subs[t], t, who) for t, who in needed) \
                 and self._subs[c.DIAGNOSTICS].get_publisher_count() >= 3:
             self.subscribe(c.TRUE_BV, Float64)
@@ -119,7 +119,7 @@ class RecorderNode(Node):
                 self.exit_code = c.EXIT_FAULT
                 self.done.set_result(False)
 
-    def on_shutdown(self) -> None:
+    def last_words(self) -> None:
         self.writer.close()
 
 

@@ -3,6 +3,12 @@
 Messages go out as the serialized bytes that were recorded, on publishers whose QoS
 follows the recorded ``offered_qos_profiles``. ``replay.rate`` scales time;
 ``replay.topics`` (empty = all) selects topics. /clock carries the bag's log time.
+
+Never into a live loop by accident: every topic (and /clock) is published under
+``replay.namespace`` (default ``/replay``: ``/rhc/pump/infusion_rate`` →
+``/replay/rhc/pump/infusion_rate``), and before the first message the node refuses
+(exit 2) if a loop node (patient, controller, pump) listens on any of its topics —
+unless ``replay.force`` is true. Even then the pump obeys only its own controller.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from fluid_ros import bag
+from fluid_ros import bag, graph
 from fluid_ros.nodes import common as c
 
 
@@ -49,6 +55,8 @@ class ReplayNode(Node):
         topics = self.declare_parameter('replay.topics', Parameter.Type.STRING_ARRAY, ro).value
         self.wait_s = float(self.declare_parameter('replay.wait_for_subscribers_s', 5.0,
                                                    ro).value)
+        prefix = str(self.declare_parameter('replay.namespace', '/replay', ro).value).rstrip('/')
+        self.force = bool(self.declare_parameter('replay.force', False, ro).value)
         if not path:
             raise c.ParameterError('replay.bag: name the bag to play')
         if not (0.0 < self.rate <= 1e6):
@@ -67,8 +75,8 @@ class ReplayNode(Node):
             if m.topic not in self.pubs:
                 q = qos.get(m.topic, {}).get('offered_qos_profiles')
                 self.pubs[m.topic] = self.create_publisher(
-                    _msg_class(m.type), m.topic, _qos(yaml.safe_dump(q) if q else None))
-        self.clock_pub = self.create_publisher(Clock, '/clock', c.QOS_CLOCK)
+                    _msg_class(m.type), prefix + m.topic, _qos(yaml.safe_dump(q) if q else None))
+        self.clock_pub = self.create_publisher(Clock, prefix + c.CLOCK, c.QOS_CLOCK)
         self.t0 = self.messages[0].log_time_ns
         self.i = 0
         self.start: float | None = None
@@ -76,11 +84,28 @@ class ReplayNode(Node):
         self.done, self.exit_code = Future(), 0
         self.create_timer(0.002, self.tick, clock=c.STEADY)
 
+    def live_listeners(self) -> list[str]:
+        """Loop nodes (not recorders) subscribed to any topic this replay publishes."""
+        loop = {graph.PATIENT, graph.PUMP, *graph.CONTROLLER_NODES}
+        return [f'{i.node_namespace.rstrip("/")}/{i.node_name} on {p.topic_name}'
+                for p in self.pubs.values()
+                for i in self.get_subscriptions_info_by_topic(p.topic_name)
+                if i.node_name in loop]
+
     def tick(self) -> None:
+        if self.done.done():
+            return
         now = time.monotonic()
         if self.start is None:               # give subscribers a moment to match
             matched = all(p.get_subscription_count() > 0 for p in self.pubs.values())
             if not matched and now - self.created < self.wait_s:
+                return
+            live = self.live_listeners()
+            if live and not self.force:
+                self.get_logger().error(f'refusing to replay into a live loop ({live[0]} '
+                                        'listens); use another namespace or replay.force')
+                self.exit_code = c.EXIT_BAD_PARAMETERS
+                self.done.set_result(False)
                 return
             self.start = now
         bag_now = self.t0 + int((now - self.start) * self.rate * 1e9)

@@ -1,0 +1,102 @@
+"""``supervisor``: brings the loop's managed pump to active and keeps the record of its faults.
+
+In the style of nav2's lifecycle manager: at start-up ``configure`` then ``activate`` the
+``pump`` of its namespace (``pump/change_state``), within
+``supervisor.activate_timeout_s``. It watches ``pump/transition_event``; a pump that
+deactivated itself (a device fault) is re-activated every second while
+``supervisor.resume_after_fault`` — the pump accepts ``activate`` only when the device is
+healthy, and doses again only at the next valid command. Exit status: 3 if the pump
+never became active, left the lifecycle (unconfigured / finalized), or faulted at any
+time during the run (so ``fluid-ros launch`` fails the run), else 0.
+"""
+
+from __future__ import annotations
+
+import time
+
+from lifecycle_msgs.msg import State, Transition, TransitionEvent
+from lifecycle_msgs.srv import ChangeState
+from rclpy.task import Future
+
+from fluid_ros import graph
+from fluid_ros.nodes import common as c
+
+RETRY_S = 1.0
+
+
+class SupervisorNode(c.FluidNode):
+    """Drives the pump's lifecycle transitions."""
+
+    def __init__(self) -> None:
+        super().__init__(graph.SUPERVISOR, ('supervisor',))
+        self.client = self.create_client(ChangeState, f'{graph.PUMP}/change_state')
+        self.create_subscription(TransitionEvent, f'{graph.PUMP}/transition_event',
+                                 self.on_transition, 10)
+        self.done, self.exit_code = Future(), 0
+        self.state = 'starting'          # starting → configuring → activating → active
+        self.faults = 0
+        self.pending: Future | None = None
+        self.next_try = 0.0
+        self.created = time.monotonic()
+        self.steady_timer(0.1, self.tick)
+
+    def request(self, transition: int) -> None:
+        self.pending = self.client.call_async(ChangeState.Request(
+            transition=Transition(id=transition)))
+
+    def fail(self, why: str) -> None:
+        self.diagnose(c.ERROR, why)
+        self.exit_code = c.EXIT_FAULT
+        if not self.done.done():
+            self.done.set_result(False)
+
+    def on_transition(self, ev: TransitionEvent) -> None:
+        goal = ev.goal_state.id
+        if self.state == 'active' and goal == State.PRIMARY_STATE_INACTIVE:
+            self.faults += 1
+            self.exit_code = c.EXIT_FAULT           # a fault latched: the run is not clean
+            self.diagnose(c.ERROR, f'pump left active (fault {self.faults}); '
+                          + ('re-activating when healthy'
+                             if self.params['supervisor.resume_after_fault'] else 'holding'))
+            self.state = 'activating' if self.params['supervisor.resume_after_fault'] \
+                else 'held'
+            self.next_try = time.monotonic() + RETRY_S
+        elif goal in (State.PRIMARY_STATE_UNCONFIGURED, State.PRIMARY_STATE_FINALIZED) \
+                and self.state in ('active', 'held'):
+            self.fail(f'pump went to {ev.goal_state.label}: the loop has no pump')
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        if self.pending is not None:
+            if not self.pending.done():
+                return
+            ok = bool(self.pending.result() and self.pending.result().success)
+            self.pending = None
+            if self.state == 'configuring':
+                if not ok:
+                    self.fail('pump refused to configure (see its log): not starting')
+                    return
+                self.state = 'activating'
+            elif self.state == 'activating':
+                if ok:
+                    self.state = 'active'
+                    self.diagnose(c.OK, 'pump active')
+                    return
+                self.next_try = now + RETRY_S
+        if self.state == 'starting' and self.client.service_is_ready():
+            self.state = 'configuring'
+            self.request(Transition.TRANSITION_CONFIGURE)
+        elif self.state == 'activating' and now >= self.next_try:
+            self.request(Transition.TRANSITION_ACTIVATE)
+        if self.state in ('starting', 'configuring', 'activating') and self.faults == 0 and \
+                now - self.created > self.params['supervisor.activate_timeout_s']:
+            self.fail(f"pump not active after {self.params['supervisor.activate_timeout_s']:g} s")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: ``ros2 run fluid_ros supervisor`` (in the pump's namespace)."""
+    return c.run(SupervisorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
