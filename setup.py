@@ -17,6 +17,8 @@ ROS_WHEELS = [
     'ros-kilted-std-msgs==5.5.1',
     'ros-kilted-diagnostic-msgs==5.5.1',
     'ros-kilted-rosgraph-msgs==2.3.0',
+    'ros-kilted-rcl-interfaces==2.3.0',
+    'ros-kilted-lifecycle-msgs==2.3.0',
     'ros-kilted-rmw-fastrtps-cpp==9.3.3',
 ]
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable
 
-
 # What the ROS graph reports for an endpoint whose node is not discovered yet.
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 

@@ -348,7 +348,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 '-p', f'replay.rate:={float(args.rate)}']
     if args.topics:
         ros_args += ['-p', 'replay.topics:=[' + ','.join(f"'{t}'" for t in args.topics) + ']']
-    ros_args += ['-p', f'replay.namespace:={args.namespace}',
+    ros_args += ['-p', f"replay.namespace:='{args.namespace}'",
                  '-p', f'replay.force:={str(args.into_live).lower()}']
     print(f"replaying {bag} at {args.rate}x under {args.namespace or '/'} on ROS_DOMAIN_ID="
           f"{env['ROS_DOMAIN_ID']}")

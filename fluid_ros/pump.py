@@ -86,7 +86,8 @@ class PumpSafety:
                        * lim.resolution_ml_min)
         capped = self.cap_rate(rate, period_min, period)
         if capped < rate:
-            reason = f'volume cap: rate {rate:g} limited to {capped:g} mL/min'
+            reason = '; '.join(filter(None, (reason, f'volume cap: rate {rate:g} limited to '
+                                                       f'{capped:g} mL/min')))
         return Accepted(capped, False, reason)
 
     def cap_rate(self, rate_ml_min: float, period_min: float,

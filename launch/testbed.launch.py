@@ -1,7 +1,8 @@
 """ros2 launch fluid_ros testbed.launch.py [scenario:=paper] [rhc:=true] [pid:=true] [out:=DIR].
 
-The same graph as ``fluid-ros launch``: per controller one loop (patient, controller,
-pump, recorder) in its own namespace with its own sim clock, all nodes reading
+The same graph as ``fluid-ros launch`` (the node table is ``fluid_ros.graph``): per
+controller one loop (recorder, pump, supervisor, controller, patient) in its own
+namespace with its own sim clock, all nodes reading
 ``share/fluid_ros/config/<scenario>.yaml``. DDS stays on this machine unless the user
 set ROS_AUTOMATIC_DISCOVERY_RANGE. The launch ends when every patient has ended its
 session.
@@ -21,7 +22,7 @@ from launch.substitutions import EnvironmentVariable, LaunchConfiguration, PathJ
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-LOOPS = (('rhc', 'controller'), ('pid', 'pid_controller'))
+from fluid_ros import graph
 
 
 def _loops(context, *args, **kwargs):
@@ -29,25 +30,22 @@ def _loops(context, *args, **kwargs):
                                    [LaunchConfiguration('scenario'), '.yaml']])
     out = LaunchConfiguration('out').perform(context)
     actions, patients = [], []
-    for ns, controller in LOOPS:
+    for ns in graph.CONTROLLER_NODE:
         if LaunchConfiguration(ns).perform(context).lower() not in ('true', '1'):
             continue
-        remap = [('/clock', f'/{ns}/clock')]
-        sim = [params, {'use_sim_time': True}]
-        actions += [
-            Node(package='fluid_ros', executable='recorder', namespace=ns,
-                 parameters=[{'use_sim_time': True, 'recorder.output_dir': f'{out}/{ns}/bag'}],
-                 remappings=remap),
-            Node(package='fluid_ros', executable='pump', namespace=ns,
-                 parameters=sim, remappings=remap),
-            Node(package='fluid_ros', executable=controller, namespace=ns,
-                 parameters=sim, remappings=remap),
-        ]
-        patient = Node(package='fluid_ros', executable='patient', namespace=ns,
-                       remappings=remap,
-                       parameters=[params, {'graph.expect_recorder': True}])
-        actions.append(patient)
-        patients.append(patient)
+        remap = [(graph.CLOCK, f'/{ns}{graph.CLOCK}')]
+        sim = {'use_sim_time': True}
+        extra = {graph.RECORDER: [{'recorder.output_dir': f'{out}/{ns}/bag',
+                                   'recorder.params_file': params.perform(context)}],
+                 graph.PUMP: [params, {'pump.command_source': graph.CONTROLLER_NODE[ns]}],
+                 graph.PATIENT: [params, {'graph.expect_recorder': True}]}
+        for exe in graph.loop_nodes(ns, record=True):
+            node = Node(package='fluid_ros', executable=exe, namespace=ns, remappings=remap,
+                        parameters=extra.get(exe, [params]) + ([] if exe == graph.PATIENT
+                                                               else [sim]))
+            actions.append(node)
+            if exe == graph.PATIENT:
+                patients.append(node)
     finished = set()
 
     def on_exit(event, _context):

@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 from rclpy.executors import SingleThreadedExecutor
 
-from fluid_ros import launcher, scenarios
+from fluid_ros import graph, launcher, scenarios
 from fluid_ros.nodes.common import probe
 
 _used: set[int] = set()
@@ -55,10 +55,15 @@ class Nodes:
         self.procs[exe] = p
         return p
 
-    def start_loop(self, params: Path) -> None:
-        """A loop without recorder: pump, controller, patient (in the chain's order)."""
-        for exe in ('pump', 'controller', 'patient'):
+    def start_loop(self, params: Path, controller: str = 'rhc') -> None:
+        """A loop without recorder: pump, supervisor, controller, patient (chain order)."""
+        for exe in graph.loop_nodes(controller, record=False):
             self.start(exe, params)
+
+    def start_pump(self, params: Path, source: str = 'controller') -> None:
+        """The managed pump and the supervisor that activates it."""
+        self.start('pump', params, extra=('-p', f'pump.command_source:={source}'))
+        self.start('supervisor', params)
 
     def log(self, exe: str) -> str:
         return (self.tmp / f'{exe}.log').read_text()
@@ -107,3 +112,20 @@ def spin_until(ex: SingleThreadedExecutor, cond: Callable[[], bool], timeout_s: 
         if cond():
             return True
     return cond()
+
+
+def commander(node: Any, ex: SingleThreadedExecutor, name: str = 'controller',
+              namespace: str = '/t', qos: Any = None):
+    """A second probe node (in ``node``'s context) publishing pump commands as ``name``.
+
+    With ``name='controller'`` it is the pump's authorised source; anything else is a rogue.
+    Uses the command QoS (liveliness lease) unless told otherwise, so it matches the pump.
+    """
+    import rclpy
+    from std_msgs.msg import Float64
+
+    from fluid_ros.nodes import common as c
+    other = rclpy.create_node(name, namespace=namespace, context=node.context)
+    ex.add_node(other)
+    return other.create_publisher(Float64, f'{namespace}/infusion_rate/command',
+                                  c.QOS_COMMAND if qos is None else qos)

@@ -181,7 +181,9 @@ def test_replay_into_a_fresh_graph_reproduces_the_messages(inproc_bags, tmp_path
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        r = fluid_ros_cli(['replay', str(src), '--rate', '300', '--domain-id', str(d)],
+        # as recorded ('' namespace): only a recorder listens, so no live loop is hit
+        r = fluid_ros_cli(['replay', str(src), '--rate', '300', '--namespace', '',
+                           '--domain-id', str(d)],
                           env_for(d), timeout=120)         # 60 sim-min in 12 s
         assert r.returncode == 0, r.stdout + r.stderr
     finally:

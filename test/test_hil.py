@@ -10,7 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import fluid_ros_cli
-from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until, watch
+from rosutil import (
+    Nodes,
+    commander,
+    env_for,
+    fresh_domain,
+    params_file,
+    ros_context,
+    spin_until,
+    watch,
+)
 from std_msgs.msg import Float64
 
 from fluid_ros import ne1000 as ne
@@ -139,12 +148,12 @@ def test_fuzzed_commands_never_reach_the_pump_outside_limits(tmp_path):
                     pump__backend='serial', pump__port=str(tmp_path / 'pump0'),
                     pump__volume_cap_enabled=True, pump__volume_cap_ml=cap)
     nodes = Nodes(tmp_path, d)
-    nodes.start('pump', p)
+    nodes.start_pump(p)
     try:
         with ros_context(d, 'patient', '/t') as (node, ex):      # the probe plays the patient
             node.create_subscription(Float64, '/t/pump/infusion_rate', lambda m: None,
                                      c.QOS_DATA)
-            pub = node.create_publisher(Float64, '/t/infusion_rate/command', c.QOS_DATA)
+            pub = commander(node, ex)                          # ... and the controller
             assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 30)
             rng = np.random.default_rng(1)
             t_end = time.monotonic() + 8.0

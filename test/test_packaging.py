@@ -80,28 +80,47 @@ def test_launch_file_compiles_and_names_real_things():
     f = ROOT / 'launch' / 'testbed.launch.py'
     py_compile.compile(str(f), doraise=True)
     tree = ast.parse(f.read_text())
-    exes, params = set(), set()
+    params, graph_names = set(), set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.keyword) and node.arg == 'executable' and \
-                isinstance(node.value, ast.Constant):
-            exes.add(node.value.value)
-        if isinstance(node, ast.Tuple) and len(node.elts) == 2 and all(
-                isinstance(e, ast.Constant) for e in node.elts) and \
-                node.elts[0].value in ('rhc', 'pid'):
-            exes.add(node.elts[1].value)           # the LOOPS table: (namespace, executable)
         if isinstance(node, ast.Dict):
             params |= {k.value for k in node.keys if isinstance(k, ast.Constant)}
-    assert exes and exes <= set(ENTRY), exes - set(ENTRY)
-    assert {'patient', 'pump', 'recorder', 'controller', 'pid_controller'} <= exes
-    known = set(scenarios.SPEC_BY_NAME) | {'use_sim_time', 'recorder.output_dir'}
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and \
+                node.value.id == 'graph':
+            graph_names.add(node.attr)
+    # node names, executables and topics come from the one table, not from literals
+    assert {'loop_nodes', 'CONTROLLER_NODE', 'PATIENT', 'PUMP', 'RECORDER'} <= graph_names
+    assert not any(isinstance(n, ast.keyword) and n.arg == 'executable' and
+                   isinstance(n.value, ast.Constant) for n in ast.walk(tree))
+    known = set(scenarios.SPEC_BY_NAME) | {'use_sim_time', 'recorder.output_dir',
+                                           'recorder.params_file'}
     assert params and params <= known, params - known
+    assert {'recorder.params_file', 'pump.command_source'} <= params
     assert (ROOT / 'config' / 'paper.yaml').is_file()
 
 
+def _ros_imports() -> set[str]:
+    """Top-level ROS packages imported anywhere in the package or the launch file."""
+    ros = set()
+    for f in [*(ROOT / 'fluid_ros').rglob('*.py'), *(ROOT / 'launch').glob('*.py')]:
+        for node in ast.walk(ast.parse(f.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module
+                and node.level == 0 else [])
+            for n in names:
+                top = n.split('.')[0]
+                if top in ('rclpy', 'launch', 'launch_ros', 'ament_index_python') or \
+                        top.endswith(('_msgs', '_interfaces')):
+                    ros.add(top)
+    return ros
+
+
 def test_package_xml_declares_what_the_nodes_import():
+    import xml.etree.ElementTree as ET
     text = (ROOT / 'package.xml').read_text()
-    for dep in ('rclpy', 'std_msgs', 'diagnostic_msgs', 'rosgraph_msgs'):
-        assert f'<exec_depend>{dep}</exec_depend>' in text
+    declared = {e.text for e in ET.fromstring(text) if e.tag in ('exec_depend', 'depend')}
+    imported = _ros_imports()
+    assert {'rclpy', 'std_msgs', 'lifecycle_msgs', 'launch_ros'} <= imported   # the scan works
+    assert imported <= declared, imported - declared
     assert '<build_type>ament_python</build_type>' in text
     cfg = (ROOT / 'setup.cfg').read_text()
     assert 'script_dir=$base/lib/fluid_ros' in cfg and 'install_scripts=$base/lib/fluid_ros' in cfg

@@ -1,0 +1,248 @@
+"""Adversary: every attack on the pump's command authority and timing, with its figure.
+
+Each test reproduces one finding of the safety review (rogue publishers, replay into a live
+loop, watchdog trips in paced runs, pre-session bursts, a killed controller) on real DDS
+(loopback, an isolated domain per test) and checks the legitimate loop against an
+independent reference: the in-process simulator of the same scenario.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosutil import Nodes, commander, env_for, fresh_domain, params_file, ros_context, spin_until
+from std_msgs.msg import Float64
+
+from fluid_ros import bag, records, scenarios, sim
+from fluid_ros.nodes import common as c
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+U_MAX = 25.0 * 70.0 / 30.0
+PAYLOADS = {'u_max': U_MAX, 'nan': math.nan, 'negative': -5.0, 'zero': 0.0}
+
+
+def launch(args: list[str], d: int) -> subprocess.Popen:
+    exe = Path(sys.executable).parent / 'fluid-ros'
+    return subprocess.Popen([str(exe), 'launch', *args, '--domain-id', str(d)], env=env_for(d),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def run_under_attack(d: int, args: list[str], payload: float, period_s: float,
+                     rogue_name: str = 'rogue', qos=None) -> tuple[int, str, int]:
+    """Launch a loop while a rogue node publishes ``payload`` every ``period_s`` into it."""
+    with ros_context(d, 'observer') as (node, ex):
+        pub = commander(node, ex, rogue_name, '/rhc', qos)
+        proc = launch(args, d)
+        sent, next_t = 0, time.monotonic()
+        while proc.poll() is None:
+            if time.monotonic() >= next_t:
+                pub.publish(Float64(data=payload))
+                sent, next_t = sent + 1, next_t + period_s
+            ex.spin_once(timeout_sec=min(period_s, 0.01))
+        out = proc.communicate()[0]
+    return proc.returncode, out, sent
+
+
+def authority_alarms(bag_dir: Path) -> list[str]:
+    return [st.message for m in bag.read(bag_dir, topics={'/diagnostics'})
+            for st in m.msg.status if st.name == 'rhc/pump' and st.level == c.ERROR
+            and 'command authority' in st.message]
+
+
+@pytest.fixture(scope='module')
+def reference() -> dict:
+    p = scenarios.load('paper')
+    return sim.summary(sim.run(p, 'rhc'), p)
+
+
+@pytest.mark.parametrize('payload', sorted(PAYLOADS))
+def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, payload):
+    """Finding: 114 rogue u_max messages → 3,313 mL instead of 2,016 (18 % overshoot)."""
+    d = fresh_domain()
+    out = tmp_path / 'run'
+    rc, log, sent = run_under_attack(d, ['--scenario', 'paper', '--controllers', 'rhc',
+                                         '--out', str(out)], PAYLOADS[payload], 0.01)
+    assert rc == 0, log
+    assert sent > 100
+    got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
+    assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
+    assert got['final_bv_ml'] == pytest.approx(reference['final_bv_ml'], abs=5.0)
+    alarms = authority_alarms(out / 'rhc' / 'bag')
+    assert any('second publisher' in a and '/rhc/rogue' in a for a in alarms), alarms
+
+
+def test_rogue_with_an_incompatible_qos_is_still_seen(tmp_path, reference):
+    """A publisher without the command lease never matches the pump, but is alarmed."""
+    d = fresh_domain()
+    out = tmp_path / 'run'
+    rc, log, _ = run_under_attack(d, ['--scenario', 'paper', '--controllers', 'rhc',
+                                      '--out', str(out)], U_MAX, 0.01, qos=c.QOS_DATA)
+    assert rc == 0, log
+    got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
+    assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
+    assert any('/rhc/rogue' in a for a in authority_alarms(out / 'rhc' / 'bag'))
+
+
+def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_min: float,
+              attack: tuple[float, float] | None = None) -> tuple[dict, records.Record, str]:
+    out = tmp_path / f'paced{rate:g}'
+    args = ['--scenario', 'paper', '--controllers', 'rhc', '--mode', 'paced', '--rate',
+            str(rate), '--out', str(out), '--set', f'scenario.duration_min={duration_min}',
+            '--set', f'scenario.control_period_min={period_min}']
+    if attack is None:
+        proc = launch(args, d)
+        log = proc.communicate(timeout=duration_min * 60 / rate + 120)[0]
+        rc = proc.returncode
+    else:
+        rc, log, _ = run_under_attack(d, args, *attack)
+    assert rc == 0, log
+    summary = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
+    return summary, records.from_bag(out / 'rhc' / 'bag')['rhc'], log
+
+
+def watchdog_trips(bag_dir: Path) -> int:
+    return sum(1 for m in bag.read(bag_dir, topics={'/diagnostics'}) for st in m.msg.status
+               if st.name == 'rhc/pump' and 'safe state' in st.message)
+
+
+@pytest.mark.parametrize('rate,duration_min,period_min', [(10.0, 6.0, 1.0), (1.0, 1.0, 0.25)])
+def test_paced_runs_never_trip_the_watchdog_and_deliver_what_was_commanded(
+        tmp_path, rate, duration_min, period_min):
+    """Finding: at ×10 the 5 s watchdog tripped in 10 of 10 periods (83 % delivered)."""
+    d = fresh_domain()
+    s, rec, _ = paced_run(tmp_path, d, rate, duration_min, period_min)
+    assert watchdog_trips(tmp_path / f'paced{rate:g}' / 'rhc' / 'bag') == 0
+    commanded = sum(dec['command_ml_min'] for dec in rec.decisions) * period_min
+    assert commanded > 10.0
+    assert s['total_volume_ml'] == pytest.approx(commanded, rel=0.01)
+    integrated = sum(st['delivered_ml_min'] for st in rec.steps) * period_min
+    assert integrated == pytest.approx(commanded, rel=0.01)
+
+
+@pytest.mark.parametrize('payload,period_s', [(U_MAX, 0.01), (U_MAX, 1.0)])
+def test_rogue_publisher_paced(tmp_path, payload, period_s):
+    """Finding: paced ×10, a rogue at u_max every 10 ms → 582 mL (2.7×); every 1 s → 525 mL."""
+    d = fresh_domain()
+    attacked, rec, _ = paced_run(tmp_path, d, 30.0, 10.0, 1.0, (payload, period_s))
+    commanded = sum(dec['command_ml_min'] for dec in rec.decisions)
+    assert attacked['total_volume_ml'] == pytest.approx(commanded, rel=0.01)
+    ref_p = scenarios.with_overrides(scenarios.load('paper'), [('scenario.duration_min', 10.0)])
+    ref = sim.summary(sim.run(ref_p, 'rhc'), ref_p)
+    assert attacked['total_volume_ml'] == pytest.approx(ref['total_volume_ml'], rel=0.01)
+    assert authority_alarms(tmp_path / 'paced30' / 'rhc' / 'bag')
+
+
+def test_replay_into_a_live_namespace_is_refused(tmp_path):
+    """Finding: `fluid-ros replay` into a live domain drove the live pump (300.5 vs 218.5 mL)."""
+    from conftest import fluid_ros_cli
+    d = fresh_domain()
+    p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=30.0)
+    nodes = Nodes(tmp_path, d)
+    for exe in ('pump', 'supervisor', 'controller', 'patient'):     # a live loop in /rhc
+        nodes.start(exe, p, ns='/rhc')
+    bag_dir = Path(__file__).resolve().parents[1] / 'bags' / 'paper' / 'rhc' / 'bag'
+    try:
+        with ros_context(d) as (node, ex):
+            seen = []
+            node.create_subscription(Float64, '/rhc/pump/infusion_rate', seen.append,
+                                     c.QOS_DATA)
+            assert spin_until(ex, lambda: len(seen) > 2, 60), nodes.log('pump')
+        # as recorded (/rhc/...): refused before the first message
+        r = fluid_ros_cli(['replay', str(bag_dir), '--rate', '600', '--namespace', '',
+                           '--domain-id', str(d)], env_for(d), timeout=60)
+        assert r.returncode == 2, r.stdout + r.stderr
+        assert 'refusing to replay into a live loop' in r.stdout + r.stderr
+        # the default (/replay/rhc/...) plays beside the live loop
+        r = fluid_ros_cli(['replay', str(bag_dir), '--rate', '600', '--domain-id', str(d)],
+                          env_for(d), timeout=60)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert nodes.procs['pump'].poll() is None
+    finally:
+        nodes.stop_all()
+    assert 'command authority' not in nodes.log('pump')     # nothing reached the live pump
+
+
+def test_pre_session_burst_leaves_the_cap_intact(tmp_path):
+    """Finding: a 10k-command burst before the session used up the whole 1,750 mL cap."""
+    d = fresh_domain()
+    p = params_file(tmp_path, pump__volume_cap_enabled=True, pump__volume_cap_ml=1750.0)
+    nodes = Nodes(tmp_path, d)
+    nodes.start_pump(p)
+    volume, diags = [], []
+    try:
+        with ros_context(d, 'patient', '/t') as (node, ex):     # the probe plays the patient
+            node.create_subscription(Float64, '/t/pump/infused_volume',
+                                     lambda m: volume.append(m.data), c.QOS_DATA)
+            node.create_subscription(Float64, '/t/pump/infusion_rate', lambda m: None,
+                                     c.QOS_DATA)
+            from diagnostic_msgs.msg import DiagnosticArray
+            node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, c.QOS_DIAG)
+            rogue = commander(node, ex, 'rogue')
+            ctrl = commander(node, ex)
+            assert spin_until(ex, lambda: ctrl.get_subscription_count() > 0, 30), \
+                nodes.log('pump')
+            spin_until(ex, lambda: False, 0.5)
+            for pub in (rogue, ctrl):                       # a rogue's burst, then our own
+                for _ in range(10_000):
+                    pub.publish(Float64(data=U_MAX))
+                    ex.spin_once(timeout_sec=0)
+                spin_until(ex, lambda: False, 2.0)
+            ctrl.publish(Float64(data=10.0))
+            assert spin_until(ex, lambda: volume and volume[-1] == pytest.approx(10.0), 10)
+    finally:
+        nodes.stop_all()
+    assert max(volume) <= U_MAX + 1e-9       # never more than one period's worth
+    alarms = [st.message for a in diags for st in a.status
+              if st.name == 't/pump' and 'command authority' in st.message]
+    assert any('/t/rogue' in m for m in alarms), alarms
+
+
+def _kill_trial(tmp: Path, rate: float, phase_s: float) -> float:
+    """One loop, SIGKILL of its controller; seconds until the pump reports its safe rate."""
+    d = fresh_domain()
+    p = params_file(tmp, graph__mode='paced', graph__real_time_factor=rate,
+                    pump__safe_rate_ml_min=1.0, pump__publish_period_s=0.1)
+    nodes = Nodes(tmp, d)
+    nodes.start_loop(p)
+    delivered: list[tuple[float, float]] = []
+    try:
+        with ros_context(d) as (node, ex):
+            node.create_subscription(Float64, '/t/pump/infusion_rate',
+                                     lambda m: delivered.append((time.monotonic(), m.data)),
+                                     c.QOS_DATA)
+            assert spin_until(ex, lambda: any(r > 5.0 for _, r in delivered), 60), \
+                nodes.log('pump') + nodes.log('controller')
+            spin_until(ex, lambda: False, phase_s)
+            t_kill = time.monotonic()
+            nodes.procs['controller'].send_signal(signal.SIGKILL)
+
+            def safe() -> list[float]:
+                return [t for t, r in delivered if t > t_kill and r == 1.0]
+            assert spin_until(ex, lambda: bool(safe()), 5.0), nodes.log('pump')
+            return safe()[0] - t_kill
+    finally:
+        nodes.stop_all()
+
+
+@pytest.mark.parametrize('rate', [1.0, 10.0])
+def test_killed_controller_detected_by_liveliness_within_one_second(tmp_path, rate):
+    """SIGKILL of the controller: the pump reports its safe rate ≤ 1 s later, 10 trials.
+
+    Finding: 5.0 s after the last command, because only the command watchdog noticed.
+    """
+    delays = []
+    for trial in range(10):
+        tmp = tmp_path / f'trial{trial}'
+        tmp.mkdir()
+        delays.append(_kill_trial(tmp, rate, 0.3 + 0.2 * trial / 9))  # kill at varied phases
+    assert max(delays) <= 1.0, delays
+    print(f'x{rate:g}: safe rate after kill median {statistics.median(delays):.3f} s, '
+          f'max {max(delays):.3f} s')
