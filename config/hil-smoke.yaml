@@ -7,8 +7,6 @@
     scenario:
       name: hil-smoke  # [-] scenario label; -
       duration_min: 5.0  # [min] session length; Grant & Mirinejad, Sec. III (60 min)
-    pump:
-      command_timeout_s: 6.0  # [s] command silence before the pump goes to its safe state (steady clock); assumed
     graph:
       mode: paced  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; DESIGN.md
       real_time_factor: 30.0  # [-] paced mode: sim seconds per wall second; assumed

@@ -26,7 +26,10 @@
       volume_cap_enabled: false  # [-] enforce a total-volume cap; assumed
       volume_cap_ml: 1750.0  # [mL] total infused volume cap; Grant & Mirinejad, Sec. III (25 mL/kg) at 70 kg
       resolution_ml_min: 0.1  # [mL/min] rate resolution of the pump; assumed (typical volumetric pump)
-      command_timeout_s: 5.0  # [s] command silence before the pump goes to its safe state (steady clock); assumed
+      command_timeout_periods: 1.5  # [periods] command silence (sim time, in control periods Δ) before the pump goes to its safe state; assumed (one missed command plus half a period of jitter)
+      command_timeout_s: 5.0  # [s] wall-clock slack of the command watchdog (steady clock): lockstep ceiling; paced ceiling = command_timeout_periods·Δ/real_time_factor + this; assumed
+      command_source: controller  # [-] the one node (in the pump's namespace) whose commands the pump obeys; set by fluid-ros launch from fluid_ros.graph; -
+      stated_accuracy: 0.01  # [-] serial: the pump's stated volumetric accuracy; a measured rate above u_max·(1 + this) is a fault; NE-1000 manual (±1 %)
       safe_rate_ml_min: 0.0  # [mL/min] rate in the safe state (0 = stop; >0 keep-vein-open); assumed
       response_lag_s: 0.0  # [s] simulated pump: delay before a new rate takes effect (paced mode); assumed
       publish_period_s: 0.5  # [s] paced/HIL: period of delivered-rate and volume reports (wall clock); assumed
@@ -38,6 +41,9 @@
       syringe_diameter_mm: 29.2  # [mm] serial: syringe inside diameter; BD 60 mL plastic syringe (NE-1000 manual table)
       device_safe_mode_s: 10  # [s] serial: the pump's own communication watchdog (SAF), 0 = off; NE-1000 manual
       delivery_tolerance: 0.1  # [-] serial: relative measured-vs-commanded delivery error that counts as a fault; assumed
+    supervisor:
+      resume_after_fault: true  # [-] after a pump fault (pump → inactive), request activate again until the device is healthy; assumed
+      activate_timeout_s: 30.0  # [s] wall time to bring the pump to active at start-up before the launch fails; assumed
     graph:
       mode: lockstep  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; DESIGN.md
       real_time_factor: 1.0  # [-] paced mode: sim seconds per wall second; assumed

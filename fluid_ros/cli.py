@@ -250,6 +250,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
             series[c] = rec.series()
         except (KeyError, RuntimeError, ValueError) as exc:
             bad.append(f'{c}: no usable recording ({exc})')
+            continue
+        n_steps = round(params['scenario.duration_min'] / params['scenario.control_period_min'])
+        if not rec.complete or len(rec.steps) != n_steps:
+            bad.append(f'{c}: incomplete recording ({len(rec.steps)} of {n_steps} step records'
+                       f'{"" if rec.complete else ", no session end"})')
     write_json(out / 'summary.json', summary)
     if series:
         write_report(series, params, out)
@@ -296,8 +301,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     series = {}
     for b in bags:
         for ns, rec in records.from_bag(b).items():
+            if len(rec.steps) < 2:
+                raise BagError(f'{b}: {len(rec.steps)} step records for {ns}: nothing to report')
             summary['controllers'][ns] = records.summary(rec, params)
             series[ns] = rec.series()
+            if not rec.complete:
+                print(f'fluid-ros report: WARNING {b}: incomplete recording ({ns}: no session '
+                      f'end); metrics over the {len(rec.steps) - 1} periods recorded',
+                      file=sys.stderr)
     write_json(out / 'summary.json', summary)
     write_report(series, params, out)
     print_summary(summary)
@@ -379,7 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument('--controllers', default='rhc,pid', help='comma list of rhc,pid')
     p.add_argument('--out', default='out', help='output directory (default: out)')
-    p.add_argument('--seed', type=int, default=None, help='noise seed (default: sensor.seed)')
+    p.add_argument('--seed', type=seed, default=None,
+                   help='noise seed 0..2^31-1 (default: sensor.seed)')
     p.add_argument('--bag', default=None, metavar='DIR',
                    help='also record each run as DIR/<controller>/bag (same format as launch)')
     p.set_defaults(func=cmd_simulate)
@@ -455,6 +467,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('out', help='new bag directory to create')
     p.set_defaults(func=cmd_bag_recover)
     return ap
+
+
+def seed(text: str) -> int:
+    """Argparse type: a noise seed in sensor.seed's range."""
+    try:
+        return scenarios.SPEC_BY_NAME['sensor.seed'].validate(int(text))
+    except (ValueError, ParameterError) as exc:
+        raise argparse.ArgumentTypeError(f'{text!r}: {exc}') from None
 
 
 def domain_id(text: str) -> int:

@@ -307,13 +307,21 @@ class RbfGalerkinOcp:
         m = settings.quad_points or 3 * n
         self.tau_q, self.w_q = np.polynomial.legendre.leggauss(m)
 
-        # Orthonormalised bases (same spans as the raw RBF expansions).
-        raw_trial = self._phi(self.tau_q) - self._phi(np.array([-1.0]))
-        self._trial_R = self._orthonormaliser(raw_trial)
-        self._test_R = self._orthonormaliser(self._phi(self.tau_q))
-        phi_nodes = self._phi(self.tau_nodes)
-        self._card = np.linalg.solve(phi_nodes, np.eye(n))   # Φ⁻¹: nodal values → coefficients
-        self._build()
+        # Orthonormalised bases (same spans as the raw RBF expansions). A user-given ε can
+        # make them rank-deficient on the quadrature grid (e.g. very narrow Gaussians that
+        # no quadrature point sees): refused here, before any solve.
+        try:
+            with np.errstate(over='raise', invalid='raise', divide='raise', under='ignore'):
+                raw_trial = self._phi(self.tau_q) - self._phi(np.array([-1.0]))
+                self._trial_R = self._orthonormaliser(raw_trial)
+                self._test_R = self._orthonormaliser(self._phi(self.tau_q))
+                phi_nodes = self._phi(self.tau_nodes)
+                self._card = np.linalg.solve(phi_nodes, np.eye(n))   # Φ⁻¹: values → coeffs
+                self._build()
+        except (np.linalg.LinAlgError, FloatingPointError) as exc:
+            raise ParameterError(
+                f'rhc.epsilon={eps:g}: the RBF-Galerkin transcription is singular with this '
+                f'shape parameter ({exc}); use a smaller ε or 0 (the guard chooses)') from None
 
     # ----- basis evaluation (numpy) -----
     def _phi(self, tau: FloatArray) -> FloatArray:

@@ -74,18 +74,31 @@ class Record:
     decisions: list[dict[str, Any]] = field(default_factory=list)
     end: dict[str, float] = field(default_factory=dict)
 
+    @property
+    def complete(self) -> bool:
+        """True if the recording has the patient's session-end record."""
+        return bool(self.end)
+
     def series(self) -> dict[str, np.ndarray]:
-        """Same layout as ``sim.Run.series()``."""
+        """Same layout as ``sim.Run.series()``.
+
+        Without a session-end record (a crash, a recovered bag) the series ends at the
+        last recorded control instant: its true BV is the final point, and the period
+        after it — whose outcome was never recorded — is left out.
+        """
         st = sorted(self.steps, key=lambda s: s['t_min'])
+        end = self.end
+        if not end and st:
+            end, st = {'t_min': st[-1]['t_min'], 'true_bv_ml': st[-1]['true_bv_ml']}, st[:-1]
         dec = {round(d['t_min'], 9): d for d in self.decisions}
         t = [s['t_min'] for s in st]
         command = [dec.get(round(s['t_min'], 9), {}).get('command_ml_min', np.nan) for s in st]
         delivered = [s['delivered_ml_min'] for s in st]
         h = (t[1] - t[0]) if len(t) > 1 else 1.0
         infused = np.concatenate([[0.0], np.cumsum(np.asarray(delivered) * h)])
-        return {'t_min': np.array(t + [self.end.get('t_min', t[-1] + h if t else 0.0)]),
+        return {'t_min': np.array(t + [end.get('t_min', t[-1] + h if t else 0.0)]),
                 'true_bv_ml': np.array([s['true_bv_ml'] for s in st]
-                                       + [self.end.get('true_bv_ml', np.nan)]),
+                                       + [end.get('true_bv_ml', np.nan)]),
                 'measured_bv_ml': np.array([s['measured_bv_ml'] for s in st]),
                 'command_ml_min': np.array(command, dtype=float),
                 'delivered_ml_min': np.array(delivered),
@@ -135,6 +148,7 @@ def summary(rec: Record, params: Mapping[str, Any]) -> dict[str, Any]:
     if fid:
         out['plan_fidelity_ml'] = float(max(fid))
     out['steps_recorded'] = len(rec.steps)
+    out['complete'] = rec.complete
     return out
 
 

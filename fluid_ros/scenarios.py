@@ -295,6 +295,59 @@ def validate(values: Mapping[str, Any]) -> dict[str, Any]:
     return merged
 
 
+MAX_FILE_BYTES = 1 << 20      # a scenario file is a few kB; refuse anything absurd
+
+
+def read_text_file(path: Path, what: str, max_bytes: int = MAX_FILE_BYTES) -> str:
+    """A small, regular, UTF-8 text file, or ParameterError naming it.
+
+    Regular files only (a FIFO would hang the reader, /dev/zero never ends), at most
+    ``max_bytes``, strictly UTF-8.
+    """
+    import stat
+    try:
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise ParameterError(f'{path}: {what} is not a regular file')
+        if st.st_size > max_bytes:
+            raise ParameterError(f'{path}: {what} is {st.st_size} bytes (limit {max_bytes})')
+        with open(path, 'rb') as fh:
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise ParameterError(f'{path}: cannot read {what} ({exc.strerror})') from None
+    if len(data) > max_bytes:
+        raise ParameterError(f'{path}: {what} is larger than {max_bytes} bytes')
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f'{path}: {what} is not UTF-8 text (byte {exc.start})') from None
+
+
+def _one_line(exc: Exception) -> str:
+    return ' '.join(str(exc).split())
+
+
+class StrictLoader(yaml.SafeLoader):
+    """SafeLoader without anchors/aliases (no alias bombs) and without duplicate keys."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            raise yaml.constructor.ConstructorError(
+                None, None, 'YAML aliases are not allowed in parameter files',
+                self.peek_event().start_mark)
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f'duplicate key {key!r}', key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_file(path: str | Path) -> dict[str, Any]:
     """Read a ROS 2 parameter YAML file and return validated, flattened parameters.
 
@@ -302,14 +355,11 @@ def load_file(path: str | Path) -> dict[str, Any]:
     on every name they share, so that one file drives every node consistently.
     """
     path = Path(path)
+    text = read_text_file(path, 'scenario file')
     try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ParameterError(f'{path}: cannot read scenario file ({exc.strerror})') from None
-    try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=StrictLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
-        raise ParameterError(f'{path}: not valid YAML ({exc})') from None
+        raise ParameterError(f'{path}: not valid YAML ({_one_line(exc)})') from None
     if not isinstance(doc, dict) or not doc:
         raise ParameterError(f'{path}: expected "<node>: ros__parameters: {{...}}"')
     values: dict[str, Any] = {}

@@ -53,8 +53,8 @@ def run_under_attack(d: int, args: list[str], payload: float, period_s: float,
 
 def authority_alarms(bag_dir: Path) -> list[str]:
     return [st.message for m in bag.read(bag_dir, topics={'/diagnostics'})
-            for st in m.msg.status if st.name == 'rhc/pump' and st.level == c.ERROR
-            and 'command authority' in st.message]
+            for st in m.msg.status if st.name == 'rhc/pump'
+            and st.level in (c.ERROR, c.ERROR[0]) and 'command authority' in st.message]
 
 
 @pytest.fixture(scope='module')

@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fluid_ros import cli
@@ -100,3 +101,54 @@ def test_parser_has_the_contracted_verbs():
     ap = cli.build_parser()
     verbs = ap._subparsers._group_actions[0].choices
     assert set(VERBS) == set(verbs)
+
+
+def _bad_files(tmp: Path) -> dict[str, Path]:
+    """Each hostile scenario file of the safety review, made on the spot."""
+    import os
+    f = {}
+    f['non_utf8'] = tmp / 'latin1.yaml'
+    f['non_utf8'].write_bytes('/**:\n  ros__parameters:\n    scenario: {name: "caf\xe9"}\n'
+                              .encode('latin-1'))
+    f['random'] = tmp / 'random.yaml'
+    f['random'].write_bytes(np.random.default_rng(0).bytes(4096))
+    f['huge'] = tmp / 'huge.yaml'
+    with open(f['huge'], 'wb') as fh:
+        fh.truncate(50 * 1024 * 1024)                     # 50 MB (sparse)
+    f['alias_bomb'] = tmp / 'bomb.yaml'
+    f['alias_bomb'].write_text('a: &a ["x","x","x","x","x","x","x","x","x"]\n'
+                               + ''.join(f'{c}: &{c} [*{p},*{p},*{p},*{p},*{p},*{p},*{p}]\n'
+                                         for p, c in zip('abcdefgh', 'bcdefghi')))
+    f['duplicate'] = tmp / 'dup.yaml'
+    f['duplicate'].write_text('/**:\n  ros__parameters:\n    scenario:\n'
+                              '      target_bv_ml: 5000.0\n      target_bv_ml: 12000.0\n')
+    f['fifo'] = tmp / 'fifo.yaml'
+    os.mkfifo(f['fifo'])
+    f['dev_zero'] = Path('/dev/zero')
+    return f
+
+
+@pytest.mark.parametrize('kind, match', [
+    ('non_utf8', 'not UTF-8'), ('random', 'not UTF-8'), ('huge', 'limit'),
+    ('alias_bomb', 'aliases are not allowed'), ('duplicate', 'duplicate key'),
+    ('fifo', 'not a regular file'), ('dev_zero', 'not a regular file')])
+def test_hostile_scenario_files_give_one_line_and_exit_2(tmp_path, kind, match):
+    path = _bad_files(tmp_path)[kind]
+    r = fluid_ros('simulate', '--scenario', str(path), '--out', str(tmp_path / 'o'),
+                  check=False)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and match in lines[0] and str(path) in lines[0], r.stderr
+
+
+@pytest.mark.parametrize('args, match', [
+    (['simulate', '--seed', '-1'], 'sensor.seed'),
+    (['simulate', '--set', 'rhc.epsilon=10000', '--controllers', 'rhc'], 'rhc.epsilon=10000'),
+    (['ocp', '--epsilon', '10000'], 'rhc.epsilon=10000'),
+    (['launch', '--domain-id', '-1'], 'outside [0, 101]'),
+    (['launch', '--domain-id', '102'], 'outside [0, 101]'),
+])
+def test_out_of_range_arguments_are_refused_before_any_work(args, match):
+    r = fluid_ros(*args, check=False)
+    assert r.returncode == 2, r.stderr
+    assert match in r.stderr and 'Traceback' not in r.stderr

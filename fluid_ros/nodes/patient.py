@@ -46,6 +46,8 @@ class PatientNode(c.FluidNode):
         self.k = 0
         self.rate = 0.0                    # delivered rate being integrated [mL/min]
         self.infused_ml = 0.0              # as last reported by the pump
+        self.given_ml = 0.0                # volume the patient has received [mL]
+        self._given_at_k = 0.0
         self.done, self.exit_code = Future(), 0
         self.pub_meas = self.create_publisher(Float64, c.MEASURED_BV, c.QOS_DATA)
         self.pub_true = self.create_publisher(Float64, c.TRUE_BV, c.QOS_DATA)
@@ -81,10 +83,21 @@ class PatientNode(c.FluidNode):
         self._true_k = true_bv
 
     def record_step(self) -> None:
-        """The per-period ground-truth record (read by the metrics from a bag)."""
+        """The per-period ground-truth record (read by the metrics from a bag).
+
+        lockstep: called before the period is integrated, with its one rate; paced: after,
+        with the mean rate the patient actually received over the period (volume / Δ).
+        """
         t = self.k * self.h_min
+        rate = self.rate if self.mode == 'lockstep' else \
+            (self.given_ml - self._given_at_k) / self.h_min
+        self._given_at_k = self.given_ml
         self.diagnose(c.OK, 'step', **records.step_values(
-            t, self._true_k, self._z, self.rate, self.body.bleed.rate_ml_min(t)))
+            t, self._true_k, self._z, rate, self.body.bleed.rate_ml_min(t)))
+
+    def advance(self, rate: float, dt_min: float) -> None:
+        self.body.advance(rate, dt_min)
+        self.given_ml += rate * dt_min
 
     def finish(self, code: int = 0) -> None:
         """End of session: final clock and true BV, then stop."""
@@ -108,8 +121,20 @@ class PatientNode(c.FluidNode):
 
     # ----- callbacks -----
     def on_infused(self, msg: Float64) -> None:
-        if math.isfinite(msg.data) and msg.data >= 0.0:
-            self.infused_ml = float(msg.data)
+        v = float(msg.data)
+        if not (math.isfinite(v) and v >= 0.0):
+            self.diagnose(c.ERROR, f'pump reported an impossible volume {v!r} mL; ignored')
+            return
+        self.infused_ml = v
+        if self.mode == 'paced' and self._started_at is not None:
+            # The patient receives what the pump reports as dispensed: the rate it
+            # integrates lags the pump's measurement, so the difference goes in as a bolus
+            # (x += B·ΔV, eq. 7's input) and patient, pump and summary agree on the volume.
+            self.advance_to_now()
+            delta = v - self.given_ml
+            if delta != 0.0:
+                self.body.x = self.body.x + self.body.model.B * delta
+                self.given_ml = v
 
     def on_delivered(self, msg: Float64) -> None:
         r = float(msg.data)
@@ -126,7 +151,7 @@ class PatientNode(c.FluidNode):
             self._awaiting = False
             self.rate = r
             self.record_step()
-            self.body.advance(r, self.h_min)
+            self.advance(r, self.h_min)
             self.k += 1
             if self.k >= self.n_steps:
                 self.finish()
@@ -146,13 +171,13 @@ class PatientNode(c.FluidNode):
         """paced: integrate to the current sim time, sampling at control instants."""
         target = self.sim_now_min()
         while self.k < self.n_steps and (self.k + 1) * self.h_min <= target + 1e-12:
-            self.body.advance(self.rate, (self.k + 1) * self.h_min - self.body.t_min)
+            self.advance(self.rate, (self.k + 1) * self.h_min - self.body.t_min)
             self.record_step()
             self.k += 1
             if self.k < self.n_steps:
                 self.sample()
         if target > self.body.t_min:
-            self.body.advance(self.rate, target - self.body.t_min)
+            self.advance(self.rate, target - self.body.t_min)
         self.publish_clock(target)
 
     def tick(self) -> None:
