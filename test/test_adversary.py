@@ -92,9 +92,10 @@ def test_rogue_with_an_incompatible_qos_is_still_seen(tmp_path, reference):
 
 
 def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_min: float,
-              attack: tuple[float, float] | None = None) -> tuple[dict, records.Record, str]:
+              attack: tuple[float, float] | None = None,
+              ctrl: str = 'rhc') -> tuple[dict, records.Record, str]:
     out = tmp_path / f'paced{rate:g}'
-    args = ['--scenario', 'paper', '--controllers', 'rhc', '--mode', 'paced', '--rate',
+    args = ['--scenario', 'paper', '--controllers', ctrl, '--mode', 'paced', '--rate',
             str(rate), '--out', str(out), '--set', f'scenario.duration_min={duration_min}',
             '--set', f'scenario.control_period_min={period_min}']
     if attack is None:
@@ -104,22 +105,26 @@ def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_m
     else:
         rc, log, _ = run_under_attack(d, args, *attack)
     assert rc == 0, log
-    summary = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
-    return summary, records.from_bag(out / 'rhc' / 'bag')['rhc'], log
+    summary = json.loads((out / 'summary.json').read_text())['controllers'][ctrl]
+    return summary, records.from_bag(out / ctrl / 'bag')[ctrl], log
 
 
-def watchdog_trips(bag_dir: Path) -> int:
+def watchdog_trips(bag_dir: Path, ctrl: str) -> int:
     return sum(1 for m in bag.read(bag_dir, topics={'/diagnostics'}) for st in m.msg.status
-               if st.name == 'rhc/pump' and 'safe state' in st.message)
+               if st.name == f'{ctrl}/pump' and 'safe state' in st.message)
 
 
-@pytest.mark.parametrize('rate,duration_min,period_min', [(10.0, 6.0, 1.0), (1.0, 1.0, 0.25)])
+@pytest.mark.parametrize('ctrl,rate,duration_min,period_min',
+                         [('rhc', 10.0, 6.0, 1.0), ('pid', 1.0, 1.0, 0.25)])
 def test_paced_runs_never_trip_the_watchdog_and_deliver_what_was_commanded(
-        tmp_path, rate, duration_min, period_min):
-    """Finding: at ×10 the 5 s watchdog tripped in 10 of 10 periods (83 % delivered)."""
+        tmp_path, ctrl, rate, duration_min, period_min):
+    """Finding: at ×10 the 5 s watchdog tripped in 10 of 10 periods, at ×1 in 3 of 3.
+
+    Here ×1 runs 15 s periods (3× the old 5 s timeout) with the PID, which doses at once.
+    """
     d = fresh_domain()
-    s, rec, _ = paced_run(tmp_path, d, rate, duration_min, period_min)
-    assert watchdog_trips(tmp_path / f'paced{rate:g}' / 'rhc' / 'bag') == 0
+    s, rec, _ = paced_run(tmp_path, d, rate, duration_min, period_min, ctrl=ctrl)
+    assert watchdog_trips(tmp_path / f'paced{rate:g}' / ctrl / 'bag', ctrl) == 0
     commanded = sum(dec['command_ml_min'] for dec in rec.decisions) * period_min
     assert commanded > 10.0
     assert s['total_volume_ml'] == pytest.approx(commanded, rel=0.01)
@@ -167,7 +172,8 @@ def test_replay_into_a_live_namespace_is_refused(tmp_path):
         assert nodes.procs['pump'].poll() is None
     finally:
         nodes.stop_all()
-    assert 'command authority' not in nodes.log('pump')     # nothing reached the live pump
+    # the refused replay never even created a publisher on the live command topic
+    assert 'command authority' not in nodes.log('pump'), nodes.log('pump')
 
 
 def test_pre_session_burst_leaves_the_cap_intact(tmp_path):

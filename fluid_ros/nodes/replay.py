@@ -44,6 +44,9 @@ def _qos(text: str | None) -> QoSProfile:
                     else DurabilityPolicy.VOLATILE))
 
 
+DISCOVERY_S = 1.5     # time to discover the graph before the live-loop check is trusted
+
+
 class ReplayNode(Node):
     """Bag → topics at the recorded pace × rate."""
 
@@ -70,13 +73,16 @@ class ReplayNode(Node):
             raise c.ParameterError(f'replay.bag: {exc}') from None
         if not self.messages:
             raise c.ParameterError(f'replay.bag: {path} has no messages on {sorted(wanted)}')
-        self.pubs = {}
+        # What to publish where; the publishers are created only after the live-loop check,
+        # so a refused replay never even appears on a live loop's topics.
+        self.targets: dict[str, tuple[str, type, QoSProfile]] = {}
         for m in self.messages:
-            if m.topic not in self.pubs:
+            if m.topic not in self.targets:
                 q = qos.get(m.topic, {}).get('offered_qos_profiles')
-                self.pubs[m.topic] = self.create_publisher(
-                    _msg_class(m.type), prefix + m.topic, _qos(yaml.safe_dump(q) if q else None))
-        self.clock_pub = self.create_publisher(Clock, prefix + c.CLOCK, c.QOS_CLOCK)
+                self.targets[m.topic] = (prefix + m.topic, _msg_class(m.type),
+                                         _qos(yaml.safe_dump(q) if q else None))
+        self.clock_name = prefix + c.CLOCK
+        self.pubs: dict[str, object] = {}
         self.t0 = self.messages[0].log_time_ns
         self.i = 0
         self.start: float | None = None
@@ -85,27 +91,34 @@ class ReplayNode(Node):
         self.create_timer(0.002, self.tick, clock=c.STEADY)
 
     def live_listeners(self) -> list[str]:
-        """Loop nodes (not recorders) subscribed to any topic this replay publishes."""
+        """Loop nodes (not recorders) subscribed to any topic this replay would publish."""
         loop = {graph.PATIENT, graph.PUMP, *graph.CONTROLLER_NODES}
-        return [f'{i.node_namespace.rstrip("/")}/{i.node_name} on {p.topic_name}'
-                for p in self.pubs.values()
-                for i in self.get_subscriptions_info_by_topic(p.topic_name)
+        return [f'{i.node_namespace.rstrip("/")}/{i.node_name} on {name}'
+                for name, _, _ in self.targets.values()
+                for i in self.get_subscriptions_info_by_topic(name)
                 if i.node_name in loop]
 
     def tick(self) -> None:
         if self.done.done():
             return
         now = time.monotonic()
-        if self.start is None:               # give subscribers a moment to match
-            matched = all(p.get_subscription_count() > 0 for p in self.pubs.values())
-            if not matched and now - self.created < self.wait_s:
-                return
+        if not self.pubs:                    # first: discovery, and the live-loop check
             live = self.live_listeners()
             if live and not self.force:
                 self.get_logger().error(f'refusing to replay into a live loop ({live[0]} '
                                         'listens); use another namespace or replay.force')
                 self.exit_code = c.EXIT_BAD_PARAMETERS
                 self.done.set_result(False)
+                return
+            if now - self.created < DISCOVERY_S:
+                return
+            for topic, (name, cls, qos) in self.targets.items():
+                self.pubs[topic] = self.create_publisher(cls, name, qos)
+            self.clock_pub = self.create_publisher(Clock, self.clock_name, c.QOS_CLOCK)
+            self.created = now
+        if self.start is None:               # give subscribers a moment to match
+            matched = all(p.get_subscription_count() > 0 for p in self.pubs.values())
+            if not matched and now - self.created < self.wait_s:
                 return
             self.start = now
         bag_now = self.t0 + int((now - self.start) * self.rate * 1e9)
