@@ -50,7 +50,7 @@ setup(
     extras_require={
         'ros-wheels': ROS_WHEELS,
         # colcon + ament_package: the test that builds the package the way a ROS 2 user does
-        'test': ['pytest>=8', 'ruff==0.17.7', 'colcon-core==0.21.3',
+        'test': ['pytest>=8', 'ruff==0.17.7', 'control==0.10.2', 'colcon-core==0.21.3',
                  'colcon-ros==0.5.0', 'ros-ament-package==0.17.2'],
         'bench': ['do-mpc==5.1.2'],
     },

@@ -107,9 +107,19 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
 
 
 def stop(g: Graph, grace_s: float = 5.0) -> None:
-    """SIGINT, then SIGTERM, then SIGKILL whatever still runs."""
+    """SIGINT, then SIGTERM, then SIGKILL whatever still runs; the pumps first.
+
+    The actuator stops first (its last words are STP), so nothing after the session —
+    e.g. the pump's safe state when its controller exits — is dosed or recorded.
+    """
+    pumps = [p.name for p in g.procs if p.name.endswith('/' + graph.PUMP)]
+    for names in (pumps, None):
+        _stop(g, names, grace_s)
+
+
+def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
     for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0)):
-        live = g.alive()
+        live = g.alive(names)
         if not live:
             return
         for p in live:
@@ -119,7 +129,7 @@ def stop(g: Graph, grace_s: float = 5.0) -> None:
             except ProcessLookupError:
                 pass
         deadline = time.monotonic() + wait
-        while g.alive() and time.monotonic() < deadline:
+        while g.alive(names) and time.monotonic() < deadline:
             time.sleep(0.05)
 
 

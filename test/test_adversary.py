@@ -134,15 +134,19 @@ def test_paced_runs_never_trip_the_watchdog_and_deliver_what_was_commanded(
 
 @pytest.mark.parametrize('payload,period_s', [(U_MAX, 0.01), (U_MAX, 1.0)])
 def test_rogue_publisher_paced(tmp_path, payload, period_s):
-    """Finding: paced ×10, a rogue at u_max every 10 ms → 582 mL (2.7×); every 1 s → 525 mL."""
+    """Finding: paced ×10, 10 min: a rogue at u_max every 10 ms → 582 mL, every 1 s → 525 mL.
+
+    The unattacked run delivered 218.5 mL.
+    """
     d = fresh_domain()
-    attacked, rec, _ = paced_run(tmp_path, d, 30.0, 10.0, 1.0, (payload, period_s))
+    # ×10 as in the finding (6 s wall per period), 6 sim-min to keep CI short
+    attacked, rec, _ = paced_run(tmp_path, d, 10.0, 6.0, 1.0, (payload, period_s))
     commanded = sum(dec['command_ml_min'] for dec in rec.decisions)
     assert attacked['total_volume_ml'] == pytest.approx(commanded, rel=0.01)
-    ref_p = scenarios.with_overrides(scenarios.load('paper'), [('scenario.duration_min', 10.0)])
+    ref_p = scenarios.with_overrides(scenarios.load('paper'), [('scenario.duration_min', 6.0)])
     ref = sim.summary(sim.run(ref_p, 'rhc'), ref_p)
     assert attacked['total_volume_ml'] == pytest.approx(ref['total_volume_ml'], rel=0.01)
-    assert authority_alarms(tmp_path / 'paced30' / 'rhc' / 'bag')
+    assert authority_alarms(tmp_path / 'paced10' / 'rhc' / 'bag')
 
 
 def test_replay_into_a_live_namespace_is_refused(tmp_path):

@@ -212,8 +212,7 @@ def test_sigkill_of_the_recorder_loses_at_most_the_last_chunk(tmp_path):
     nodes = Nodes(tmp_path, d)
     nodes.start('recorder', p, extra=('-p', f'recorder.output_dir:={out}',
                                       '-p', 'recorder.flush_period_s:=0.2'))
-    for exe in ('pump', 'controller', 'patient'):
-        nodes.start(exe, p)
+    nodes.start_loop(p)
     seen = []
     try:
         with ros_context(d) as (node, ex):

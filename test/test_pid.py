@@ -56,3 +56,28 @@ def test_pid_holds_on_bad_measurement(paper):
     assert d.status == 'degraded' and not d.measurement_accepted
     assert d.rate_ml_min == first
     assert np.isfinite(d.rate_ml_min)
+
+
+@pytest.mark.parametrize('pm', [45.0, 60.0, 70.0])
+def test_margins_agree_with_python_control(model, pm):
+    """Independent oracle: python-control discretises eq. (7) and computes the margins."""
+    import control
+    gains, ours = tune(model, 1.0, phase_margin_deg=pm, ms_max=2.0)
+    h = 1.0
+    plant = control.c2d(control.ss(model.A, model.B.reshape(2, 1), [[1.0, 0.0]], [[0.0]]),
+                        h, 'zoh')
+    z = control.tf([1, 0], [1], h)
+    # the discrete law of PidController: backward-Euler integral, filtered derivative
+    td = gains.kd / gains.kp
+    a = td / (td + gains.n_filter * h)
+    b = gains.kd * gains.n_filter / (td + gains.n_filter * h)
+    pid = gains.kp + gains.ki * h * z / (z - 1) + b * (z - 1) / (z - a)
+    loop = pid * control.tf(plant)
+    gm, pm_ref, _, wcp = control.margin(loop)
+    assert ours['phase_margin_deg'] == pytest.approx(pm_ref, abs=0.2)
+    assert ours['crossover_rad_min'] == pytest.approx(wcp, rel=0.01)
+    if np.isfinite(ours['gain_margin_db']):
+        assert ours['gain_margin_db'] == pytest.approx(20 * np.log10(gm), abs=0.2)
+    w = np.logspace(-5, np.log10(np.pi / h * 0.999), 6000)
+    mag = np.abs(control.frequency_response(1 / (1 + loop), w).complex.ravel())
+    assert ours['ms'] == pytest.approx(mag.max(), rel=0.01)

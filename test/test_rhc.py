@@ -89,7 +89,7 @@ def test_solver_failure_without_plan_falls_back(paper):
     assert d.rate_ml_min == paper['rhc.fallback_rate_ml_min']
 
 
-@pytest.mark.parametrize('bad', [float('nan'), float('inf'), -float('inf'), -5.0, 0.0, 1e9, None])
+@pytest.mark.parametrize('bad', [float('nan'), float('inf'), -float('inf'), -5.0, 0.0, 1e9])
 def test_bad_measurements_rejected_and_reported(paper, bad):
     ctrl = assembly.controller('rhc', paper)
     ctrl.step(0.0, 3940.0, 0.0)
@@ -98,6 +98,16 @@ def test_bad_measurements_rejected_and_reported(paper, bad):
     assert d.status == 'degraded' and d.reasons
     assert math.isfinite(d.rate_ml_min)
     assert 0.0 <= d.rate_ml_min <= paper['pump.u_max_ml_min']
+
+
+def test_missing_measurement_is_sensor_loss_and_falls_back_at_once(paper):
+    """Finding: with the patient gone the controller dosed open loop for 3 more periods."""
+    ctrl = assembly.controller('rhc', paper)
+    assert ctrl.step(0.0, 3940.0, 0.0).rate_ml_min > 0.0
+    d = ctrl.step(1.0, None, 10.0)
+    assert d.status == 'fallback' and not d.measurement_accepted
+    assert d.rate_ml_min == paper['rhc.fallback_rate_ml_min']
+    assert ctrl.step(2.0, 3990.0, 10.0).status != 'fallback'      # back when samples are
 
 
 def test_stale_measurement_rejected(paper):

@@ -116,8 +116,9 @@ class ReplayNode(Node):
                 self.pubs[topic] = self.create_publisher(cls, name, qos)
             self.clock_pub = self.create_publisher(Clock, self.clock_name, c.QOS_CLOCK)
             self.created = now
-        if self.start is None:               # give subscribers a moment to match
-            matched = all(p.get_subscription_count() > 0 for p in self.pubs.values())
+        if self.start is None:               # give subscribers (and /clock's) a moment to match
+            matched = all(p.get_subscription_count() > 0
+                          for p in [*self.pubs.values(), self.clock_pub])
             if not matched and now - self.created < self.wait_s:
                 return
             self.start = now
