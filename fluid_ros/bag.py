@@ -150,6 +150,12 @@ class BagWriter:
         """Declare a topic (once) before writing to it."""
         if name in self.topics:
             return self.topics[name]
+        try:
+            return self._add_topic(name, msg_type, qos, type_hash)
+        except OSError as exc:
+            raise BagError(f'{self.path}: write failed ({exc.strerror})') from None
+
+    def _add_topic(self, name: str, msg_type: str, qos: str | None, type_hash: str) -> Topic:
         if msg_type not in self._schemas:
             self._schemas[msg_type] = self._mcap.register_schema(
                 msg_type, 'ros2msg', message_definition(msg_type).encode())
@@ -162,15 +168,21 @@ class BagWriter:
 
     def add_record(self, name: str, data: dict[str, str]) -> None:
         """An MCAP metadata record (e.g. the run's parameters as ``fluid_ros``)."""
-        self._mcap.add_metadata(name, data)
+        try:
+            self._mcap.add_metadata(name, data)
+        except OSError as exc:
+            raise BagError(f'{self.path}: write failed ({exc.strerror})') from None
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Append one serialized message; flushes a chunk when it is due."""
         t = self.topics[topic]
-        self._mcap.add_message(t.channel_id, log_time_ns, bytes(data),
-                               publish_time_ns if publish_time_ns is not None else log_time_ns,
-                               sequence=t.count)
+        try:
+            self._mcap.add_message(t.channel_id, log_time_ns, bytes(data),
+                                   publish_time_ns if publish_time_ns is not None
+                                   else log_time_ns, sequence=t.count)
+        except OSError as exc:                  # a full chunk goes to disk here
+            raise BagError(f'{self.path}: write failed ({exc.strerror})') from None
         t.count += 1
         self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
         self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
@@ -227,15 +239,22 @@ class BagWriter:
         self.closed = True
         meta = self.metadata()
         info = meta['rosbag2_bagfile_information']
-        self._mcap.add_metadata('rosbag2', {
-            'serialized_metadata': yaml.safe_dump(info, sort_keys=False),
-            'ROS_DISTRO': info['ros_distro']})
-        self._mcap.finish()
-        text = yaml.safe_dump(meta, sort_keys=False)
-        self._fh.close()
-        tmp = self.path / 'metadata.yaml.tmp'
-        tmp.write_text(text, encoding='utf-8')
-        tmp.replace(self.path / 'metadata.yaml')
+        try:
+            try:
+                self._mcap.add_metadata('rosbag2', {
+                    'serialized_metadata': yaml.safe_dump(info, sort_keys=False),
+                    'ROS_DISTRO': info['ros_distro']})
+                self._mcap.finish()
+            finally:
+                self._fh.close()
+            tmp = self.path / 'metadata.yaml.tmp'
+            tmp.write_text(yaml.safe_dump(meta, sort_keys=False), encoding='utf-8')
+            tmp.replace(self.path / 'metadata.yaml')
+        except OSError as exc:
+            # the chunks flushed so far are on disk: fluid-ros bag-recover rescues them
+            raise BagError(f'{self.path}: cannot finish the bag ({exc.strerror}); recover '
+                           f'what was flushed with: fluid-ros bag-recover {self.path} OUT') \
+                from None
 
 
 def mcap_file(bag: str | Path) -> Path:
@@ -245,10 +264,28 @@ def mcap_file(bag: str | Path) -> Path:
         return p
     if not p.exists():
         raise BagError(f'{p}: no such bag')
+    if not p.is_dir():
+        raise BagError(f'{p}: not a bag directory or an .mcap file')
     files = sorted(p.glob('*.mcap'))
     if not files:
         raise BagError(f'{p}: no .mcap file in this directory')
+    if not files[0].is_file():
+        raise BagError(f'{files[0]}: not a regular file')
     return files[0]
+
+
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
+def _check_magic(path: Path) -> None:
+    """BagError unless ``path`` starts with the MCAP magic (spec: 8 bytes)."""
+    try:
+        with open(path, 'rb') as fh:
+            head = fh.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise BagError(f'{path}: {exc.strerror}') from None
+    if head != MCAP_MAGIC:
+        raise BagError(f'{path}: not an MCAP file (no MCAP magic at the start)')
 
 
 @dataclass
@@ -266,8 +303,13 @@ def _decode_errors() -> tuple[type[BaseException], ...]:
     """What a damaged MCAP raises while being read (framing, CRC, decompression)."""
     import zstandard
     from mcap.exceptions import McapError
-    return (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error,
-            zstandard.ZstdError)
+    from mcap_ros2.decoder import McapROS2DecodeError
+    try:      # a schema with an empty or malformed type name
+        from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification
+    except ImportError:                     # pragma: no cover - layout of mcap_ros2
+        InvalidSpecification = McapROS2DecodeError  # noqa: N806
+    return (McapError, McapROS2DecodeError, InvalidSpecification, EOFError, ValueError,
+            KeyError, AssertionError, struct.error, zstandard.ZstdError)
 
 
 def read(bag: str | Path, topics: set[str] | None = None,
@@ -276,6 +318,9 @@ def read(bag: str | Path, topics: set[str] | None = None,
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     path = mcap_file(bag)
+    _check_magic(path)
+    if Path(bag).is_dir() and (Path(bag) / 'metadata.yaml').exists():
+        info(bag)                               # refuses metadata that disagrees with the MCAP
     try:
         with open(path, 'rb') as fh:
             reader = make_reader(fh, validate_crcs=validate_crcs,
@@ -298,19 +343,45 @@ def info(bag: str | Path) -> dict[str, Any]:
     meta = (p if p.is_dir() else p.parent) / 'metadata.yaml'
     try:
         doc = yaml.safe_load(meta.read_text(encoding='utf-8'))
-        return doc['rosbag2_bagfile_information']
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise BagError(f'{meta}: missing or malformed rosbag2 metadata ({exc})') from None
+        out = doc['rosbag2_bagfile_information']
+        claimed = {t['topic_metadata']['name']: int(t['message_count'])
+                   for t in out['topics_with_message_count']}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError,
+            ValueError) as exc:
+        raise BagError(f'{meta}: missing or malformed rosbag2 metadata '
+                       f'({type(exc).__name__}: {exc})') from None
+    actual = _channel_counts(mcap_file(p))
+    if actual is not None and claimed != actual:
+        diff = sorted(set(claimed.items()) ^ set(actual.items()))[:3]
+        raise BagError(f'{meta}: disagrees with the MCAP it describes (topic, count: {diff}); '
+                       'refusing a bag whose metadata lies')
+    return out
+
+
+def _channel_counts(path: Path) -> dict[str, int] | None:
+    """Messages per topic from the MCAP summary (None if the file has no summary)."""
+    from mcap.reader import make_reader
+    _check_magic(path)
+    try:
+        with open(path, 'rb') as fh:
+            summary = make_reader(fh).get_summary()
+    except _decode_errors() + (OSError,):
+        return None                 # unfinished file: read() reports it with the remedy
+    if summary is None or summary.statistics is None:
+        return None
+    counts = summary.statistics.channel_message_counts
+    return {ch.topic: int(counts.get(cid, 0)) for cid, ch in summary.channels.items()}
 
 
 def records_of(bag: str | Path, name: str) -> list[dict[str, str]]:
     """The MCAP metadata records called ``name`` (e.g. ``rosbag2``, ``fluid_ros``)."""
     from mcap.reader import make_reader
     path = mcap_file(bag)
+    _check_magic(path)
     try:
         with open(path, 'rb') as fh:
             return [dict(m.metadata) for m in make_reader(fh).iter_metadata() if m.name == name]
-    except _decode_errors() as exc:
+    except _decode_errors() + (OSError,) as exc:
         raise BagError(f'{path}: unreadable MCAP ({type(exc).__name__}: {exc})') from None
 
 
@@ -324,6 +395,7 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, int]:
     from mcap.records import Message as McapMessage
     from mcap.stream_reader import StreamReader
     path = mcap_file(src)
+    _check_magic(path)                         # random bytes are not a bag to recover
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     out = BagWriter(Path(dst))
@@ -348,4 +420,7 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, int]:
                 pass                                   # the torn tail: stop here
     finally:
         out.close()
-    return {t.name: t.count for t in out.topics.values()}
+    counts = {t.name: t.count for t in out.topics.values()}
+    if not counts:
+        raise BagError(f'{path}: no complete message to recover (wrote an empty bag to {dst})')
+    return counts

@@ -140,7 +140,10 @@ def wait_for_patients(g: Graph, timeout_s: float) -> bool:
     while time.monotonic() < deadline:
         if not g.alive(patients):
             return True
-        others_dead = [p for p in g.procs if p.popen.poll() not in (None, 0)]
+        # a failed node of the loop ends the wait (the loop cannot go on); a failed recorder
+        # does not: the patient is kept safe by its loop, the launch reports the failure
+        others_dead = [p for p in g.procs if p.popen.poll() not in (None, 0)
+                       and not p.name.endswith('/' + graph.RECORDER)]
         if others_dead:
             return False
         time.sleep(0.05)

@@ -123,14 +123,14 @@ class Ne1000Emulator:
         status = self.status()
         if self.alarm and cmd != 'STP':
             data = f'?{self.alarm}'             # in alarm every reply is the alarm
+        reply = None if 'noreply' in self.faults else (
+            b'\x02\x30#\xff\x13' if 'garble' in self.faults
+            else ne.encode_reply(self.address, status, data))
         entry.update({'reply_status': status, 'reply_data': data, 'running': self.running,
-                      'volume_ml': self.volume_ml})
+                      'volume_ml': self.volume_ml,
+                      'reply_hex': reply.hex() if reply is not None else None})   # on the wire
         self.record(entry)
-        if 'noreply' in self.faults:
-            return None
-        if 'garble' in self.faults:
-            return b'\x02\x30#' + b'\xff\x13'
-        return ne.encode_reply(self.address, status, data)
+        return reply
 
     def record(self, entry: dict[str, Any]) -> None:
         self.log.append(entry)

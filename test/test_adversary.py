@@ -36,19 +36,43 @@ def launch(args: list[str], d: int) -> subprocess.Popen:
 
 
 def run_under_attack(d: int, args: list[str], payload: float, period_s: float,
-                     rogue_name: str = 'rogue', qos=None) -> tuple[int, str, int]:
-    """Launch a loop while a rogue node publishes ``payload`` every ``period_s`` into it."""
+                     rogue_name: str = 'rogue', qos=None) -> tuple[int, str, int, bool]:
+    """Launch a loop while a rogue node publishes ``payload`` every ``period_s`` into it.
+
+    Returns (exit status, output, messages sent, whether the rogue saw the pump's command
+    reader — without that the attack never reached the pump).
+    """
+    topic = '/rhc/infusion_rate/command'
     with ros_context(d, 'observer') as (node, ex):
         pub = commander(node, ex, rogue_name, '/rhc', qos)
         proc = launch(args, d)
-        sent, next_t = 0, time.monotonic()
+        sent, next_t, reached = 0, time.monotonic(), False
         while proc.poll() is None:
             if time.monotonic() >= next_t:
                 pub.publish(Float64(data=payload))
                 sent, next_t = sent + 1, next_t + period_s
+                reached = reached or any(i.node_name == 'pump' for i in
+                                         node.get_subscriptions_info_by_topic(topic))
             ex.spin_once(timeout_sec=min(period_s, 0.01))
         out = proc.communicate()[0]
-    return proc.returncode, out, sent
+    return proc.returncode, out, sent, reached
+
+
+def attacked_lockstep(tmp_path: Path, payload: float, qos=None) -> tuple[Path, int]:
+    """A lockstep paper run under a 100 Hz rogue, retried once if the rogue never saw the pump.
+
+    Without discovery there was no attack to judge.
+    """
+    for attempt in range(2):
+        d = fresh_domain()
+        out = tmp_path / f'run{attempt}'
+        rc, log, sent, reached = run_under_attack(
+            d, ['--scenario', 'paper', '--controllers', 'rhc', '--out', str(out)],
+            payload, 0.01, qos=qos)
+        assert rc == 0, log
+        if reached:
+            return out, sent
+    raise AssertionError('the rogue never discovered the pump in 2 attempts')
 
 
 def authority_alarms(bag_dir: Path) -> list[str]:
@@ -66,11 +90,7 @@ def reference() -> dict:
 @pytest.mark.parametrize('payload', sorted(PAYLOADS))
 def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, payload):
     """Finding: 114 rogue u_max messages → 3,313 mL instead of 2,016 (18 % overshoot)."""
-    d = fresh_domain()
-    out = tmp_path / 'run'
-    rc, log, sent = run_under_attack(d, ['--scenario', 'paper', '--controllers', 'rhc',
-                                         '--out', str(out)], PAYLOADS[payload], 0.01)
-    assert rc == 0, log
+    out, sent = attacked_lockstep(tmp_path, PAYLOADS[payload])
     assert sent > 100
     got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
     assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
@@ -81,11 +101,7 @@ def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, 
 
 def test_rogue_with_an_incompatible_qos_is_still_seen(tmp_path, reference):
     """A publisher without the command lease never matches the pump, but is alarmed."""
-    d = fresh_domain()
-    out = tmp_path / 'run'
-    rc, log, _ = run_under_attack(d, ['--scenario', 'paper', '--controllers', 'rhc',
-                                      '--out', str(out)], U_MAX, 0.01, qos=c.QOS_DATA)
-    assert rc == 0, log
+    out, _ = attacked_lockstep(tmp_path, U_MAX, qos=c.QOS_DATA)
     got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
     assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
     assert any('/rhc/rogue' in a for a in authority_alarms(out / 'rhc' / 'bag'))
@@ -103,7 +119,8 @@ def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_m
         log = proc.communicate(timeout=duration_min * 60 / rate + 120)[0]
         rc = proc.returncode
     else:
-        rc, log, _ = run_under_attack(d, args, *attack)
+        rc, log, _, reached = run_under_attack(d, args, *attack)
+        assert reached, 'the rogue never discovered the pump'
     assert rc == 0, log
     summary = json.loads((out / 'summary.json').read_text())['controllers'][ctrl]
     return summary, records.from_bag(out / ctrl / 'bag')[ctrl], log
@@ -256,3 +273,48 @@ def test_killed_controller_detected_by_liveliness_within_one_second(tmp_path, ra
     assert max(delays) <= 1.0, delays
     print(f'x{rate:g}: safe rate after kill median {statistics.median(delays):.3f} s, '
           f'max {max(delays):.3f} s')
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 48 KiB tmpfs: a disk that fills during one recorded session."""
+    mnt = tmp_path / 'small'
+    mnt.mkdir()
+    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=48k', 'tmpfs', str(mnt)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f'cannot mount a small tmpfs here: {r.stderr.strip()}')
+    yield mnt
+    subprocess.run(['umount', '-l', str(mnt)], capture_output=True)
+
+
+def test_disk_full_recorder_exits_3_the_loop_goes_on_and_the_bag_is_recoverable(
+        tmp_path, small_disk):
+    """Finding: the recorder died with an uncaught OSError; the launcher then stopped the loop.
+
+    (And 2 of 3 bags were unrecoverable.)
+    """
+    from conftest import fluid_ros_cli
+    d = fresh_domain()
+    p = params_file(tmp_path, graph__expect_recorder=True, graph__mode='paced',
+                    graph__real_time_factor=120.0)
+    nodes = Nodes(tmp_path, d)
+    out = small_disk / 'bag'
+    nodes.start('recorder', p, extra=('-p', f'recorder.output_dir:={out}',
+                                      '-p', 'recorder.flush_period_s:=0.2'))
+    nodes.start_loop(p)
+    try:
+        assert nodes.procs['recorder'].wait(120) == 3, nodes.log('recorder')
+        assert nodes.procs['patient'].wait(120) == 0, nodes.log('patient')   # session ended
+    finally:
+        nodes.stop_all()
+    log = nodes.log('recorder')
+    assert 'FATAL' in log and 'No space left' in log and 'Traceback' not in log, log
+    rec = fluid_ros_cli(['bag-recover', str(out), str(tmp_path / 'rescued')])
+    assert rec.returncode == 0, rec.stderr
+    counts = {t['topic_metadata']['name']: t['message_count'] for t in
+              bag.info(tmp_path / 'rescued')['topics_with_message_count']}
+    assert counts.get('/t/patient/blood_volume', 0) > 0, counts
+    r = fluid_ros_cli(['report', str(tmp_path / 'rescued'), '--out', str(tmp_path / 'rep'),
+                       '--params', str(p)])
+    assert r.returncode == 0 and 'incomplete recording' in r.stderr, r.stderr

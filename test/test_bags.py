@@ -259,6 +259,49 @@ def test_truncated_corrupted_and_missing_bags_give_clear_errors(tmp_path):
         assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
 
 
+def _hostile_bags(tmp: Path) -> dict[str, Path]:
+    """The damaged bags of the safety review, made from a good example bag."""
+    good = ROOT / 'bags' / 'paper' / 'rhc' / 'bag'
+    out = {}
+    out['ten_bytes'] = tmp / 'ten'
+    shutil.copytree(good, out['ten_bytes'])
+    bag.mcap_file(out['ten_bytes']).write_bytes(b'\x89MCAP0\r\nxx')
+    out['mcap_is_a_dir'] = tmp / 'dir'
+    out['mcap_is_a_dir'].mkdir()
+    (out['mcap_is_a_dir'] / 'bag_0.mcap').mkdir()
+    out['lying_metadata'] = tmp / 'lying'
+    shutil.copytree(good, out['lying_metadata'])
+    meta = out['lying_metadata'] / 'metadata.yaml'
+    doc = yaml.safe_load(meta.read_text())
+    doc['rosbag2_bagfile_information']['topics_with_message_count'][0]['message_count'] += 7
+    meta.write_text(yaml.safe_dump(doc))
+    out['random_bytes'] = tmp / 'random.mcap'
+    out['random_bytes'].write_bytes(np.random.default_rng(0).bytes(5000))
+    return out
+
+
+@pytest.mark.parametrize('kind, match', [
+    ('ten_bytes', 'MCAP'), ('mcap_is_a_dir', 'not a regular file'),
+    ('lying_metadata', 'disagrees with the MCAP'), ('random_bytes', 'not an MCAP file')])
+@pytest.mark.parametrize('verb', ['report', 'redrive', 'bag-recover', 'compare'])
+def test_hostile_bags_give_one_line_and_exit_2(tmp_path, kind, match, verb):
+    path = _hostile_bags(tmp_path)[kind]
+    args = {'report': ['report', str(path), '--out', str(tmp_path / 'r')],
+            'redrive': ['redrive', str(path), '--controller', 'rhc', '--out',
+                        str(tmp_path / 'r')],
+            'bag-recover': ['bag-recover', str(path), str(tmp_path / 'rec')],
+            'compare': ['compare', str(path), str(ROOT / 'bags' / 'paper' / 'rhc' / 'bag')]}
+    r = fluid_ros_cli(args[verb])
+    if verb == 'bag-recover' and kind == 'lying_metadata':
+        # recover ignores metadata.yaml and rebuilds it from the MCAP's own records
+        assert r.returncode == 0, r.stderr
+        assert bag.info(tmp_path / 'rec')            # the rebuilt metadata tells the truth
+        return
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and 'Traceback' not in r.stderr, r.stderr
+    assert match in lines[0], r.stderr
+
+
 def test_recorder_refuses_unwritable_or_existing_output(tmp_path):
     blocker = tmp_path / 'file'
     blocker.write_text('x')

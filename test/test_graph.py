@@ -185,11 +185,10 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
     msgs = [s.message for a in diags for s in a.status if s.name == 't/controller']
     assert sum('no measurement this period' in m for m in msgs) >= 4
     assert any('measurements lost' in m for m in msgs)
-    limit = scenarios.validate({})['measurement.max_consecutive_rejects']
-    rates = [m.data for m in commands]
-    # up to the limit the RHC doses on the observer's prediction (degraded), then falls back
-    assert all(math.isfinite(r) and 0.0 <= r <= 58.34 for r in rates[:limit])
-    assert all(r == 0.0 for r in rates[limit:])
+    # no sample at all is sensor loss: the fallback rate from the first missing period on
+    # (finding: with the patient gone the controller dosed open loop for 3 more periods)
+    fallback = scenarios.validate({})['rhc.fallback_rate_ml_min']
+    assert [m.data for m in commands] == [fallback] * len(commands)
 
 
 @pytest.mark.parametrize('body, match', [
@@ -198,6 +197,8 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
     ('/**:\n  ros__parameters:\n    pump:\n      typo_ml: 3.0\n', 'pump.typo_ml'),
     ('/**:\n  ros__parameters:\n    pump:\n      u_max_ml_min: .nan\n', 'pump.u_max_ml_min'),
     ('/**:\n  ros__parameters:\n    patient: {K_per_min: -1.0\n', 'params file'),
+    ('/**:\n  ros__parameters:\n    qos_overrides:\n      /clock:\n        subscription:\n'
+     '          depth: 5\n', 'QoS overrides are not supported'),
 ])
 @pytest.mark.parametrize('exe', ['patient', 'controller', 'pump'])
 def test_invalid_parameter_files_give_a_clear_error(tmp_path, body, match, exe):
@@ -225,6 +226,8 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
             node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, c.QOS_DIAG)
             cli = node.create_client(SetParameters, '/t/controller/set_parameters')
             assert spin_until(ex, cli.service_is_ready, 30)
+            # "ready" means the request path is matched; give the response path a moment
+            spin_until(ex, lambda: False, 1.0)
 
             def set_(name, value):
                 v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)

@@ -7,6 +7,7 @@ import math
 import time
 from pathlib import Path
 
+import ne1000_wire as wire
 import numpy as np
 import pytest
 from conftest import fluid_ros_cli
@@ -59,6 +60,21 @@ def log_of(tmp: Path) -> list[dict]:
     return [json.loads(x) for x in (tmp / 'standin.jsonl').read_text().splitlines()]
 
 
+def wire_rates(log: list[dict]) -> list[float]:
+    """Every RAT rate the driver sent, parsed by the manual's grammar; replies checked.
+
+    The grammar is test/ne1000_wire.py, independent of ne1000.py.
+    """
+    rates = []
+    for e in log:
+        cmd, args = wire.parse_command(e['raw'])
+        if cmd == 'RAT' and args:
+            rates.append(wire.rat_ml_min(args))
+        if e.get('reply_hex') and e['reply_hex'] != '023023ff13':     # not the garble fault
+            wire.check_reply(bytes.fromhex(e['reply_hex']))
+    return rates
+
+
 def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
     s = standin(tmp_path)
     d = fresh_domain()
@@ -72,7 +88,7 @@ def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())['controllers']['rhc']
     log = log_of(tmp_path)
-    rates = [e['rate_ml_min'] for e in log if 'rate_ml_min' in e]
+    rates = wire_rates(log)
     assert rates and max(rates) <= U_MAX
     cmds = [e['cmd'] for e in log if 'cmd' in e]
     assert 'RUN' in cmds and cmds[-1] == 'STP'           # stopped when the pump node exits
@@ -166,9 +182,60 @@ def test_fuzzed_commands_never_reach_the_pump_outside_limits(tmp_path):
         nodes.stop_all()
         s.close()
     log = log_of(tmp_path)
-    rates = [e['rate_ml_min'] for e in log if 'rate_ml_min' in e]
+    rates = wire_rates(log)
     assert len(rates) > 20
     assert max(rates) <= U_MAX and min(rates) >= 0.0
     final_volume = max(e['volume_ml'] for e in log if 'volume_ml' in e)
     # the cap is checked one poll ahead on the measured volume: overshoot ≤ one poll at u_max
     assert final_volume <= cap + U_MAX * 0.5 * SCALE / 60.0 * 1.1
+
+
+@pytest.mark.parametrize('accuracy, drift', [(0.02, 1.0), (0.0, 1.07)])
+def test_measured_rate_above_u_max_is_a_fault(tmp_path, accuracy, drift):
+    """Finding: +2 % accuracy measured 59.51 mL/min, drift ×1.07 63.60 mL/min: no fault.
+
+    (The delivery tolerance is 10 %; the patient discarded the reports and integrated 0.)
+    """
+    s = standin(tmp_path, accuracy=accuracy)
+    s.emu.faults['drift'] = drift
+    d = fresh_domain()
+    p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=SCALE,
+                    pump__backend='serial', pump__port=str(tmp_path / 'pump0'))
+    nodes = Nodes(tmp_path, d)
+    nodes.start_pump(p)
+    try:
+        with ros_context(d, 'patient', '/t') as (node, ex):     # the probe plays the patient
+            delivered, diags = watch(node)
+            pub = commander(node, ex)                          # ... and the controller
+            assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 30), \
+                nodes.log('pump')
+            pub.publish(Float64(data=U_MAX))
+
+            def overrate():
+                return [st.message for _, a in diags for st in a.status
+                        if st.name == 't/pump' and 'overrate' in st.message]
+            assert spin_until(ex, lambda: bool(overrate()), 20), nodes.log('pump')
+            spin_until(ex, lambda: False, 1.0)
+    finally:
+        nodes.stop_all()
+        s.close()
+    assert 'above u_max' in overrate()[0]
+    assert max(r for _, r in delivered) <= U_MAX * 1.01     # never reported as delivered
+    assert delivered[-1][1] == 0.0                          # stopped, reports 0
+    assert any(e.get('cmd') == 'STP' for e in log_of(tmp_path)[-5:])
+    assert nodes.procs['supervisor'].returncode == 3        # the fault is on the record
+
+
+def test_wire_oracle_agrees_with_the_codec_and_catches_bad_frames():
+    """The manual's grammar (test/ne1000_wire.py) against what ne1000.py puts on the wire."""
+    for rate in (0.001, 0.1234, 8.2, 58.3333, 999.99, 1234.9):
+        cmd, args = wire.parse_command(ne.rate_command(rate))
+        assert cmd == 'RAT'
+        assert rate * 0.99 <= wire.rat_ml_min(args) <= rate     # 4 digits, never rounded up
+    assert wire.check_reply(ne.encode_reply(0, 'I', '58.33MM')) == 'I'
+    for bad in ('RAT 58.333 MM', 'RAT 1e3 MM', 'RAT 5 LM', 'RAT -1 MM'):
+        with pytest.raises(ValueError):
+            wire.rat_ml_min(wire.parse_command(bad)[1])
+    for frame in (b'\x0200I', b'00I\x03', b'\x02xxI\x03', b'\x0200Q\x03'):
+        with pytest.raises(ValueError):
+            wire.check_reply(frame)

@@ -157,7 +157,12 @@ class FluidNode(Node):
         """
         declared = {s.name for s in self.specs} | set(extra_names)
         for name, param in getattr(self, '_parameter_overrides', {}).items():
-            if name in declared or name in ROS_PARAMETERS or name.startswith('qos_overrides.'):
+            if name.startswith('qos_overrides.'):
+                # refused rather than silently ignored: the QoS of every topic is part of the
+                # safety contract (msg_docs/topics.md; e.g. the command's liveliness lease)
+                raise ParameterError(f'{name}: QoS overrides are not supported by fluid_ros '
+                                     'nodes (the QoS is fixed by fluid_ros.graph)')
+            if name in declared or name in ROS_PARAMETERS:
                 continue
             spec = scenarios.SPEC_BY_NAME.get(name)
             if spec is None:

@@ -120,7 +120,10 @@ class RecorderNode(Node):
                 self.done.set_result(False)
 
     def last_words(self) -> None:
-        self.writer.close()
+        try:
+            self.writer.close()
+        except bag.BagError as exc:
+            self.get_logger().fatal(str(exc))
 
 
 def main(args: list[str] | None = None) -> int:

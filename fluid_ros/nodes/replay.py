@@ -29,8 +29,15 @@ from fluid_ros.nodes import common as c
 
 
 def _msg_class(type_name: str) -> type:
-    pkg, _, name = type_name.partition('/msg/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    """The rclpy message class of ``pkg/msg/Name``, or ParameterError naming it."""
+    pkg, sep, name = type_name.partition('/msg/')
+    try:
+        if not (sep and pkg.isidentifier() and name.isidentifier()):
+            raise ValueError('not a pkg/msg/Name type')
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise c.ParameterError(f'replay.bag: message type {type_name!r} cannot be '
+                               f'replayed here ({exc})') from None
 
 
 def _qos(text: str | None) -> QoSProfile:
