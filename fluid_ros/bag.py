@@ -333,8 +333,8 @@ def read(bag: str | Path, topics: set[str] | None = None,
         raise BagError(f'{path}: unreadable, truncated or corrupted MCAP '
                        f'({type(exc).__name__}: {exc}); an unfinished recording can be '
                        'rescued with: fluid-ros bag-recover BAG OUT') from None
-    except OSError as exc:
-        raise BagError(f'{path}: {exc.strerror}') from None
+    except OSError as exc:                      # e.g. EINVAL: seeking in a stub file
+        raise BagError(f'{path}: unreadable MCAP ({exc.strerror})') from None
 
 
 def info(bag: str | Path) -> dict[str, Any]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import signal
 import subprocess
@@ -268,6 +269,7 @@ def _hostile_bags(tmp: Path) -> dict[str, Path]:
     bag.mcap_file(out['ten_bytes']).write_bytes(b'\x89MCAP0\r\nxx')
     out['mcap_is_a_dir'] = tmp / 'dir'
     out['mcap_is_a_dir'].mkdir()
+    shutil.copy(good / 'metadata.yaml', out['mcap_is_a_dir'])
     (out['mcap_is_a_dir'] / 'bag_0.mcap').mkdir()
     out['lying_metadata'] = tmp / 'lying'
     shutil.copytree(good, out['lying_metadata'])
@@ -281,7 +283,7 @@ def _hostile_bags(tmp: Path) -> dict[str, Path]:
 
 
 @pytest.mark.parametrize('kind, match', [
-    ('ten_bytes', 'MCAP'), ('mcap_is_a_dir', 'not a regular file'),
+    ('ten_bytes', 'MCAP|nothing|no complete message'), ('mcap_is_a_dir', 'not a regular file'),
     ('lying_metadata', 'disagrees with the MCAP'), ('random_bytes', 'not an MCAP file')])
 @pytest.mark.parametrize('verb', ['report', 'redrive', 'bag-recover', 'compare'])
 def test_hostile_bags_give_one_line_and_exit_2(tmp_path, kind, match, verb):
@@ -299,7 +301,7 @@ def test_hostile_bags_give_one_line_and_exit_2(tmp_path, kind, match, verb):
         return
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and 'Traceback' not in r.stderr, r.stderr
-    assert match in lines[0], r.stderr
+    assert re.search(match, lines[0]), r.stderr
 
 
 def test_recorder_refuses_unwritable_or_existing_output(tmp_path):

@@ -169,6 +169,10 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
             clock = node.create_publisher(Clock, '/t/clock', c.QOS_CLOCK)
             node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)  # pump's part
+            meas = node.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
+            assert spin_until(ex, lambda: meas.get_subscription_count() > 0, 30)
+            spin_until(ex, lambda: False, 0.3)
+            meas.publish(Float64(data=3940.0))       # one sample: the session has started
             t0 = time.monotonic()
 
             def tick():
@@ -176,7 +180,7 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
                 ns = int((time.monotonic() - t0) * 600.0 * 1e9)
                 msg.clock.sec, msg.clock.nanosec = ns // 10**9, ns % 10**9
                 clock.publish(msg)
-                return len(commands) >= 5
+                return len(commands) >= 6
             deadline = time.monotonic() + 30
             while not tick() and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.01)
@@ -188,7 +192,8 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
     # no sample at all is sensor loss: the fallback rate from the first missing period on
     # (finding: with the patient gone the controller dosed open loop for 3 more periods)
     fallback = scenarios.validate({})['rhc.fallback_rate_ml_min']
-    assert [m.data for m in commands] == [fallback] * len(commands)
+    assert commands[0].data > fallback                     # the one real sample: a dose
+    assert [m.data for m in commands[1:]] == [fallback] * (len(commands) - 1)
 
 
 @pytest.mark.parametrize('body, match', [

@@ -67,6 +67,8 @@ def wire_rates(log: list[dict]) -> list[float]:
     """
     rates = []
     for e in log:
+        if 'raw' not in e:
+            continue                              # a stand-in event (disconnect, reconnect)
         cmd, args = wire.parse_command(e['raw'])
         if cmd == 'RAT' and args:
             rates.append(wire.rat_ml_min(args))
@@ -93,9 +95,22 @@ def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
     cmds = [e['cmd'] for e in log if 'cmd' in e]
     assert 'RUN' in cmds and cmds[-1] == 'STP'           # stopped when the pump node exits
     delivered = max(e['volume_ml'] for e in log if 'volume_ml' in e)
-    # the patient received what the pump measured (within the slope-window lag of the rate)
     assert delivered > 5.0
-    assert summary['total_volume_ml'] == pytest.approx(delivered, rel=0.2)
+    # Finding: the patient integrated 21.0 mL while the pump delivered 23.9 mL. Now the
+    # summary (Σ the patient's per-period volumes) equals the pump's reported volume at
+    # t_end, read independently from the bag (the recorder's clock) and interpolated
+    from fluid_ros import bag
+    reports = [(m.log_time_ns / 60e9, m.msg.data) for m in bag.read(
+        tmp_path / 'run' / 'rhc' / 'bag', topics={'/rhc/pump/infused_volume'})]
+    # (the recorder's clock is the patient's, which stops at t_end: extrapolate the last two
+    # reports before it — the rate is constant across t_end, no command follows)
+    t_end = 5.0
+    (t0, v0), (t1, v1) = [r for r in reports if r[0] < t_end][-2:]
+    pump_at_end = v1 + (v1 - v0) * (t_end - t1) / (t1 - t0)
+    print(f'HIL volume: summary {summary["total_volume_ml"]:.3f} mL, pump at t_end '
+          f'{pump_at_end:.3f} mL, device total (after the end too) {delivered:.3f} mL')
+    assert summary['total_volume_ml'] == pytest.approx(pump_at_end, abs=0.1)
+    assert summary['total_volume_ml'] <= delivered + 0.1
     assert summary['final_bv_ml'] > 3940.0 + 0.5 * summary['total_volume_ml'] / 2.5
 
 
@@ -209,12 +224,14 @@ def test_measured_rate_above_u_max_is_a_fault(tmp_path, accuracy, drift):
             pub = commander(node, ex)                          # ... and the controller
             assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 30), \
                 nodes.log('pump')
-            pub.publish(Float64(data=U_MAX))
-
             def overrate():
                 return [st.message for _, a in diags for st in a.status
                         if st.name == 't/pump' and 'overrate' in st.message]
-            assert spin_until(ex, lambda: bool(overrate()), 20), nodes.log('pump')
+            for _ in range(100):                  # once per period, as a controller would
+                pub.publish(Float64(data=U_MAX))
+                if spin_until(ex, lambda: bool(overrate()), 0.2):
+                    break
+            assert overrate(), nodes.log('pump')
             spin_until(ex, lambda: False, 1.0)
     finally:
         nodes.stop_all()

@@ -49,7 +49,9 @@ class ControllerNode(c.FluidNode):
         self.pending: tuple[float, float] | None = None      # (value, arrival monotonic)
         self.last_step_k = -1
         self.last_step_wall = -float('inf')
-        self.last_sample_wall = time.monotonic()
+        # the missing-sample watchdog arms at the first sample (the session's start), so the
+        # wait for the other nodes at start-up is not taken for a lost sensor
+        self.last_sample_wall: float | None = None
         self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_COMMAND)
         self.target_authority = CommandAuthority(graph.TARGET_SOURCE, self.get_namespace())
         self.create_subscription(Float64, c.TARGET, self.on_target, c.QOS_DATA)
@@ -165,7 +167,8 @@ class ControllerNode(c.FluidNode):
                 self.diagnose(c.WARN, 'volume report late; stepping with the last one')
                 self.try_step(force=True)
             return
-        if now - self.last_sample_wall > 1.5 * self.period_wall_s() and self.k < self.n_steps:
+        if self.last_sample_wall is not None and self.k < self.n_steps and \
+                now - self.last_sample_wall > 1.5 * self.period_wall_s():
             self.last_sample_wall = now
             now_min = self.get_clock().now().nanoseconds / 60e9
             k = max(self.last_step_k + 1, int(round(now_min / self.h_min)))

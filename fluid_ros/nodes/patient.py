@@ -10,7 +10,11 @@ releases exactly one control period [t_k, t_k + Δ]. No rate within
 ``graph.handshake_timeout_s`` (wall) is a fault: ERROR diagnostic, exit 3.
 
 paced: sim time runs at ``graph.real_time_factor`` × wall time; the latest
-delivered rate is integrated exactly between changes; BV is sampled every Δ.
+delivered rate is integrated exactly between changes; BV is sampled every Δ. The
+patient receives what the pump *reports as dispensed* (``pump/infused_volume``): each
+report's difference from what it has integrated goes in as a bolus, and the session
+ends with the pump's volume at t_end (interpolated between the reports around it), so
+patient, pump and summary agree on the volume (HIL: the device's measured volume).
 
 Per control period it publishes a ``step`` diagnostic (t, true/measured BV, the
 rate it integrated over the period): the run's ground-truth record for metrics.
@@ -48,6 +52,8 @@ class PatientNode(c.FluidNode):
         self.infused_ml = 0.0              # as last reported by the pump
         self.given_ml = 0.0                # volume the patient has received [mL]
         self._given_at_k = 0.0
+        self._reports: list[tuple[float, float]] = []   # paced: (sim min, pump volume mL)
+        self._closing_since: float | None = None         # paced: wall time t_end was reached
         self.done, self.exit_code = Future(), 0
         self.pub_meas = self.create_publisher(Float64, c.MEASURED_BV, c.QOS_DATA)
         self.pub_true = self.create_publisher(Float64, c.TRUE_BV, c.QOS_DATA)
@@ -130,11 +136,37 @@ class PatientNode(c.FluidNode):
             # The patient receives what the pump reports as dispensed: the rate it
             # integrates lags the pump's measurement, so the difference goes in as a bolus
             # (x += B·ΔV, eq. 7's input) and patient, pump and summary agree on the volume.
-            self.advance_to_now()
-            delta = v - self.given_ml
-            if delta != 0.0:
-                self.body.x = self.body.x + self.body.model.B * delta
-                self.given_ml = v
+            self._reports.append((self.sim_elapsed_min(), v))
+            del self._reports[:-8]
+            if self._closing_since is None:
+                self.advance_to_now()
+                self.receive(v)
+
+    def receive(self, volume_ml: float) -> None:
+        """paced: make the volume received equal to the pump's reported volume (bolus)."""
+        delta = volume_ml - self.given_ml
+        if delta != 0.0:
+            self.body.x = self.body.x + self.body.model.B * delta
+            self.given_ml = volume_ml
+
+    def close_session(self) -> bool:
+        """paced, at t_end: take the pump's volume at t_end from the reports around it.
+
+        True when the last period can be recorded: a report after t_end came (the volume
+        is interpolated between it and the one before, the rate being constant across
+        t_end: no command follows the last instant), or 2 s of wall time passed.
+        """
+        t_end = self.n_steps * self.h_min
+        after = [(t, v) for t, v in self._reports if t >= t_end]
+        before = [(t, v) for t, v in self._reports if t < t_end]
+        if not after and time.monotonic() - self._closing_since < 2.0:
+            return False
+        if after and before:
+            (t0, v0), (t1, v1) = before[-1], after[0]
+            self.receive(v0 + (v1 - v0) * (t_end - t0) / (t1 - t0))
+        elif before:
+            self.receive(before[-1][1])
+        return True
 
     def on_delivered(self, msg: Float64) -> None:
         r = float(msg.data)
@@ -162,20 +194,29 @@ class PatientNode(c.FluidNode):
             self.advance_to_now()
             self.rate = r
 
+    def sim_elapsed_min(self) -> float:
+        """paced: sim time since the session start, not capped at its end [min]."""
+        return (time.monotonic() - self._wall0) * self.params['graph.real_time_factor'] / 60.0
+
     def sim_now_min(self) -> float:
-        elapsed = time.monotonic() - self._wall0
-        return min(elapsed * self.params['graph.real_time_factor'] / 60.0,
-                   self.n_steps * self.h_min)
+        return min(self.sim_elapsed_min(), self.n_steps * self.h_min)
 
     def advance_to_now(self) -> None:
-        """paced: integrate to the current sim time, sampling at control instants."""
+        """paced: integrate to the current sim time, sampling at control instants.
+
+        The last period is recorded only once the pump's volume at t_end is known
+        (``close_session``), so the record holds what the pump delivered in it.
+        """
         target = self.sim_now_min()
         while self.k < self.n_steps and (self.k + 1) * self.h_min <= target + 1e-12:
             self.advance(self.rate, (self.k + 1) * self.h_min - self.body.t_min)
+            if self.k + 1 == self.n_steps:
+                if self._closing_since is None:
+                    self._closing_since = time.monotonic()
+                break
             self.record_step()
             self.k += 1
-            if self.k < self.n_steps:
-                self.sample()
+            self.sample()
         if target > self.body.t_min:
             self.advance(self.rate, target - self.body.t_min)
         self.publish_clock(target)
@@ -207,7 +248,9 @@ class PatientNode(c.FluidNode):
                 self.finish(c.EXIT_FAULT)
         else:
             self.advance_to_now()
-            if self.k >= self.n_steps:
+            if self._closing_since is not None and self.close_session():
+                self.record_step()
+                self.k += 1
                 self.finish()
 
 

@@ -198,6 +198,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
     def on_command(self, msg: Float64, info: dict[str, Any]) -> None:
         if not self.active:
             return
+        if self.authority.locked is None:
+            self.observe_writers()              # the controller's first command may beat the tick
         gid = info.get('publisher_gid')
         verdict = self.authority.check(bytes(gid['data']) if gid else None,
                                        info.get('publication_sequence_number'))
@@ -220,6 +222,13 @@ class PumpNode(c.FluidNode, LifecycleNode):
                 self.diagnose(c.WARN, acc.reason, command=repr(msg.data))
         self.apply(acc.rate_ml_min)
 
+    def observe_writers(self) -> None:
+        """Show the command topic's writers to the authority (lock; alarm on strangers)."""
+        writers = [Writer(i.node_name, i.node_namespace, bytes(i.endpoint_gid))
+                   for i in self.get_publishers_info_by_topic(self.resolve_topic_name(c.COMMAND))]
+        for alarm in self.authority.observe(writers):
+            self.diagnose(c.ERROR, f'command authority: {alarm}')
+
     def on_liveliness(self, event: Any) -> None:
         """A command writer's lease ran out (e.g. the controller process died)."""
         if self.active and event.alive_count_change < 0 and self.authority.locked is not None:
@@ -234,10 +243,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
             return
         if not self.active:
             return
-        writers = [Writer(i.node_name, i.node_namespace, bytes(i.endpoint_gid))
-                   for i in self.get_publishers_info_by_topic(self.resolve_topic_name(c.COMMAND))]
-        for alarm in self.authority.observe(writers):
-            self.diagnose(c.ERROR, f'command authority: {alarm}')
+        self.observe_writers()
         if self.commanded_once and self.watchdog.tripped(None if self.lockstep else self.sim_s()):
             self.enter_safe_state(f'no valid command for {self.watchdog.silence_s:.2f} s wall '
                                   f'/ {self.watchdog.timeout_periods:g} periods')

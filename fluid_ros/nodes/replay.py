@@ -52,6 +52,7 @@ def _qos(text: str | None) -> QoSProfile:
 
 
 DISCOVERY_S = 1.5     # time to discover the graph before the live-loop check is trusted
+SETTLE_S = 0.5        # after the writers matched, before the first message
 
 
 class ReplayNode(Node):
@@ -93,6 +94,7 @@ class ReplayNode(Node):
         self.t0 = self.messages[0].log_time_ns
         self.i = 0
         self.start: float | None = None
+        self.matched_at: float | None = None
         self.created = time.monotonic()
         self.done, self.exit_code = Future(), 0
         self.create_timer(0.002, self.tick, clock=c.STEADY)
@@ -127,6 +129,10 @@ class ReplayNode(Node):
             matched = all(p.get_subscription_count() > 0
                           for p in [*self.pubs.values(), self.clock_pub])
             if not matched and now - self.created < self.wait_s:
+                return
+            if self.matched_at is None:      # the readers' side of the match needs a moment
+                self.matched_at = now
+            if matched and now - self.matched_at < SETTLE_S:
                 return
             self.start = now
         bag_now = self.t0 + int((now - self.start) * self.rate * 1e9)
