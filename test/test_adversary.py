@@ -97,6 +97,12 @@ def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, 
     assert got['final_bv_ml'] == pytest.approx(reference['final_bv_ml'], abs=5.0)
     alarms = authority_alarms(out / 'rhc' / 'bag')
     assert any('second publisher' in a and '/rhc/rogue' in a for a in alarms), alarms
+    # Finding: under a command flood the bag kept 0 of 60 BV samples, 31 of 60 step
+    # records, 1 of 60 decisions and no session end. The flood stays in its own queue.
+    rec = records.from_bag(out / 'rhc' / 'bag')['rhc']
+    assert len(rec.steps) == 60 and len(rec.decisions) == 60 and rec.complete
+    n_bv = sum(1 for _ in bag.read(out / 'rhc' / 'bag', topics={'/rhc/patient/blood_volume'}))
+    assert n_bv == 60
 
 
 def test_rogue_with_an_incompatible_qos_is_still_seen(tmp_path, reference):
@@ -318,3 +324,35 @@ def test_disk_full_recorder_exits_3_the_loop_goes_on_and_the_bag_is_recoverable(
     r = fluid_ros_cli(['report', str(tmp_path / 'rescued'), '--out', str(tmp_path / 'rep'),
                        '--params', str(p)])
     assert r.returncode == 0 and 'incomplete recording' in r.stderr, r.stderr
+
+
+def test_launch_with_a_missing_serial_device_fails_and_never_simulates(tmp_path):
+    """Finding: `launch --pump serial --port /nonexistent` exited 0 with 0 mL delivered."""
+    d = fresh_domain()
+    proc = launch(['--scenario', 'hil-smoke', '--controllers', 'rhc', '--pump', 'serial',
+                   '--port', '/nonexistent/tty', '--out', str(tmp_path / 'run')], d)
+    out = proc.communicate(timeout=120)[0]
+    assert proc.returncode != 0, out
+    assert 'FAILED' in out and 'rhc/pump: exit status 3' in out, out
+    pump_log = (tmp_path / 'run' / 'logs' / 'rhc_pump.log').read_text()
+    assert 'cannot configure the serial pump' in pump_log and 'refusing to start' in pump_log
+
+
+def test_use_sim_time_with_a_serial_backend_in_the_file_drives_the_serial_backend(tmp_path):
+    """Finding: use_sim_time + pump.backend: serial in a (partial) file ran a simulated pump.
+
+    main() picked the backend from argv by hand; now the declared parameter decides.
+    """
+    d = fresh_domain()
+    f = tmp_path / 'partial.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n    pump:\n'
+                 '      backend: serial\n      port: /nonexistent/tty\n'
+                 '    graph:\n      mode: paced\n')
+    nodes = Nodes(tmp_path, d)
+    nodes.start_pump(f)
+    try:
+        assert nodes.procs['pump'].wait(60) == 3, nodes.log('pump')
+        assert nodes.procs['supervisor'].wait(60) == 3, nodes.log('supervisor')
+    finally:
+        nodes.stop_all()
+    assert 'cannot configure the serial pump' in nodes.log('pump')
