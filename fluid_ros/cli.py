@@ -494,6 +494,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ParameterError, BagError) as exc:
         print(f'fluid-ros {args.verb}: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:            # e.g. ENOSPC while writing summary.json or figure.png
+        where = f'{exc.filename}: ' if exc.filename else ''
+        print(f'fluid-ros {args.verb}: error: {where}{exc.strerror or exc} (nothing more '
+              'was written)', file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
 

@@ -356,3 +356,36 @@ def test_use_sim_time_with_a_serial_backend_in_the_file_drives_the_serial_backen
     finally:
         nodes.stop_all()
     assert 'cannot configure the serial pump' in nodes.log('pump')
+
+
+def _fill(mnt: Path) -> None:
+    """Leave a few hundred bytes free on the small disk."""
+    try:
+        with open(mnt / 'ballast', 'wb', buffering=0) as fh:
+            while True:
+                fh.write(b'\0' * 512)
+    except OSError:
+        pass
+
+
+@pytest.mark.parametrize('verb', ['simulate', 'report', 'redrive', 'bag-recover', 'launch'])
+def test_every_verb_writing_to_a_full_disk_gives_one_line_and_exit_2(tmp_path, small_disk,
+                                                                    verb):
+    """Finding: every CLI verb writing to a full disk ended in a traceback."""
+    from conftest import fluid_ros_cli
+    src = Path(__file__).resolve().parents[1] / 'bags' / 'paper' / 'rhc' / 'bag'
+    out = small_disk / 'out'
+    (out).mkdir()
+    _fill(small_disk)
+    d = fresh_domain()
+    args = {'simulate': ['simulate', '--controllers', 'pid', '--out', str(out)],
+            'report': ['report', str(src), '--out', str(out)],
+            'redrive': ['redrive', str(src), '--controller', 'pid', '--out', str(out)],
+            'bag-recover': ['bag-recover', str(src), str(out / 'rec')],
+            'launch': ['launch', '--controllers', 'pid', '--out', str(out),
+                       '--domain-id', str(d)]}[verb]
+    r = fluid_ros_cli(args, env_for(d), timeout=120)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert len(lines) == 1 and 'No space left' in lines[0] and 'Traceback' not in r.stderr, \
+        r.stderr
