@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import random
 import subprocess
 import sys
 import tempfile
@@ -19,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fluid_ros import launcher, records, scenarios, sim
+from fluid_ros import graph, launcher, records, scenarios, sim
 
 HERE = Path(__file__).resolve().parent
 
@@ -37,7 +36,7 @@ def in_process_s(params) -> float:
 
 
 def lockstep_once(tmp: Path) -> tuple[float, dict[str, float]]:
-    d = random.SystemRandom().randint(10, 200)
+    d = graph.random_domain_id()
     out = tmp / f'lock{d}'
     r = fluid_ros(['launch', '--scenario', 'paper', '--controllers', 'rhc,pid',
                    '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d)],
@@ -54,7 +53,7 @@ def paced_latency(tmp: Path, rate: float, minutes: float) -> np.ndarray:
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
-    d = random.SystemRandom().randint(10, 200)
+    d = graph.random_domain_id()
     env = launcher.ros_env(d)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # benchmarks never leave loopback
     meas, cmd = [], []

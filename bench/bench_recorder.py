@@ -11,7 +11,6 @@ recorded in the same invocation (RHC and PID loops).
 from __future__ import annotations
 
 import argparse
-import random
 import signal
 import subprocess
 import sys
@@ -19,14 +18,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from fluid_ros import bag, launcher, records, scenarios, sim
+from fluid_ros import bag, graph, launcher, records, scenarios, sim
 
 
 def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
-    d = random.SystemRandom().randint(10, 200)
+    d = graph.random_domain_id()
     env = launcher.ros_env(d)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # benchmarks never leave loopback
     out = tmp / f'rec{int(rate)}_{d}'

@@ -105,6 +105,12 @@ TARGET_RANGE_ML = (3500.0, 6300.0)
 DOMAIN_ID_RANGE = (0, 101)
 
 
+def random_domain_id(lo: int = 10) -> int:
+    """A random ROS domain id in [lo, 101] (per-run isolation; scripts pick the same range)."""
+    import random
+    return random.SystemRandom().randint(lo, DOMAIN_ID_RANGE[1])
+
+
 def check_domain_id(value: int | str) -> int:
     """A valid ROS_DOMAIN_ID, or ValueError naming the range."""
     try:

@@ -14,7 +14,6 @@ unless given.
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -55,7 +54,7 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(graph.check_domain_id(domain_id))
     elif 'ROS_DOMAIN_ID' not in env:
-        env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(10, graph.DOMAIN_ID_RANGE[1]))
+        env['ROS_DOMAIN_ID'] = str(graph.random_domain_id())
     else:
         try:
             graph.check_domain_id(env['ROS_DOMAIN_ID'])

@@ -22,7 +22,7 @@ def fresh_domain() -> int:
     """A domain id no other test of this run used (and unlikely for a parallel run)."""
     rng = random.SystemRandom()
     while True:
-        d = rng.randint(1, 101)
+        d = rng.randint(1, graph.DOMAIN_ID_RANGE[1])
         if d not in _used:
             _used.add(d)
             return d

@@ -71,7 +71,8 @@ class ControllerNode(c.FluidNode):
     def on_target(self, msg: Float64, info: dict) -> None:
         """A run-time target change: only from graph.TARGET_SOURCE, only in TARGET_RANGE_ML."""
         gid = info.get('publisher_gid')
-        self.target_authority.observe(self.writers(c.TARGET))
+        for alarm in self.target_authority.observe(self.writers(c.TARGET)):
+            self.diagnose(c.ERROR, f'target authority: {alarm}')
         verdict = self.target_authority.check(bytes(gid['data']) if gid else None,
                                               info.get('publication_sequence_number'))
         lo, hi = graph.TARGET_RANGE_ML

@@ -172,7 +172,10 @@ class PumpNode(c.FluidNode, LifecycleNode):
         if not self.serial:
             delivered = self.backend.delivered_rate(self.sim_s())
             if self.lockstep:
-                self.safety.deliver_period(self.period(), delivered, self.h_min)
+                try:
+                    self.safety.deliver_period(self.period(), delivered, self.h_min)
+                except c.ParameterError as exc:     # sim time ran backwards: not ours to fix
+                    self.diagnose(c.ERROR, f'volume accounting: {exc}')
             self.publish_report(delivered)
 
     def integrate(self) -> None:
