@@ -224,6 +224,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     names = _controllers(args.controllers)
     if args.pump == 'serial' and len(names) != 1:
         raise ParameterError('--pump serial drives one physical pump: name one controller')
+    for c in names:      # pre-flight: a controller that cannot be built fails here, not in a node
+        assembly.controller(c, params)
     out = _out_dir(args.out)
     env = launcher.ros_env(args.domain_id)
     print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="

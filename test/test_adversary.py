@@ -155,10 +155,12 @@ def test_paced_runs_never_trip_the_watchdog_and_deliver_what_was_commanded(
     assert integrated == pytest.approx(commanded, rel=0.01)
 
 
-@pytest.mark.parametrize('payload,period_s', [(U_MAX, 0.01), (U_MAX, 1.0)])
+@pytest.mark.parametrize('payload,period_s', [(U_MAX, 0.01), (U_MAX, 1.0), (math.nan, 0.01),
+                                              (-5.0, 0.01), (0.0, 0.01)])
 def test_rogue_publisher_paced(tmp_path, payload, period_s):
-    """Finding: paced ×10, 10 min: a rogue at u_max every 10 ms → 582 mL, every 1 s → 525 mL.
+    """Finding (paced ×10, 10 min): a rogue could raise the dose 2.7× or deny it.
 
+    u_max every 10 ms → 582 mL, every 1 s → 525 mL; NaN/negative/0 every 10 ms → 0.2–0.5 mL.
     The unattacked run delivered 218.5 mL.
     """
     d = fresh_domain()
@@ -389,3 +391,31 @@ def test_every_verb_writing_to_a_full_disk_gives_one_line_and_exit_2(tmp_path, s
     assert r.returncode == 2, r.stdout + r.stderr
     assert len(lines) == 1 and 'No space left' in lines[0] and 'Traceback' not in r.stderr, \
         r.stderr
+
+
+def _bag_with_type(path: Path, type_name: str) -> Path:
+    """A well-formed bag whose one topic has the schema name ``type_name``."""
+    w = bag.BagWriter(path)
+    # register the schema by hand: BagWriter looks definitions up only for real packages
+    w._schemas[type_name] = w._mcap.register_schema(type_name, 'ros2msg', b'float64 data')
+    w.add_topic('/x', type_name)
+    w.write('/x', b'\x00\x01\x00\x00' + bytes(8), 0)
+    w.close()
+    return path
+
+
+@pytest.mark.parametrize('type_name, verbs', [('nonexistent_pkg/msg/Foo', ('replay',)),
+                                              ('', ('replay', 'compare'))])
+def test_bags_with_unknown_or_empty_type_names_give_one_line(tmp_path, type_name, verbs):
+    """Finding: ModuleNotFoundError in replay; InvalidResourceName in replay and compare."""
+    from conftest import fluid_ros_cli
+    b = _bag_with_type(tmp_path / 'odd', type_name)
+    d = fresh_domain()
+    for verb in verbs:
+        args = {'replay': ['replay', str(b), '--domain-id', str(d)],
+                'compare': ['compare', str(b), str(b)]}[verb]
+        r = fluid_ros_cli(args, env_for(d), timeout=60)
+        lines = [ln for ln in r.stderr.strip().splitlines() if ln]
+        assert r.returncode == 2 and 'Traceback' not in r.stderr, (verb, r.stderr)
+        assert len(lines) == 1 and (repr(type_name) in lines[0] or 'odd' in lines[0]), \
+            (verb, r.stderr)

@@ -202,40 +202,64 @@ def test_replay_into_a_fresh_graph_reproduces_the_messages(inproc_bags, tmp_path
     assert np.max(np.abs(np.array(a) - np.array(b))) / 60e9 < 0.05
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_sigkill_of_the_recorder_loses_at_most_the_last_chunk(tmp_path):
+def _kill_the_recorder(tmp: Path, flush_s: float, rate: float, phase: float) -> float:
+    """One paced loop with a recorder, SIGKILLed mid-run: wall seconds of BV samples lost.
+
+    Lost: seen by a probe before the kill, missing from the rescued bag.
+    """
     d = fresh_domain()
-    rate = 60.0
-    p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=rate,
+    p = params_file(tmp, graph__mode='paced', graph__real_time_factor=rate,
                     graph__expect_recorder=True)
-    out = tmp_path / 'bag'
-    nodes = Nodes(tmp_path, d)
+    out = tmp / 'bag'
+    nodes = Nodes(tmp, d)
     nodes.start('recorder', p, extra=('-p', f'recorder.output_dir:={out}',
-                                      '-p', 'recorder.flush_period_s:=0.2'))
+                                      '-p', f'recorder.flush_period_s:={flush_s}'))
     nodes.start_loop(p)
-    seen = []
+    seen: list[tuple[float, float]] = []
     try:
         with ros_context(d) as (node, ex):
             node.create_subscription(Float64, '/t/patient/blood_volume',
-                                     lambda m: seen.append(m.data), c.QOS_DATA)
+                                     lambda m: seen.append((time.monotonic(), m.data)),
+                                     c.QOS_DATA)
             assert spin_until(ex, lambda: len(seen) >= 6, 60), nodes.log('patient')
+            spin_until(ex, lambda: False, phase * flush_s)          # into a chunk
+            t_kill = time.monotonic()
             nodes.procs['recorder'].send_signal(signal.SIGKILL)
-            n_at_kill = len(seen)
             nodes.procs['recorder'].wait(10)
     finally:
         nodes.stop_all()
     # the unfinished file is refused with a pointer to the rescue command ...
     with pytest.raises(bag.BagError, match='bag-recover'):
         list(bag.read(out))
-    r = fluid_ros_cli(['bag-recover', str(out), str(tmp_path / 'rescued')])
+    r = fluid_ros_cli(['bag-recover', str(out), str(tmp / 'rescued')])
     assert r.returncode == 0, r.stderr
-    got = [m.msg.data for m in bag.read(tmp_path / 'rescued', {'/t/patient/blood_volume'})]
-    # ... which keeps everything but at most one flush period (0.2 s wall = 0.2 sim-min here);
-    # the probe may have joined after the first samples, the recorder did not
-    start = got.index(seen[0])
-    assert got[start:] == seen[:len(got) - start]
-    assert len(got) - start >= n_at_kill - 1
+    got = [m.msg.data for m in bag.read(tmp / 'rescued', {'/t/patient/blood_volume'})]
+    # ... which keeps every sample up to the lost tail, in order (the probe may have joined
+    # after the first samples, the recorder did not)
+    values = [v for _, v in seen]
+    start = got.index(values[0])
+    kept = got[start:]
+    assert kept == values[:len(kept)]
+    before_kill = [t for t, _ in seen if t <= t_kill]
+    if len(kept) >= len(before_kill):
+        return 0.0
+    return t_kill - before_kill[len(kept)]      # the oldest sample that was lost
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_sigkill_of_the_recorder_loses_at_most_one_flush_period(tmp_path):
+    """Finding: one recorder kill in 5 lost more than the documented 1 s.
+
+    5 kills at the default flush period: the loss is bounded by it plus the 50 ms timer.
+    """
+    losses = []
+    for trial in range(5):
+        tmp = tmp_path / f'kill{trial}'
+        tmp.mkdir()
+        losses.append(_kill_the_recorder(tmp, flush_s=1.0, rate=120.0, phase=0.1 + 0.2 * trial))
+    print(f'recorder SIGKILL, flush period 1 s: lost {[round(x, 3) for x in losses]} s')
+    assert max(losses) <= 1.0 + 0.1, losses
 
 
 def test_truncated_corrupted_and_missing_bags_give_clear_errors(tmp_path):

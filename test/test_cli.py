@@ -145,6 +145,8 @@ def test_hostile_scenario_files_give_one_line_and_exit_2(tmp_path, kind, match):
     (['simulate', '--seed', '-1'], 'sensor.seed'),
     (['simulate', '--set', 'rhc.epsilon=10000', '--controllers', 'rhc'], 'rhc.epsilon=10000'),
     (['ocp', '--epsilon', '10000'], 'rhc.epsilon=10000'),
+    (['launch', '--set', 'rhc.epsilon=10000', '--controllers', 'rhc', '--domain-id', '1'],
+     'rhc.epsilon=10000'),
     (['launch', '--domain-id', '-1'], 'outside [0, 101]'),
     (['launch', '--domain-id', '102'], 'outside [0, 101]'),
 ])
