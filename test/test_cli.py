@@ -154,3 +154,14 @@ def test_out_of_range_arguments_are_refused_before_any_work(args, match):
     r = fluid_ros(*args, check=False)
     assert r.returncode == 2, r.stderr
     assert match in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_an_out_of_range_ros_domain_id_in_the_environment_is_refused(tmp_path):
+    import os
+    exe = Path(sys.executable).parent / 'fluid-ros'
+    env = dict(os.environ, ROS_DOMAIN_ID='150', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    r = subprocess.run([str(exe), 'launch', '--controllers', 'pid', '--out',
+                        str(tmp_path / 'o')], capture_output=True, text=True, timeout=120,
+                       env=env)
+    assert r.returncode == 2 and 'ROS_DOMAIN_ID' in r.stderr and 'outside [0, 101]' in r.stderr
+    assert 'Traceback' not in r.stderr and not (tmp_path / 'o' / 'logs').exists()

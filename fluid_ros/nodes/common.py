@@ -41,6 +41,7 @@ from rclpy.qos import (
 )
 
 from fluid_ros import graph, scenarios
+from fluid_ros.authority import Writer
 from fluid_ros.physiology import ParameterError
 
 # Start-up is a readiness chain, so no sample is published before the reader that must act
@@ -118,6 +119,18 @@ def peer_matched(node: Node, endpoint: Any, topic: str, peers: Iterable[str]) ->
     return matched >= len(infos) and any(
         i.node_name in set(peers) and i.node_namespace == ns for i in infos)
 
+
+
+def sender(info: dict[str, Any]) -> tuple[bytes | None, int | None]:
+    """(writer GID, DDS publication sequence number) of a message, from rclpy's MessageInfo."""
+    gid = info.get('publisher_gid')
+    return (bytes(gid['data']) if gid else None), info.get('publication_sequence_number')
+
+
+def writers(node: Node, topic: str) -> list[Writer]:
+    """The publishers on ``topic`` as the command authority sees them (name, ns, GID)."""
+    return [Writer(i.node_name, i.node_namespace, bytes(i.endpoint_gid))
+            for i in node.get_publishers_info_by_topic(node.resolve_topic_name(topic))]
 
 
 class FluidNode(Node):

@@ -24,7 +24,7 @@ import time
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from fluid_ros import assembly, graph, records
-from fluid_ros.authority import CommandAuthority, Writer
+from fluid_ros.authority import CommandAuthority
 from fluid_ros.nodes import common as c
 
 GROUPS = ('scenario', 'patient', 'pump', 'measurement', 'observer', 'rhc', 'pid', 'sensor',
@@ -70,11 +70,9 @@ class ControllerNode(c.FluidNode):
 
     def on_target(self, msg: Float64, info: dict) -> None:
         """A run-time target change: only from graph.TARGET_SOURCE, only in TARGET_RANGE_ML."""
-        gid = info.get('publisher_gid')
-        for alarm in self.target_authority.observe(self.writers(c.TARGET)):
+        for alarm in self.target_authority.observe(c.writers(self, c.TARGET)):
             self.diagnose(c.ERROR, f'target authority: {alarm}')
-        verdict = self.target_authority.check(bytes(gid['data']) if gid else None,
-                                              info.get('publication_sequence_number'))
+        verdict = self.target_authority.check(*c.sender(info))
         lo, hi = graph.TARGET_RANGE_ML
         v = float(msg.data)
         if not verdict.accepted:
@@ -85,10 +83,6 @@ class ControllerNode(c.FluidNode):
         else:
             self.ctrl.target_bv_ml = v
             self.diagnose(c.WARN, f'target changed to {v:g} mL by {self.target_authority.who}')
-
-    def writers(self, topic: str) -> list[Writer]:
-        return [Writer(i.node_name, i.node_namespace, bytes(i.endpoint_gid))
-                for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic))]
 
     def on_infused(self, msg: Float64) -> None:
         v = float(msg.data)

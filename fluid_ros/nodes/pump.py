@@ -37,7 +37,7 @@ from std_msgs.msg import Float64
 
 from fluid_ros import assembly
 from fluid_ros import ne1000 as ne
-from fluid_ros.authority import CommandAuthority, Writer
+from fluid_ros.authority import CommandAuthority
 from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.nodes import common as c
 from fluid_ros.pump import PumpBackend, PumpSafety, SimulatedPumpBackend
@@ -203,9 +203,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
             return
         if self.authority.locked is None:
             self.observe_writers()              # the controller's first command may beat the tick
-        gid = info.get('publisher_gid')
-        verdict = self.authority.check(bytes(gid['data']) if gid else None,
-                                       info.get('publication_sequence_number'))
+        verdict = self.authority.check(*c.sender(info))
         if not verdict.accepted:
             if verdict.alarm:
                 self.diagnose(c.ERROR, f'command authority: {verdict.reason}; ignored',
@@ -227,15 +225,31 @@ class PumpNode(c.FluidNode, LifecycleNode):
 
     def observe_writers(self) -> None:
         """Show the command topic's writers to the authority (lock; alarm on strangers)."""
-        writers = [Writer(i.node_name, i.node_namespace, bytes(i.endpoint_gid))
-                   for i in self.get_publishers_info_by_topic(self.resolve_topic_name(c.COMMAND))]
-        for alarm in self.authority.observe(writers):
+        for alarm in self.authority.observe(c.writers(self, c.COMMAND)):
             self.diagnose(c.ERROR, f'command authority: {alarm}')
 
     def on_liveliness(self, event: Any) -> None:
-        """A command writer's lease ran out (e.g. the controller process died)."""
-        if self.active and event.alive_count_change < 0 and self.authority.locked is not None:
-            self.enter_safe_state(f'controller liveliness lost (lease {COMMAND_LEASE_S} s)')
+        """A command writer's lease ran out (e.g. the controller process died).
+
+        DDS does not say *which* writer: the drop is the controller's only if it is the one
+        writer on the topic whose lease can match. With foreign writers there (each already
+        alarmed) it is not attributable, and a rogue must not be able to stop the therapy
+        by letting its own lease lapse: the command watchdog remains the guard then.
+        """
+        if not (self.active and event.alive_count_change < 0
+                and self.authority.locked is not None):
+            return
+        lease_ns = int(COMMAND_LEASE_S * 1e9)
+        foreign = [i for i in self.get_publishers_info_by_topic(
+                   self.resolve_topic_name(c.COMMAND))
+                   if bytes(i.endpoint_gid) != self.authority.locked
+                   and i.qos_profile.liveliness_lease_duration.nanoseconds <= lease_ns]
+        if foreign:
+            self.diagnose(c.WARN, f'a command writer lost liveliness, not attributable '
+                          f'({len(foreign)} foreign writer(s) present): the command watchdog '
+                          'guards the controller')
+            return
+        self.enter_safe_state(f'controller liveliness lost (lease {COMMAND_LEASE_S} s)')
 
     def tick(self) -> None:
         if self.cmd_sub is None:            # readiness chain (common.py)
