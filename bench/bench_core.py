@@ -36,7 +36,7 @@ def do_mpc_step_times(params) -> np.ndarray:
     warnings.filterwarnings('ignore', category=UserWarning)     # do-mpc's optional extras
     warnings.filterwarnings('ignore', category=FutureWarning)   # casadi notice inside do-mpc
     import do_mpc
-    m = assembly.model(params)
+    m = assembly.controller_model(params)
     w = assembly.weights(params)
     target, vb0 = params['scenario.target_bv_ml'], m.V_B0_ml
     u_max = params['pump.u_max_ml_min']

@@ -15,7 +15,10 @@
     patient:
       K_per_min: 0.05  # [1/min] fluid-shift rate K (eq. 7); assumed (Bighamian 2016 fitted values not available here; DESIGN.md)
       alpha: 1.5  # [-] target volume ratio α (eq. 7); assumed (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular
-      V_B0_ml: 3940.0  # [mL] initial blood volume V_B0 (eq. 7); Grant & Mirinejad, Sec. III (baseline BV)
+      V_B0_ml: 3940.0  # [mL] V_B0 of eq. (7): only normalises it (V_B = V_B0 + X1); no trajectory depends on it; Grant & Mirinejad, Sec. III (baseline BV)
+    model:
+      K_per_min: 0.05  # [1/min] the controllers' belief of K (RHC prediction, observer, PID tuning); the patient's is patient.K_per_min; assumed (nominal = the paper scenario patient)
+      alpha: 1.5  # [-] the controllers' belief of α; the patient's is patient.alpha; assumed (nominal = the paper scenario patient)
     sensor:
       noise: none  # [-] measurement noise model; Grant & Mirinejad, Sec. III
       noise_amplitude_ml: 250.0  # [mL] uniform: half-width (|e| ≤ a); gaussian: standard deviation; Grant & Mirinejad, Sec. III (±250 mL)

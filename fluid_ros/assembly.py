@@ -22,9 +22,22 @@ CONTROLLERS = ('rhc', 'pid')
 P = Mapping[str, Any]
 
 
-def model(p: P) -> BighamianModel:
-    """Patient model of eq. (7)."""
+def patient_model(p: P) -> BighamianModel:
+    """The virtual patient's eq. (7) (``patient.*``): the truth the simulator integrates.
+
+    Only the simulator and the patient node use it; no controller sees it.
+    """
     return BighamianModel(p['patient.K_per_min'], p['patient.alpha'], p['patient.V_B0_ml'])
+
+
+def controller_model(p: P) -> BighamianModel:
+    """What the controllers believe (``model.*``): RHC prediction, observer, PID tuning.
+
+    V_B0 only normalises eq. (7) (V_B = V_B0 + X1; it drops out of every trajectory), so
+    the controllers take the baseline they can know, ``scenario.initial_bv_ml``, instead
+    of the patient's.
+    """
+    return BighamianModel(p['model.K_per_min'], p['model.alpha'], p['scenario.initial_bv_ml'])
 
 
 def hemorrhage(p: P) -> HemorrhageProfile:
@@ -87,7 +100,7 @@ def weights(p: P) -> CostWeights:
 
 def observer(p: P) -> BloodVolumeObserver:
     """Kalman filter started at rest at the model's view of the initial BV."""
-    m = model(p)
+    m = controller_model(p)
     sigma = p['observer.measurement_sigma_ml'] or sensor(p).sigma_ml
     return BloodVolumeObserver(m, p['scenario.control_period_min'],
                                m.state_at_rest(p['scenario.initial_bv_ml']),
@@ -103,7 +116,7 @@ def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -
     """
     if name == 'rhc':
         return RecedingHorizonController(
-            model(p), bounds(p), gate(p), observer(p), p['scenario.target_bv_ml'],
+            controller_model(p), bounds(p), gate(p), observer(p), p['scenario.target_bv_ml'],
             p['scenario.duration_min'], p['scenario.control_period_min'],
             settings or transcription(p),
             weights(p), p['rhc.horizon_mode'], p['rhc.horizon_min'],
@@ -111,12 +124,12 @@ def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -
     if name == 'pid':
         h = p['scenario.control_period_min']
         if p['pid.auto_tune']:
-            gains, report = tune(model(p), h, p['pid.phase_margin_deg'], p['pid.ti_td_ratio'],
-                                 p['pid.derivative_filter_n'])
+            gains, report = tune(controller_model(p), h, p['pid.phase_margin_deg'],
+                                 p['pid.ti_td_ratio'], p['pid.derivative_filter_n'])
         else:
             from fluid_ros.pid import margins
             gains = PidGains(p['pid.kp'], p['pid.ki'], p['pid.kd'], p['pid.derivative_filter_n'])
-            report = margins(model(p), gains, h)
+            report = margins(controller_model(p), gains, h)
         return PidController(gains, bounds(p), gate(p), p['scenario.target_bv_ml'], h,
                              p['rhc.fallback_rate_ml_min'], report)
     raise ParameterError(f'unknown controller {name!r}; choose from {CONTROLLERS}')

@@ -88,6 +88,17 @@ def _out_dir(path: str) -> Path:
     return out
 
 
+def truth_and_model(params: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """For summary.json: the virtual patient and what the controllers believed.
+
+    ``patient.*`` and ``hemorrhage.*`` (the truth) under ``patient``, ``model.*`` under
+    ``model``.
+    """
+    def group(*prefixes: str) -> dict[str, Any]:
+        return {k: v for k, v in params.items() if k.split('.')[0] in prefixes}
+    return {'patient': group('patient', 'hemorrhage'), 'model': group('model')}
+
+
 def print_summary(summary: dict[str, Any], stream: Any = sys.stdout) -> None:
     """A short human-readable table of the main metrics."""
     keys = ('final_bv_ml', 'final_error_pct', 'overshoot_pct', 'settling_time_min',
@@ -128,7 +139,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         for c, r in runs.items():
             records.write_run_bag(r, dict(params, **{'sensor.seed': seed}),
                                   Path(args.bag) / c / 'bag', c)
-    summary = {'scenario': params['scenario.name'], 'seed': seed,
+    summary = {'scenario': params['scenario.name'], 'seed': seed, **truth_and_model(params),
                'controllers': {c: sim.summary(r, params) for c, r in runs.items()}}
     write_json(out / 'summary.json', summary)
     write_report({c: r.series() for c, r in runs.items()}, params, out)
@@ -149,12 +160,12 @@ def _ocp_for(params: dict[str, Any], args: argparse.Namespace, n_nodes: int | No
         if getattr(args, name) is not None:
             over[name] = getattr(args, name)
     s = replace(s, **over)
-    return RbfGalerkinOcp(assembly.model(params), assembly.bounds(params), s,
+    return RbfGalerkinOcp(assembly.controller_model(params), assembly.bounds(params), s,
                           assembly.weights(params))
 
 
 def _solve_open_loop(ocp: Any, params: dict[str, Any]):
-    m = assembly.model(params)
+    m = assembly.controller_model(params)
     x0 = m.state_at_rest(params['scenario.initial_bv_ml'])
     return ocp.solve(0.0, x0, 0.0, params['scenario.target_bv_ml'],
                      params['scenario.duration_min'], params['rhc.hemorrhage_estimate_ml_min'],
@@ -243,7 +254,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
         bad.append('session did not finish')
     summary: dict[str, Any] = {'scenario': params['scenario.name'],
                                'seed': params['sensor.seed'], 'mode': params['graph.mode'],
-                               'wall_time_s': wall, 'controllers': {}}
+                               'wall_time_s': wall, **truth_and_model(params),
+                               'controllers': {}}
     series = {}
     for c in names:
         try:
@@ -299,7 +311,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     params = _params_for(bags[0], args.params)
     summary: dict[str, Any] = {'scenario': params['scenario.name'], 'seed': params['sensor.seed'],
-                               'bags': [str(b) for b in bags], 'controllers': {}}
+                               'bags': [str(b) for b in bags], **truth_and_model(params),
+                               'controllers': {}}
     series = {}
     for b in bags:
         for ns, rec in records.from_bag(b).items():

@@ -93,7 +93,8 @@ def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None
     p = params
     ctrl = controller or assembly.controller(controller_name, p)
     sensor = assembly.sensor(p, seed)
-    patient = Patient(assembly.model(p), assembly.hemorrhage(p), p['scenario.initial_bv_ml'])
+    patient = Patient(assembly.patient_model(p), assembly.hemorrhage(p),
+                      p['scenario.initial_bv_ml'])
     pump = PumpSafety(assembly.pump_limits(p))
     h = p['scenario.control_period_min']
     n_steps = int(round(p['scenario.duration_min'] / h))

@@ -22,7 +22,7 @@ def paper_noise() -> dict:
 
 @pytest.fixture(scope='session')
 def model(paper):
-    return assembly.model(paper)
+    return assembly.controller_model(paper)
 
 
 def fluid_ros_cli(args, env=None, timeout=300):

@@ -22,7 +22,7 @@ from fluid_ros.rbf_galerkin import (
 
 def solve(paper, **settings):
     p = paper
-    ocp = RbfGalerkinOcp(assembly.model(p), assembly.bounds(p),
+    ocp = RbfGalerkinOcp(assembly.controller_model(p), assembly.bounds(p),
                          TranscriptionSettings(**settings), assembly.weights(p))
     return ocp, ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)
 
@@ -30,8 +30,8 @@ def solve(paper, **settings):
 @pytest.fixture(scope='module')
 def reference(paper):
     w, b = assembly.weights(paper), assembly.bounds(paper)
-    ref = fine_grid_ocp(assembly.model(paper), np.zeros(2), 5000.0, 60.0, b.u_max_ml_min,
-                        w.q_track, w.r_rate, w.r_rate_change)
+    ref = fine_grid_ocp(assembly.controller_model(paper), np.zeros(2), 5000.0, 60.0,
+                        b.u_max_ml_min, w.q_track, w.r_rate, w.r_rate_change)
     assert ref['status'] > 0
     return ref
 
@@ -96,7 +96,8 @@ def test_convergence_is_fast_in_n(paper):
 def test_volume_cap_respected(paper):
     p = dict(paper)
     b = OcpBounds(0.0, p['pump.u_max_ml_min'], 1200.0)
-    ocp = RbfGalerkinOcp(assembly.model(p), b, TranscriptionSettings(), assembly.weights(p))
+    ocp = RbfGalerkinOcp(assembly.controller_model(p), b, TranscriptionSettings(),
+                         assembly.weights(p))
     plan = ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0, volume_left_ml=1200.0)
     t = np.linspace(0, 60, 6001)
     assert np.trapezoid(plan.u_ml_min(t), t) <= 1200.0 + 0.5
@@ -111,7 +112,7 @@ def test_ipopt_agrees_with_qp_solver(paper):
 
 def test_infeasible_problem_is_reported_not_returned(paper):
     b = OcpBounds(0.0, paper['pump.u_max_ml_min'], 100.0)
-    ocp = RbfGalerkinOcp(assembly.model(paper), b)
+    ocp = RbfGalerkinOcp(assembly.controller_model(paper), b)
     # must start at u_max (continuity) but may infuse nothing: infeasible
     with pytest.raises(SolverFailure):
         ocp.solve(0.0, np.zeros(2), paper['pump.u_max_ml_min'], 5000.0, 60.0,

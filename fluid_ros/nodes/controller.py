@@ -27,7 +27,9 @@ from fluid_ros import assembly, graph, records
 from fluid_ros.authority import CommandAuthority
 from fluid_ros.nodes import common as c
 
-GROUPS = ('scenario', 'patient', 'pump', 'measurement', 'observer', 'rhc', 'pid', 'sensor',
+# Everything a controller may know; never ``patient.*`` (the virtual patient's truth) nor
+# ``hemorrhage.*`` (a bleed the controller is not told about).
+GROUPS = ('scenario', 'model', 'pump', 'measurement', 'observer', 'rhc', 'pid', 'sensor',
           'graph')
 
 

@@ -41,7 +41,8 @@ class PatientNode(c.FluidNode):
         super().__init__(graph.PATIENT, ('scenario', 'patient', 'hemorrhage', 'sensor', 'graph',
                                      'pump'))
         p = self.params
-        self.body = Patient(assembly.model(p), assembly.hemorrhage(p), p['scenario.initial_bv_ml'])
+        self.body = Patient(assembly.patient_model(p), assembly.hemorrhage(p),
+                            p['scenario.initial_bv_ml'])
         self.sensor = assembly.sensor(p)
         self.h_min = p['scenario.control_period_min']
         self.n_steps = int(round(p['scenario.duration_min'] / self.h_min))
