@@ -231,6 +231,35 @@ def probe(domain: int, name: str = 'probe',
         rclpy.shutdown(context=ctx)
 
 
+MAX_TAKE_ERRORS = 10      # in a row: then the middleware is broken, not one message
+
+
+def _spin(node: Node, done: Any) -> None:
+    """Spin until ``done`` (or forever), surviving a failed take inside rclpy.
+
+    rclpy can raise RuntimeError while *taking* a message (seen: a pybind11 conversion
+    error under a 100 Hz flood): one lost message is what the watchdogs are for, while a
+    dead pump driver ends the therapy. Repeated errors end the node (exit 3).
+    """
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    errors = 0
+    try:
+        while rclpy.ok(context=node.context) and not (done is not None and done.done()):
+            try:
+                executor.spin_once(timeout_sec=0.1)
+                errors = 0
+            except RuntimeError as exc:
+                errors += 1
+                node.get_logger().error(f'rclpy failed to deliver a message ({exc}); '
+                                        f'{errors} in a row')
+                if errors >= MAX_TAKE_ERRORS:
+                    node.exit_code = EXIT_FAULT
+                    return
+    finally:
+        executor.shutdown()
+
+
 def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until it finishes, SIGINT or SIGTERM; clean shutdown; exit status.
 
@@ -254,11 +283,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             except ParameterError as exc:
                 print(f'fluid_ros: parameter error: {exc}', file=sys.stderr)
                 return EXIT_BAD_PARAMETERS
-            done = getattr(node, 'done', None)
-            if done is not None:
-                rclpy.spin_until_future_complete(node, done)
-            else:
-                rclpy.spin(node)
+            _spin(node, getattr(node, 'done', None))
             code = int(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(getattr(node, 'exit_code', 0)) if node is not None else 0

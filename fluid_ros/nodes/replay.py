@@ -51,7 +51,7 @@ def _qos(text: str | None) -> QoSProfile:
                     else DurabilityPolicy.VOLATILE))
 
 
-DISCOVERY_S = 1.5     # time to discover the graph before the live-loop check is trusted
+DISCOVERY_S = 3.0     # time to discover the graph before the live-loop check is trusted
 SETTLE_S = 0.5        # after the writers matched, before the first message
 
 
@@ -126,6 +126,15 @@ class ReplayNode(Node):
             self.clock_pub = self.create_publisher(Clock, self.clock_name, c.QOS_CLOCK)
             self.created = now
         if self.start is None:               # give subscribers (and /clock's) a moment to match
+            live = self.live_listeners()     # discovery may have been slow: look again
+            if live and not self.force:
+                self.get_logger().error(f'refusing to replay into a live loop ({live[0]} '
+                                        'listens); use another namespace or replay.force')
+                for pub in [*self.pubs.values(), self.clock_pub]:
+                    self.destroy_publisher(pub)
+                self.exit_code = c.EXIT_BAD_PARAMETERS
+                self.done.set_result(False)
+                return
             matched = all(p.get_subscription_count() > 0
                           for p in [*self.pubs.values(), self.clock_pub])
             if not matched and now - self.created < self.wait_s:
