@@ -90,16 +90,24 @@ def ros_context(domain: int, name: str = 'test_probe', namespace: str | None = N
     return probe(domain, name, namespace)
 
 
-def watch(node: Any) -> tuple[list, list]:
-    """Record (steady time, rate) of /t/pump/infusion_rate and (time, msg) of /diagnostics."""
-    from diagnostic_msgs.msg import DiagnosticArray
+def timed(node: Any, topic: str) -> list[tuple[float, float]]:
+    """Record (steady time, value) of every Float64 on ``topic`` (data QoS)."""
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
-    delivered: list = []
+    out: list[tuple[float, float]] = []
+    node.create_subscription(Float64, topic, lambda m: out.append((time.monotonic(), m.data)),
+                             c.QOS_DATA)
+    return out
+
+
+def watch(node: Any) -> tuple[list, list]:
+    """Record (steady time, rate) of /t/pump/infusion_rate and (time, msg) of /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from fluid_ros.nodes import common as c
+    delivered = timed(node, '/t/pump/infusion_rate')
     diags: list = []
-    node.create_subscription(Float64, '/t/pump/infusion_rate',
-                             lambda m: delivered.append((time.monotonic(), m.data)), c.QOS_DATA)
     node.create_subscription(DiagnosticArray, '/diagnostics',
                              lambda m: diags.append((time.monotonic(), m)), c.QOS_DIAG)
     return delivered, diags

@@ -18,7 +18,16 @@ import time
 from pathlib import Path
 
 import pytest
-from rosutil import Nodes, commander, env_for, fresh_domain, params_file, ros_context, spin_until
+from rosutil import (
+    Nodes,
+    commander,
+    env_for,
+    fresh_domain,
+    params_file,
+    ros_context,
+    spin_until,
+    timed,
+)
 from std_msgs.msg import Float64
 
 from fluid_ros import bag, records, scenarios, sim
@@ -248,12 +257,9 @@ def _kill_trial(tmp: Path, rate: float, phase_s: float) -> float:
                     pump__safe_rate_ml_min=1.0, pump__publish_period_s=0.1)
     nodes = Nodes(tmp, d)
     nodes.start_loop(p)
-    delivered: list[tuple[float, float]] = []
     try:
         with ros_context(d) as (node, ex):
-            node.create_subscription(Float64, '/t/pump/infusion_rate',
-                                     lambda m: delivered.append((time.monotonic(), m.data)),
-                                     c.QOS_DATA)
+            delivered = timed(node, '/t/pump/infusion_rate')
             assert spin_until(ex, lambda: any(r > 5.0 for _, r in delivered), 60), \
                 nodes.log('pump') + nodes.log('controller')
             spin_until(ex, lambda: False, phase_s)

@@ -15,11 +15,9 @@ import numpy as np
 import pytest
 import yaml
 from conftest import fluid_ros_cli
-from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until
-from std_msgs.msg import Float64
+from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until, timed
 
 from fluid_ros import bag, records, scenarios
-from fluid_ros.nodes import common as c
 from fluid_ros.redrive import compare
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -215,12 +213,9 @@ def _kill_the_recorder(tmp: Path, flush_s: float, rate: float, phase: float) -> 
     nodes.start('recorder', p, extra=('-p', f'recorder.output_dir:={out}',
                                       '-p', f'recorder.flush_period_s:={flush_s}'))
     nodes.start_loop(p)
-    seen: list[tuple[float, float]] = []
     try:
         with ros_context(d) as (node, ex):
-            node.create_subscription(Float64, '/t/patient/blood_volume',
-                                     lambda m: seen.append((time.monotonic(), m.data)),
-                                     c.QOS_DATA)
+            seen = timed(node, '/t/patient/blood_volume')
             assert spin_until(ex, lambda: len(seen) >= 6, 60), nodes.log('patient')
             spin_until(ex, lambda: False, phase * flush_s)          # into a chunk
             t_kill = time.monotonic()

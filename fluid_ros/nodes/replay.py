@@ -107,17 +107,27 @@ class ReplayNode(Node):
                 for i in self.get_subscriptions_info_by_topic(name)
                 if i.node_name in loop]
 
+    def refused_live(self) -> bool:
+        """Refuse (exit 2, publishers withdrawn) if a live loop listens, unless forced."""
+        live = self.live_listeners()
+        if not live or self.force:
+            return False
+        self.get_logger().error(f'refusing to replay into a live loop ({live[0]} listens); '
+                                'use another namespace or replay.force')
+        for pub in self.pubs.values():
+            self.destroy_publisher(pub)
+        if self.pubs:
+            self.destroy_publisher(self.clock_pub)
+        self.exit_code = c.EXIT_BAD_PARAMETERS
+        self.done.set_result(False)
+        return True
+
     def tick(self) -> None:
         if self.done.done():
             return
         now = time.monotonic()
         if not self.pubs:                    # first: discovery, and the live-loop check
-            live = self.live_listeners()
-            if live and not self.force:
-                self.get_logger().error(f'refusing to replay into a live loop ({live[0]} '
-                                        'listens); use another namespace or replay.force')
-                self.exit_code = c.EXIT_BAD_PARAMETERS
-                self.done.set_result(False)
+            if self.refused_live():
                 return
             if now - self.created < DISCOVERY_S:
                 return
@@ -126,14 +136,7 @@ class ReplayNode(Node):
             self.clock_pub = self.create_publisher(Clock, self.clock_name, c.QOS_CLOCK)
             self.created = now
         if self.start is None:               # give subscribers (and /clock's) a moment to match
-            live = self.live_listeners()     # discovery may have been slow: look again
-            if live and not self.force:
-                self.get_logger().error(f'refusing to replay into a live loop ({live[0]} '
-                                        'listens); use another namespace or replay.force')
-                for pub in [*self.pubs.values(), self.clock_pub]:
-                    self.destroy_publisher(pub)
-                self.exit_code = c.EXIT_BAD_PARAMETERS
-                self.done.set_result(False)
+            if self.refused_live():          # discovery may have been slow: look again
                 return
             matched = all(p.get_subscription_count() > 0
                           for p in [*self.pubs.values(), self.clock_pub])
