@@ -369,7 +369,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from fluid_ros.nodes import replay
     bag = _bag_dirs([args.bag])[0]
     env = launcher.ros_env(args.domain_id)
-    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
+    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
+                                           'FASTDDS_DEFAULT_PROFILES_FILE')})
     ros_args = ['fluid-ros-replay', '--ros-args', '-p', f'replay.bag:={bag}',
                 '-p', f'replay.rate:={float(args.rate)}']
     if args.topics:

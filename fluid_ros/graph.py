@@ -8,6 +8,7 @@ cannot drift apart. msg_docs/topics.md documents the same table for people.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 # ----- nodes -----
 CONTROLLER_NODE: dict[str, str] = {'rhc': 'controller', 'pid': 'pid_controller'}
@@ -100,6 +101,10 @@ RECORDED: tuple[str, ...] = tuple(t.name for t in TOPICS)
 # (normal adult blood volume is about 70 mL/kg), i.e. never a dangerous over-resuscitation.
 TARGET_SOURCE = 'clinician'
 TARGET_RANGE_ML = (3500.0, 6300.0)
+
+# Fast DDS profile used unless the user names one (FASTDDS_DEFAULT_PROFILES_FILE): UDPv4 on
+# 127.0.0.1 only, no shared memory (see the file for why).
+FASTDDS_PROFILE = Path(__file__).with_name('loopback.fastdds.xml')
 
 # ROS domain ids usable with Fast DDS's default port mapping on one host.
 DOMAIN_ID_RANGE = (0, 101)

@@ -4,9 +4,10 @@ For each controller a complete loop — patient, controller, pump (managed; its
 ``supervisor`` configures and activates it), recorder — runs
 in its own namespace (``/rhc``, ``/pid``) with its own sim clock
 (``/clock`` remapped to ``/<ns>/clock``), all from one effective parameter file
-written to ``OUT/params.yaml``. The launcher waits for every patient to end the
-session, then stops the other nodes (SIGINT, then SIGTERM, then SIGKILL), and
-exits non-zero if any node failed. DDS stays on this machine:
+written to ``OUT/params.yaml``. When a loop's patient ends its session the
+launcher stops the rest of that loop at once (its pump first; SIGINT, then
+SIGTERM, then SIGKILL) — a loop that finished early must not run on, unfed,
+while another is still going — and it exits non-zero if any node failed. DDS stays on this machine:
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set, a fresh ``ROS_DOMAIN_ID``
 unless given.
 """
@@ -34,6 +35,11 @@ class Proc:
     log: Path
     stopped_by_us: bool = False
 
+    @property
+    def loop(self) -> str:
+        """The loop (controller name) this node belongs to."""
+        return self.name.split('/', 1)[0]
+
 
 @dataclass
 class Graph:
@@ -45,6 +51,9 @@ class Graph:
     def alive(self, names: Sequence[str] | None = None) -> list[Proc]:
         return [p for p in self.procs if p.popen.poll() is None
                 and (names is None or p.name in names)]
+
+    def loops(self) -> list[str]:
+        return list(dict.fromkeys(p.loop for p in self.procs))
 
 
 def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -61,6 +70,7 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
         except ValueError as exc:
             raise scenarios.ParameterError(f'ROS_DOMAIN_ID: {exc}') from None
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(graph.FASTDDS_PROFILE))
     for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS'):   # see fluid_ros/nodes/__init__.py
         env.setdefault(var, '1')
     env['PYTHONUNBUFFERED'] = '1'
@@ -105,14 +115,15 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
     return g
 
 
-def stop(g: Graph, grace_s: float = 5.0) -> None:
-    """SIGINT, then SIGTERM, then SIGKILL whatever still runs; the pumps first.
+def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL whatever still runs (of ``loop``); the pumps first.
 
     The actuator stops first (its last words are STP), so nothing after the session —
     e.g. the pump's safe state when its controller exits — is dosed or recorded.
     """
-    pumps = [p.name for p in g.procs if p.name.endswith('/' + graph.PUMP)]
-    for names in (pumps, None):
+    mine = [p for p in g.procs if loop is None or p.loop == loop]
+    pumps = [p.name for p in mine if p.name.endswith('/' + graph.PUMP)]
+    for names in (pumps, [p.name for p in mine]):
         _stop(g, names, grace_s)
 
 
@@ -133,16 +144,25 @@ def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
 
 
 def wait_for_patients(g: Graph, timeout_s: float) -> bool:
-    """True if every patient ended the session before the timeout."""
-    patients = [p.name for p in g.procs if p.name.endswith('/' + graph.PATIENT)]
+    """True if every patient ended the session before the timeout.
+
+    Each loop is stopped as soon as its own patient has ended: its controller would
+    otherwise miss the samples that no longer come and command its fallback, and
+    the recorder would keep that post-session traffic.
+    """
+    pending = g.loops()
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if not g.alive(patients):
+        for loop in list(pending):
+            if not g.alive([f'{loop}/{graph.PATIENT}']):
+                stop(g, loop=loop)
+                pending.remove(loop)
+        if not pending:
             return True
         # a failed node of the loop ends the wait (the loop cannot go on); a failed recorder
         # does not: the patient is kept safe by its loop, the launch reports the failure
         others_dead = [p for p in g.procs if p.popen.poll() not in (None, 0)
-                       and not p.name.endswith('/' + graph.RECORDER)]
+                       and p.loop in pending and not p.name.endswith('/' + graph.RECORDER)]
         if others_dead:
             return False
         time.sleep(0.05)

@@ -4,7 +4,8 @@ The same graph as ``fluid-ros launch`` (the node table is ``fluid_ros.graph``): 
 controller one loop (recorder, pump, supervisor, controller, patient) in its own
 namespace with its own sim clock, all nodes reading
 ``share/fluid_ros/config/<scenario>.yaml``. DDS stays on this machine unless the user
-set ROS_AUTOMATIC_DISCOVERY_RANGE. The launch ends when every patient has ended its
+set ROS_AUTOMATIC_DISCOVERY_RANGE (and UDP on 127.0.0.1 only unless they named a Fast DDS
+profile: fluid_ros/loopback.fastdds.xml). The launch ends when every patient has ended its
 session.
 """
 
@@ -70,5 +71,8 @@ def generate_launch_description() -> LaunchDescription:
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                    default_value='LOCALHOST')),
+        SetEnvironmentVariable('FASTDDS_DEFAULT_PROFILES_FILE',
+                               EnvironmentVariable('FASTDDS_DEFAULT_PROFILES_FILE',
+                                                   default_value=str(graph.FASTDDS_PROFILE))),
         OpaqueFunction(function=_loops),
     ])

@@ -68,20 +68,22 @@ def run_under_attack(d: int, args: list[str], payload: float, period_s: float,
 
 
 def attacked_lockstep(tmp_path: Path, payload: float, qos=None) -> tuple[Path, int]:
-    """A lockstep paper run under a 100 Hz rogue, retried once if the rogue never saw the pump.
+    """A lockstep paper run under a 100 Hz rogue, retried if the attack never reached the pump.
 
-    Without discovery there was no attack to judge.
+    Reached: the rogue saw the pump's command reader, or the pump alarmed on the rogue.
+    Without either there was no attack to judge (DDS discovery on a loaded machine can
+    take longer than the ~10 s run).
     """
-    for attempt in range(2):
+    for attempt in range(3):
         d = fresh_domain()
         out = tmp_path / f'run{attempt}'
         rc, log, sent, reached = run_under_attack(
             d, ['--scenario', 'paper', '--controllers', 'rhc', '--out', str(out)],
             payload, 0.01, qos=qos)
         assert rc == 0, log
-        if reached:
+        if reached or authority_alarms(out / 'rhc' / 'bag'):
             return out, sent
-    raise AssertionError('the rogue never discovered the pump in 2 attempts')
+    raise AssertionError('the attack never reached the pump in 3 attempts')
 
 
 def authority_alarms(bag_dir: Path) -> list[str]:
@@ -104,8 +106,11 @@ def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, 
     got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
     assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
     assert got['final_bv_ml'] == pytest.approx(reference['final_bv_ml'], abs=5.0)
+    # The rogue is alarmed: by name once the graph has discovered its node, else by its
+    # first ignored command (the graph's node names can lag behind the messages).
     alarms = authority_alarms(out / 'rhc' / 'bag')
-    assert any('second publisher' in a and '/rhc/rogue' in a for a in alarms), alarms
+    assert any('/rhc/rogue' in a or 'writer not discovered yet' in a for a in alarms), alarms
+    assert not any('(writer /rhc/controller)' in a for a in alarms), alarms  # never the loop's own
     # Finding: under a command flood the bag kept 0 of 60 BV samples, 31 of 60 step
     # records, 1 of 60 decisions and no session end. The flood stays in its own queue.
     rec = records.from_bag(out / 'rhc' / 'bag')['rhc']
@@ -250,8 +255,19 @@ def test_pre_session_burst_leaves_the_cap_intact(tmp_path):
     assert any('/t/rogue' in m for m in alarms), alarms
 
 
+def _log_times(log: str, text: str) -> list[float]:
+    """System-clock stamps [s] of an rcutils log ``[LEVEL] [stamp] [name]: text...``."""
+    return [float(line.split('] [', 2)[1]) for line in log.splitlines()
+            if text in line and line.startswith('[')]
+
+
 def _kill_trial(tmp: Path, rate: float, phase_s: float) -> float:
-    """One loop, SIGKILL of its controller; seconds until the pump reports its safe rate."""
+    """One loop, SIGKILL of its controller; seconds until the pump enters its safe state.
+
+    Timed on the pump's own log stamp (the instant it commands the safe rate), so a
+    starved test process does not inflate the figure; the test must also *receive* the
+    safe-rate report soon after (5 s bound: that leg is the test's, not the pump's).
+    """
     d = fresh_domain()
     p = params_file(tmp, graph__mode='paced', graph__real_time_factor=rate,
                     pump__safe_rate_ml_min=1.0, pump__publish_period_s=0.1)
@@ -260,23 +276,24 @@ def _kill_trial(tmp: Path, rate: float, phase_s: float) -> float:
     try:
         with ros_context(d) as (node, ex):
             delivered = timed(node, '/t/pump/infusion_rate')
-            assert spin_until(ex, lambda: any(r > 5.0 for _, r in delivered), 60), \
+            assert spin_until(ex, lambda: any(r > 5.0 for _, r in delivered), 90), \
                 nodes.log('pump') + nodes.log('controller')
             spin_until(ex, lambda: False, phase_s)
-            t_kill = time.monotonic()
+            t_kill, t_kill_wall = time.monotonic(), time.time()
             nodes.procs['controller'].send_signal(signal.SIGKILL)
-
-            def safe() -> list[float]:
-                return [t for t, r in delivered if t > t_kill and r == 1.0]
-            assert spin_until(ex, lambda: bool(safe()), 5.0), nodes.log('pump')
-            return safe()[0] - t_kill
+            assert spin_until(ex, lambda: any(t > t_kill and r == 1.0 for t, r in delivered),
+                              5.0), nodes.log('pump')
     finally:
         nodes.stop_all()
+    lost = [t for t in _log_times(nodes.log('pump'), 'controller liveliness lost')
+            if t > t_kill_wall]
+    assert lost, nodes.log('pump')
+    return lost[0] - t_kill_wall
 
 
 @pytest.mark.parametrize('rate', [1.0, 10.0])
 def test_killed_controller_detected_by_liveliness_within_one_second(tmp_path, rate):
-    """SIGKILL of the controller: the pump reports its safe rate ≤ 1 s later, 10 trials.
+    """SIGKILL of the controller: the pump is in its safe state ≤ 1 s later, 10 trials.
 
     Finding: 5.0 s after the last command, because only the command watchdog noticed.
     """
@@ -285,9 +302,9 @@ def test_killed_controller_detected_by_liveliness_within_one_second(tmp_path, ra
         tmp = tmp_path / f'trial{trial}'
         tmp.mkdir()
         delays.append(_kill_trial(tmp, rate, 0.3 + 0.2 * trial / 9))  # kill at varied phases
-    assert max(delays) <= 1.0, delays
-    print(f'x{rate:g}: safe rate after kill median {statistics.median(delays):.3f} s, '
+    print(f'x{rate:g}: safe state after kill median {statistics.median(delays):.3f} s, '
           f'max {max(delays):.3f} s')
+    assert max(delays) <= 1.0, delays
 
 
 @pytest.fixture

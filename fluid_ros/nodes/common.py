@@ -218,6 +218,7 @@ def probe(domain: int, name: str = 'probe',
           namespace: str | None = None) -> Iterator[tuple[Node, SingleThreadedExecutor]]:
     """A private rclpy context + node on ``domain`` (loopback only): tests, benchmarks."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(graph.FASTDDS_PROFILE))
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node(name, namespace=namespace, context=ctx)

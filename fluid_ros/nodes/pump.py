@@ -37,11 +37,12 @@ from std_msgs.msg import Float64
 
 from fluid_ros import assembly
 from fluid_ros import ne1000 as ne
-from fluid_ros.authority import CommandAuthority
+from fluid_ros.authority import UNKNOWN_NODE, CommandAuthority
 from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.nodes import common as c
 from fluid_ros.pump import PumpBackend, PumpSafety, SimulatedPumpBackend
 
+LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -61,6 +62,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.backend: PumpBackend | None = None
         self.active = False
         self.rate = 0.0                     # what the backend was last told [mL/min]
+        self.commanded_rate = 0.0           # the last valid command, limited [mL/min]
         self.safe_reason: str | None = None  # set while in the safe state
         self.commanded_once = False
         self.faults = 0
@@ -203,10 +205,12 @@ class PumpNode(c.FluidNode, LifecycleNode):
             return
         if self.authority.locked is None:
             self.observe_writers()              # the controller's first command may beat the tick
-        verdict = self.authority.check(*c.sender(info))
+        gid, seq = c.sender(info)
+        verdict = self.authority.check(gid, seq)
         if not verdict.accepted:
             if verdict.alarm:
-                self.diagnose(c.ERROR, f'command authority: {verdict.reason}; ignored',
+                self.diagnose(c.ERROR, f'command authority: {verdict.reason} '
+                              f'(writer {self.writer_name(gid)}); ignored',
                               command=repr(msg.data), ignored=self.authority.ignored)
             return
         acc = self.safety.accept(msg.data, self.h_min, self.period() if self.lockstep else None)
@@ -215,7 +219,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
                           command=repr(msg.data), rejections=self.safety.rejections)
         else:
             self.watchdog.kick(None if self.lockstep else self.sim_s())
-            self.commanded_once = True
+            self.commanded_once, self.commanded_rate = True, acc.rate_ml_min
             if self.safe_reason is not None:
                 self.diagnose(c.WARN, f'valid command after "{self.safe_reason}": resuming')
                 self.safe_reason = None
@@ -223,20 +227,27 @@ class PumpNode(c.FluidNode, LifecycleNode):
                 self.diagnose(c.WARN, acc.reason, command=repr(msg.data))
         self.apply(acc.rate_ml_min)
 
+    def writer_name(self, gid: bytes | None) -> str:
+        """The graph's name for a command writer (it may not be discovered yet)."""
+        for w in c.writers(self, c.COMMAND):
+            if w.gid == gid and w.node_name != UNKNOWN_NODE:
+                return f"{w.namespace.rstrip('/')}/{w.node_name}"
+        return 'not discovered yet'
+
     def observe_writers(self) -> None:
         """Show the command topic's writers to the authority (lock; alarm on strangers)."""
         for alarm in self.authority.observe(c.writers(self, c.COMMAND)):
             self.diagnose(c.ERROR, f'command authority: {alarm}')
 
     def on_liveliness(self, event: Any) -> None:
-        """A command writer's lease ran out (e.g. the controller process died).
+        """A command writer's lease ran out (e.g. the controller process died), or came back.
 
-        DDS does not say *which* writer: the drop is the controller's only if it is the one
-        writer on the topic whose lease can match. With foreign writers there (each already
-        alarmed) it is not attributable, and a rogue must not be able to stop the therapy
-        by letting its own lease lapse: the command watchdog remains the guard then.
+        DDS does not say *which* writer: the change is the controller's only if it is the
+        one writer on the topic whose lease can match. With foreign writers there (each
+        already alarmed) it is not attributable, and a rogue must not be able to stop the
+        therapy by letting its own lease lapse: the command watchdog remains the guard then.
         """
-        if not (self.active and event.alive_count_change < 0
+        if not (self.active and event.alive_count_change != 0
                 and self.authority.locked is not None):
             return
         lease_ns = int(COMMAND_LEASE_S * 1e9)
@@ -245,11 +256,29 @@ class PumpNode(c.FluidNode, LifecycleNode):
                    if bytes(i.endpoint_gid) != self.authority.locked
                    and i.qos_profile.liveliness_lease_duration.nanoseconds <= lease_ns]
         if foreign:
-            self.diagnose(c.WARN, f'a command writer lost liveliness, not attributable '
+            self.diagnose(c.WARN, f"a command writer's liveliness changed, not attributable "
                           f'({len(foreign)} foreign writer(s) present): the command watchdog '
                           'guards the controller')
+        elif event.alive_count_change < 0:
+            self.enter_safe_state(LIVELINESS_LOST)
+        else:
+            self.on_liveliness_regained()
+
+    def on_liveliness_regained(self) -> None:
+        """paced: a controller that was starved past its lease (not dead) asserts again.
+
+        Its last valid command is resumed if the command watchdog still holds it fresh;
+        otherwise the safe state stays until a new command. Lockstep waits for the next
+        command instead (an extra report there would advance the patient's clock).
+        """
+        if self.lockstep or self.safe_reason != LIVELINESS_LOST or \
+                self.watchdog.tripped(self.sim_s()):
             return
-        self.enter_safe_state(f'controller liveliness lost (lease {COMMAND_LEASE_S} s)')
+        rate = self.safety.cap_rate(self.commanded_rate, self.h_min)
+        self.diagnose(c.WARN, f'controller liveliness regained: resuming its last command '
+                      f'{rate:g} mL/min')
+        self.safe_reason = None
+        self.apply(rate)
 
     def tick(self) -> None:
         if self.cmd_sub is None:            # readiness chain (common.py)
