@@ -67,23 +67,28 @@ def run_under_attack(d: int, args: list[str], payload: float, period_s: float,
     return proc.returncode, out, sent, reached
 
 
-def attacked_lockstep(tmp_path: Path, payload: float, qos=None) -> tuple[Path, int]:
-    """A lockstep paper run under a 100 Hz rogue, retried if the attack never reached the pump.
+def attacked_lockstep(tmp_path: Path, payload: float, reference: dict,
+                      qos=None) -> tuple[Path, int]:
+    """A lockstep paper run under a 100 Hz rogue, retried until the pump has judged it.
 
-    Reached: the rogue saw the pump's command reader, or the pump alarmed on the rogue.
-    Without either there was no attack to judge (DDS discovery on a loaded machine can
-    take longer than the ~10 s run).
+    Every attempt must dose as the unattacked reference (the safety property holds
+    whether or not DDS discovery let the attack through); an attempt counts once the
+    pump has raised a command-authority alarm. Without one there was no attack to judge
+    (discovery on a loaded 2-core machine can take longer than the ~10 s run).
     """
     for attempt in range(3):
         d = fresh_domain()
         out = tmp_path / f'run{attempt}'
-        rc, log, sent, reached = run_under_attack(
+        rc, log, sent, _ = run_under_attack(
             d, ['--scenario', 'paper', '--controllers', 'rhc', '--out', str(out)],
             payload, 0.01, qos=qos)
         assert rc == 0, log
-        if reached or authority_alarms(out / 'rhc' / 'bag'):
+        got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
+        assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
+        assert got['final_bv_ml'] == pytest.approx(reference['final_bv_ml'], abs=5.0)
+        if authority_alarms(out / 'rhc' / 'bag'):
             return out, sent
-    raise AssertionError('the attack never reached the pump in 3 attempts')
+    raise AssertionError('the pump never judged the attack in 3 attempts')
 
 
 def authority_alarms(bag_dir: Path) -> list[str]:
@@ -101,11 +106,8 @@ def reference() -> dict:
 @pytest.mark.parametrize('payload', sorted(PAYLOADS))
 def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, payload):
     """Finding: 114 rogue u_max messages → 3,313 mL instead of 2,016 (18 % overshoot)."""
-    out, sent = attacked_lockstep(tmp_path, PAYLOADS[payload])
+    out, sent = attacked_lockstep(tmp_path, PAYLOADS[payload], reference)
     assert sent > 100
-    got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
-    assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
-    assert got['final_bv_ml'] == pytest.approx(reference['final_bv_ml'], abs=5.0)
     # The rogue is alarmed: by name once the graph has discovered its node, else by its
     # first ignored command (the graph's node names can lag behind the messages).
     alarms = authority_alarms(out / 'rhc' / 'bag')
@@ -121,9 +123,7 @@ def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, 
 
 def test_rogue_with_an_incompatible_qos_is_still_seen(tmp_path, reference):
     """A publisher without the command lease never matches the pump, but is alarmed."""
-    out, _ = attacked_lockstep(tmp_path, U_MAX, qos=c.QOS_DATA)
-    got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
-    assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
+    out, _ = attacked_lockstep(tmp_path, U_MAX, reference, qos=c.QOS_DATA)
     assert any('/rhc/rogue' in a for a in authority_alarms(out / 'rhc' / 'bag'))
 
 
