@@ -61,6 +61,8 @@
       process_sigma_x1_ml: 2.0  # [mL] process noise on ΔV_B per period; assumed
       process_sigma_x2_ml_min: 0.5  # [mL/min] process noise on the shift state per period; assumed
       measurement_sigma_ml: 0.0  # [mL] measurement noise σ for the Kalman filter; 0 = derive from sensor.*; assumed
+      disturbance_sigma_ml_min: 0.5  # [mL/min] offset-free: random-walk step σ of the unexplained net loss rate d per period (bleed + model error); 0 = no disturbance state (not offset-free); assumed (tuned on the named scenarios, README)
+      disturbance_prior_sigma_ml_min: 20.0  # [mL/min] offset-free: prior σ of d at t = 0 (how large an unknown bleed may be); assumed
     rhc:
       rbf: gaussian  # [-] radial basis function; Sec. II (global RBFs)
       node_family: lgl  # [-] node set on τ ∈ [−1, 1]; Sec. II (arbitrary nodes)
@@ -76,8 +78,10 @@
       r_rate_change: 0.5  # [-] weight on (u̇/(u_max/min))² per min (smooth dosing); assumed
       control_continuity: true  # [-] plan starts at the previous dose (paper: recent control as initial value); Grant & Mirinejad, Sec. III
       fallback_rate_ml_min: 0.0  # [mL/min] dose when neither a new nor a shifted plan is available; assumed
-      hemorrhage_estimate_ml_min: 0.0  # [mL/min] bleed rate assumed over the horizon (v̂); assumed
+      hemorrhage_estimate_ml_min: 0.0  # [mL/min] feed-forward bleed estimate v̂_ff over the horizon; 0: the bleed is unknown to the RHC (the observer estimates it); assumed
+      urgency_deficit_ml: 500.0  # [mL] dose when it matters: while the estimated BV is more than this below target and falling, no dose-change penalty or continuity holds the dose back; 0 = off; assumed (10 % of the paper target)
     pid:
+      feedback: measured  # [-] measured: the raw BV (the paper's PID); estimate: the same Kalman estimate the RHC uses (separates filter from optimiser); Grant & Mirinejad, Sec. III
       auto_tune: true  # [-] tune gains from the model (loop shaping); assumed
       phase_margin_deg: 60.0  # [deg] design phase margin for auto-tuning; MATLAB PID Tuner default (60°)
       ti_td_ratio: 4.0  # [-] Ti/Td during auto-tuning; Åström & Hägglund (2006), classical PID

@@ -18,7 +18,12 @@ from fluid_ros.rbf_galerkin import CostWeights, OcpBounds, TranscriptionSettings
 from fluid_ros.rhc import RecedingHorizonController
 from fluid_ros.sensor import BloodVolumeSensor
 
-CONTROLLERS = ('rhc', 'pid')
+# In-process variants: a base controller with some parameters forced (the graph runs them
+# as the base controller with --set, e.g. pid.feedback=estimate).
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    'pid_estimate': ('pid', {'pid.feedback': 'estimate'}),
+}
+CONTROLLERS = ('rhc', 'pid', *VARIANTS)
 P = Mapping[str, Any]
 
 
@@ -105,7 +110,9 @@ def observer(p: P) -> BloodVolumeObserver:
     return BloodVolumeObserver(m, p['scenario.control_period_min'],
                                m.state_at_rest(p['scenario.initial_bv_ml']),
                                p['observer.process_sigma_x1_ml'],
-                               p['observer.process_sigma_x2_ml_min'], sigma)
+                               p['observer.process_sigma_x2_ml_min'], sigma,
+                               sigma_d_ml_min=p['observer.disturbance_sigma_ml_min'],
+                               d0_sigma_ml_min=p['observer.disturbance_prior_sigma_ml_min'])
 
 
 def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -> Controller:
@@ -114,13 +121,17 @@ def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -
     ``settings`` overrides the RHC's transcription (benchmarks use it for solvers the
     scenarios do not offer).
     """
+    if name in VARIANTS:
+        base, forced = VARIANTS[name]
+        return controller(base, {**p, **forced}, settings)
     if name == 'rhc':
         return RecedingHorizonController(
             controller_model(p), bounds(p), gate(p), observer(p), p['scenario.target_bv_ml'],
             p['scenario.duration_min'], p['scenario.control_period_min'],
             settings or transcription(p),
             weights(p), p['rhc.horizon_mode'], p['rhc.horizon_min'],
-            p['rhc.hemorrhage_estimate_ml_min'], p['rhc.fallback_rate_ml_min'])
+            p['rhc.hemorrhage_estimate_ml_min'], p['rhc.fallback_rate_ml_min'],
+            p['rhc.urgency_deficit_ml'])
     if name == 'pid':
         h = p['scenario.control_period_min']
         if p['pid.auto_tune']:
@@ -131,5 +142,6 @@ def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -
             gains = PidGains(p['pid.kp'], p['pid.ki'], p['pid.kd'], p['pid.derivative_filter_n'])
             report = margins(controller_model(p), gains, h)
         return PidController(gains, bounds(p), gate(p), p['scenario.target_bv_ml'], h,
-                             p['rhc.fallback_rate_ml_min'], report)
+                             p['rhc.fallback_rate_ml_min'], report,
+                             observer(p) if p['pid.feedback'] == 'estimate' else None)
     raise ParameterError(f'unknown controller {name!r}; choose from {CONTROLLERS}')

@@ -18,7 +18,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fluid_ros import assembly, scenarios
+from fluid_ros import assembly, graph, scenarios
 from fluid_ros.bag import BagError
 from fluid_ros.physiology import ParameterError
 
@@ -92,11 +92,15 @@ def truth_and_model(params: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """For summary.json: the virtual patient and what the controllers believed.
 
     ``patient.*`` and ``hemorrhage.*`` (the truth) under ``patient``, ``model.*`` under
-    ``model``.
+    ``model``, and whether physics lets any dosing reach the target at the session end
+    (``reachability.target_reachable``) under ``reachability``.
     """
+    from fluid_ros import reachability
+
     def group(*prefixes: str) -> dict[str, Any]:
         return {k: v for k, v in params.items() if k.split('.')[0] in prefixes}
-    return {'patient': group('patient', 'hemorrhage'), 'model': group('model')}
+    return {'patient': group('patient', 'hemorrhage'), 'model': group('model'),
+            'reachability': reachability.describe(params)}
 
 
 def print_summary(summary: dict[str, Any], stream: Any = sys.stdout) -> None:
@@ -106,15 +110,18 @@ def print_summary(summary: dict[str, Any], stream: Any = sys.stdout) -> None:
             'bound_violations', 'plan_fidelity_ml')
     ctrls = summary['controllers']
     print(f"scenario {summary['scenario']}  seed {summary['seed']}", file=stream)
-    print(f"{'metric':<22}" + ''.join(f'{c:>12}' for c in ctrls), file=stream)
+    print(f"{'metric':<22}" + ''.join(f'{c:>14}' for c in ctrls), file=stream)
     for k in keys:
         cells = []
         for c in ctrls:
             v = ctrls[c].get(k)
-            cells.append(f'{v:>12.2f}' if isinstance(v, float) else f'{str(v):>12}')
+            cells.append(f'{v:>14.2f}' if isinstance(v, float) else f'{str(v):>14}')
         print(f'{k:<22}' + ''.join(cells), file=stream)
     print(f"{'solve_time_ms median':<22}" + ''.join(
-        f"{ctrls[c]['solve_time_ms']['median']:>12.3f}" for c in ctrls), file=stream)
+        f"{ctrls[c]['solve_time_ms']['median']:>14.3f}" for c in ctrls), file=stream)
+    reach = summary.get('reachability', {})
+    if reach and not reach.get('target_reachable', True):
+        print(f"target_reachable: false — {reach['why']}", file=stream)
 
 
 def write_report(series: dict[str, Any], params: dict[str, Any], out: Path) -> None:
@@ -233,6 +240,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
         over += ['pump.backend=serial', f'pump.port={args.port or ""}']
     params = load_params(args.scenario, over)
     names = _controllers(args.controllers)
+    variants = [c for c in names if c not in graph.CONTROLLER_NODE]
+    if variants:
+        raise ParameterError(f'--controllers: {", ".join(variants)} run in-process only; in the '
+                             'graph use the base controller with --set (e.g. pid.feedback='
+                             'estimate)')
     if args.pump == 'serial' and len(names) != 1:
         raise ParameterError('--pump serial drives one physical pump: name one controller')
     for c in names:      # pre-flight: a controller that cannot be built fails here, not in a node

@@ -33,6 +33,8 @@ class Decision:
     measurement_ml: float | None = None
     measurement_accepted: bool = False
     estimate_bv_ml: float | None = None
+    estimate_loss_ml_min: float | None = None   # v̂ = v̂_ff + d̂ (observer.py)
+    urgent: bool = False             # the RHC's dose-when-it-matters rule fired
     plan: Any = None                 # rbf_galerkin.Plan for the RHC
 
 

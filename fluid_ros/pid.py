@@ -25,6 +25,7 @@ from scipy.optimize import brentq
 
 from fluid_ros.control import DEGRADED, OK, Controller, Decision
 from fluid_ros.measurement import GateResult, MeasurementGate
+from fluid_ros.observer import BloodVolumeObserver
 from fluid_ros.physiology import BighamianModel, ParameterError, require_range
 from fluid_ros.rbf_galerkin import OcpBounds
 
@@ -125,14 +126,22 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
 
 
 class PidController(Controller):
-    """PID on measured BV with saturation, anti-windup and derivative filtering."""
+    """PID on BV with saturation, anti-windup and derivative filtering.
+
+    Feedback is the measured BV (the paper's PID) or, given an ``observer``, the same
+    Kalman estimate the RHC uses (``pid.feedback: estimate``): run both to tell how much
+    of the RHC's advantage under noise is the filter and how much the optimiser.
+    """
 
     name = 'pid'
 
     def __init__(self, gains: PidGains, bounds: OcpBounds, gate: MeasurementGate,
                  target_bv_ml: float, period_min: float, fallback_rate_ml_min: float = 0.0,
-                 tuning: dict[str, float] | None = None) -> None:
+                 tuning: dict[str, float] | None = None,
+                 observer: BloodVolumeObserver | None = None) -> None:
         super().__init__(bounds, gate, period_min, fallback_rate_ml_min)
+        self.observer = observer
+        self._started = False
         self.gains, self.tuning = gains, tuning or {}
         self.target_bv_ml = float(target_bv_ml)
         self.integral = 0.0
@@ -140,9 +149,19 @@ class PidController(Controller):
         self._y_prev: float | None = None
 
     def _compute(self, t_min: float, g: GateResult, infused_volume_ml: float) -> Decision:
+        obs, est = self.observer, {}
+        if obs is not None:
+            if self._started:
+                obs.predict(self.applied_rate_ml_min)
+            if g.accepted:
+                obs.update(g.value_ml)
+            est = {'estimate_bv_ml': obs.bv_ml, 'estimate_loss_ml_min': obs.d_ml_min}
+        self._started = True
         if not g.accepted:                      # hold: no integration on a bad sample
-            return Decision(t_min, self.last_rate_ml_min, DEGRADED, ['holding last rate'])
-        k, h, y = self.gains, self.period_min, g.value_ml
+            return Decision(t_min, self.last_rate_ml_min, DEGRADED, ['holding last rate'],
+                            **est)
+        k, h = self.gains, self.period_min
+        y = obs.bv_ml if obs is not None else g.value_ml
         e = self.target_bv_ml - y
         if k.kd > 0.0 and self._y_prev is not None:
             td = k.kd / k.kp
@@ -155,9 +174,10 @@ class PidController(Controller):
         ti = k.kp / k.ki if k.ki > 0 else math.inf
         tt = math.sqrt(ti * k.kd / k.kp) if k.kd > 0 and math.isfinite(ti) else ti
         self.integral += k.ki * h * e + (h / tt * (u - v) if math.isfinite(tt) else 0.0)
-        return Decision(t_min, u, OK, [])
+        return Decision(t_min, u, OK, [], **est)
 
     def describe(self) -> dict[str, Any]:
         """Gains and margins for reports."""
-        return {'name': self.name, 'kp': self.gains.kp, 'ki': self.gains.ki,
+        return {'name': self.name, 'feedback': 'measured' if self.observer is None else 'estimate',
+                'kp': self.gains.kp, 'ki': self.gains.ki,
                 'kd': self.gains.kd, 'n_filter': self.gains.n_filter, **self.tuning}

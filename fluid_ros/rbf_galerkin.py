@@ -146,7 +146,7 @@ def choose_epsilon(name: str, tau: FloatArray, kappa_max: float) -> tuple[float,
 class CostWeights:
     """Quadratic cost of eq. (1), all terms dimensionless and integrated over t [min].
 
-    L = q_track·((V_B − V*)/V*)² + r_rate·(u/u_max)² + r_rate_change·(u̇/(u_max/min))²,
+    L = q_track·((V_B − V*)/V*)² + r_rate·((u − u_ss)/u_max)² + r_rate_change·(u̇/(u_max/min))²,
     Γ = q_terminal·((V_B(t_f) − V*)/V*)².  Values are assumed (tuned here for the
     paper scenario; see msg_docs/ocp.md), not taken from the paper, which does not
     report its weights.
@@ -229,6 +229,8 @@ class Plan:
     solve_time_s: float
     solver: str
     _ocp: 'RbfGalerkinOcp' = field(repr=False)
+    v_hat_ml_min: float = 0.0           # the loss rate v̂ the plan assumed [mL/min]
+    relaxed: bool = False               # solved under the urgency rule (rhc.py)
     _fidelity: dict[tuple[float, int], float] = field(default_factory=dict, repr=False)
 
     def tau(self, t_min: ArrayLike) -> FloatArray:
@@ -256,11 +258,13 @@ class Plan:
         t = 0.5 * (t_end_min - t_start_min) * (s + 1.0) + t_start_min
         return float(0.5 * np.dot(w, self.u_ml_min(t)))
 
-    def fidelity_ml(self, v_ml_min: float = 0.0, n_grid: int = 501) -> float:
-        """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û.
+    def fidelity_ml(self, v_ml_min: float | None = None, n_grid: int = 501) -> float:
+        """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û − v.
 
-        Cached per (v, n_grid): the summary and the bag writer both ask for it.
+        v defaults to the plan's own v̂. Cached per (v, n_grid): the summary and the bag
+        writer both ask for it.
         """
+        v_ml_min = self.v_hat_ml_min if v_ml_min is None else v_ml_min
         key = (float(v_ml_min), int(n_grid))
         if key not in self._fidelity:
             model = self._ocp.model
@@ -445,7 +449,9 @@ class RbfGalerkinOcp:
         require_range('u_prev_ml_min', u_prev_ml_min, 0.0, self.bounds.u_max_ml_min)
         require_range('target_bv_ml', target_bv_ml, 500.0, 15000.0)
         require_range('horizon_min', horizon_min, 0.0, 1e4, lo_open=True)
-        require_range('v_hat_ml_min', v_hat_ml_min, 0.0, 2000.0)
+        # v̂: a bleed estimate plus what the observer cannot otherwise explain (offset-free
+        # RHC, observer.py), so it may be negative (the patient keeps more than the model)
+        require_range('v_hat_ml_min', v_hat_ml_min, -2000.0, 2000.0)
         vleft = 1e9 if not math.isfinite(volume_left_ml) else max(0.0, float(volume_left_ml))
         return np.array([x0[0], x0[1], u_prev_ml_min, target_bv_ml, v_hat_ml_min,
                          horizon_min, vleft])
@@ -465,30 +471,44 @@ class RbfGalerkinOcp:
         f1 = np.linalg.solve(self._D, h * (self._G @ f2 + y20 * self._gvec + wv))
         return F1, f1, F2, f2
 
-    def qp_matrices(self, p: FloatArray) -> dict[str, Any]:
-        """Numeric H, g, A and bounds of the condensed QP for parameters p."""
+    def qp_matrices(self, p: FloatArray, relax: bool = False) -> dict[str, Any]:
+        """Numeric H, g, A and bounds of the condensed QP for parameters p.
+
+        ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
+        with u_prev for this solve; bounds, volume cap and dynamics stay.
+        """
         w, vb0 = self.weights, self.model.V_B0_ml
+        r_change = 0.0 if relax else w.r_rate_change
         h, target = p[self.P_T] / 2.0, p[self.P_TARGET]
         F1, f1, F2, f2 = self._states_affine(p)
         s = vb0 / target
         e0 = (p[self.P_X1] - (target - vb0)) / target + s * (self._Sq @ f1)   # rel. error at q
         E = s * (self._Sq @ F1)
         WE = self.w_q[:, None] * E
-        H = 2.0 * h * w.q_track * (E.T @ WE) + (2.0 * w.r_rate_change / h) * self._dUWdU \
+        H = 2.0 * h * w.q_track * (E.T @ WE) + (2.0 * r_change / h) * self._dUWdU \
             + 2.0 * h * w.r_rate * self._UWU
         g = 2.0 * h * w.q_track * (WE.T @ e0)
+        # r_rate weighs the dose above the one that holds the target against the loss v̂
+        # (u_ss = v̂, clipped to the bounds): penalising u itself would leave an offset
+        # wherever holding the target needs a dose (offset-free MPC).
+        u_ss = min(max(p[self.P_V], self.bounds.u_min_ml_min),
+                   self.bounds.u_max_ml_min) / self._u_scale
+        g -= 2.0 * h * w.r_rate * u_ss * self._vol_row
         if w.q_terminal > 0.0:
             e_end0 = (p[self.P_X1] - (target - vb0)) / target + s * (self._S_end @ f1)
             e_end = s * (self._S_end @ F1)
             H += 2.0 * w.q_terminal * np.outer(e_end, e_end)
             g += 2.0 * w.q_terminal * e_end0 * e_end
-        const = h * w.q_track * float(self.w_q @ e0 ** 2)
+        const = h * w.q_track * float(self.w_q @ e0 ** 2) + 2.0 * h * w.r_rate * u_ss ** 2
         if w.q_terminal > 0.0:
             const += w.q_terminal * e_end0 ** 2
         A = self._A_base.copy()
         lba, uba = self._lba_base.copy(), self._uba_base.copy()
         if self._row_cont is not None:
-            lba[self._row_cont] = uba[self._row_cont] = p[self.P_UPREV] / self._u_scale
+            if relax:                                   # û(t0) free within the rate bounds
+                lba[self._row_cont], uba[self._row_cont] = self._lbx[0], self._ubx[0]
+            else:
+                lba[self._row_cont] = uba[self._row_cont] = p[self.P_UPREV] / self._u_scale
         if self._row_vol is not None:
             A[self._row_vol] = h * self._u_scale * self._vol_row
             uba[self._row_vol] = p[self.P_VLEFT]
@@ -498,12 +518,16 @@ class RbfGalerkinOcp:
 
     def solve(self, t0_min: float, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
               horizon_min: float, v_hat_ml_min: float = 0.0,
-              volume_left_ml: float = math.inf, warm_start: bool = True) -> Plan:
-        """Solve one OCP; raises SolverFailure unless the solution is verified."""
+              volume_left_ml: float = math.inf, warm_start: bool = True,
+              relax: bool = False) -> Plan:
+        """Solve one OCP; raises SolverFailure unless the solution is verified.
+
+        ``relax``: see :meth:`qp_matrices` (the RHC's urgency rule).
+        """
         p = self.parameters(x0, u_prev_ml_min, target_bv_ml, horizon_min, v_hat_ml_min,
                             volume_left_ml)
         t_start = time.perf_counter()
-        qp = self.qp_matrices(p)
+        qp = self.qp_matrices(p, relax)
         args: dict[str, Any] = {k: qp[k] for k in ('h', 'g', 'a', 'lba', 'uba', 'lbx', 'ubx')}
         if warm_start and self._warm is not None:
             args['x0'] = self._warm
@@ -524,7 +548,8 @@ class RbfGalerkinOcp:
                     u_nodes_ml_min=ub * self._u_scale,
                     state_coeffs=np.vstack([F1 @ ub + f1, F2 @ ub + f2]),
                     cost=float(sol['cost']) + qp['const'], solve_time_s=elapsed,
-                    solver=self.settings.solver, _ocp=self)
+                    solver=self.settings.solver, _ocp=self,
+                    v_hat_ml_min=float(v_hat_ml_min), relaxed=relax)
 
     def _check(self, stats: dict[str, Any], ub: FloatArray, qp: dict[str, Any]) -> None:
         """Independent verification: plugins do not all flag failure reliably."""

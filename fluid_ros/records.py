@@ -46,7 +46,9 @@ def decision_record(dec: Decision, fidelity_ml: float | None) -> tuple[int, str,
               'status': dec.status, 'compute_time_ms': repr(dec.compute_time_s * 1e3),
               'measurement_ml': repr(dec.measurement_ml),
               'accepted': str(dec.measurement_accepted),
-              'estimate_bv_ml': repr(dec.estimate_bv_ml)}
+              'estimate_bv_ml': repr(dec.estimate_bv_ml),
+              'estimate_loss_ml_min': repr(dec.estimate_loss_ml_min),
+              'urgent': str(dec.urgent)}
     if fidelity_ml is not None:
         values['plan_fidelity_ml'] = repr(float(fidelity_ml))
     level = {DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}.get(dec.status, LEVEL_OK)
@@ -92,7 +94,10 @@ class Record:
             end, st = {'t_min': st[-1]['t_min'], 'true_bv_ml': st[-1]['true_bv_ml']}, st[:-1]
         dec = {round(d['t_min'], 9): d for d in self.decisions}
         t = [s['t_min'] for s in st]
-        command = [dec.get(round(s['t_min'], 9), {}).get('command_ml_min', np.nan) for s in st]
+        def per_step(key: str) -> np.ndarray:
+            vals = [dec.get(round(s['t_min'], 9), {}).get(key, np.nan) for s in st]
+            return np.array([v if isinstance(v, float) else np.nan for v in vals])
+        command = per_step('command_ml_min')
         delivered = [s['delivered_ml_min'] for s in st]
         h = (t[1] - t[0]) if len(t) > 1 else 1.0
         infused = np.concatenate([[0.0], np.cumsum(np.asarray(delivered) * h)])
@@ -102,7 +107,10 @@ class Record:
                 'measured_bv_ml': np.array([s['measured_bv_ml'] for s in st]),
                 'command_ml_min': np.array(command, dtype=float),
                 'delivered_ml_min': np.array(delivered),
-                'infused_ml': infused}
+                'infused_ml': infused,
+                'hemorrhage_ml_min': np.array([s['hemorrhage_ml_min'] for s in st]),
+                'estimate_bv_ml': per_step('estimate_bv_ml'),
+                'estimate_loss_ml_min': per_step('estimate_loss_ml_min')}
 
     def compute_times_s(self) -> list[float]:
         return [d['compute_time_ms'] / 1e3 for d in self.decisions if 'compute_time_ms' in d]
@@ -224,7 +232,7 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
                 for lb, n, s in dims], data_offset=0)
             w.write(topics['controller/plan'],
                     ts.serialize_cdr(T[mlt](layout=layout, data=np.array(data)), mlt), t_ns)
-            fidelity = dec.plan.fidelity_ml(params['rhc.hemorrhage_estimate_ml_min'])
+            fidelity = dec.plan.fidelity_ml()
         level, message, values = decision_record(dec, fidelity)
         diag(node, level, message, values, t_ns)
         put('pump/infused_volume', st.infused_ml, t_ns)

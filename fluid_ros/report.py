@@ -1,8 +1,9 @@
 """Figures in the style of the paper's Fig. 1 / Fig. 2, and the trajectory CSV.
 
-Top panel: blood volume (true, and measured when noisy) with the target, RHC
-vs PID; bottom panel: delivered infusion rate [mL/min]. Rendered with
-matplotlib's Agg backend (no display needed).
+Top panel: blood volume (true, the controller's estimate dashed, and measured when
+noisy) with the target, RHC vs PID; middle: delivered infusion rate [mL/min];
+bottom: the true bleed against each controller's estimated loss rate v̂ [mL/min]
+(bleed + model error, observer.py). Rendered with matplotlib's Agg backend.
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-STYLE = {'rhc': ('tab:blue', 'RBF-Galerkin RHC'), 'pid': ('tab:red', 'PID')}
+STYLE = {'rhc': ('tab:blue', 'RBF-Galerkin RHC'), 'pid': ('tab:red', 'PID'),
+         'pid_estimate': ('tab:orange', 'PID on the Kalman estimate')}
 
 
 def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: float,
@@ -27,7 +29,9 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True,
+                                        gridspec_kw={'height_ratios': [3, 2, 1.5]})
+    bleed_drawn = False
     for name, s in series.items():
         color, label = STYLE.get(name, ('tab:gray', name))
         t = np.asarray(s['t_min'], dtype=float)
@@ -38,15 +42,28 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
         u = np.asarray(s['delivered_ml_min'], dtype=float)
         ax2.step(t[:u.size + 1], np.append(u, u[-1]) if u.size else u, where='post', color=color,
                  lw=2, label=label)
+        est = np.asarray(s.get('estimate_bv_ml', []), dtype=float)
+        if est.size and np.isfinite(est).any():
+            ax1.plot(t[:est.size], est, color=color, lw=1, ls='--', label=f'{label} (estimate)')
+        loss = np.asarray(s.get('estimate_loss_ml_min', []), dtype=float)
+        if loss.size and np.isfinite(loss).any():
+            ax3.plot(t[:loss.size], loss, color=color, lw=1.5, label=f'{label}: v̂')
+        v = np.asarray(s.get('hemorrhage_ml_min', []), dtype=float)
+        if v.size and not bleed_drawn:
+            ax3.step(t[:v.size], v, where='post', color='k', lw=1, label='true bleed')
+            bleed_drawn = True
     ax1.axhline(target_bv_ml, color='k', ls='--', lw=1, label='target')
     ax1.set_ylabel('blood volume [mL]')
     ax1.set_title(title)
     ax1.legend(loc='lower right', fontsize=8)
     ax1.grid(alpha=0.3)
     ax2.set_ylabel('infusion rate [mL/min]')
-    ax2.set_xlabel('time [min]')
     ax2.grid(alpha=0.3)
     ax2.legend(loc='upper right', fontsize=8)
+    ax3.set_ylabel('loss rate [mL/min]')
+    ax3.set_xlabel('time [min]')
+    ax3.grid(alpha=0.3)
+    ax3.legend(loc='upper right', fontsize=7)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=120)

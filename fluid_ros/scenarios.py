@@ -215,6 +215,12 @@ SCHEMA: tuple[ParamSpec, ...] = (
       'process noise on the shift state per period', ASSUMED, 0, 1000),
     S('observer.measurement_sigma_ml', float, 0.0, 'mL',
       'measurement noise σ for the Kalman filter; 0 = derive from sensor.*', ASSUMED, 0, 5000),
+    S('observer.disturbance_sigma_ml_min', float, 0.5, 'mL/min',
+      'offset-free: random-walk step σ of the unexplained net loss rate d per period '
+      '(bleed + model error); 0 = no disturbance state (not offset-free)',
+      ASSUMED + ' (tuned on the named scenarios, README)', 0, 100),
+    S('observer.disturbance_prior_sigma_ml_min', float, 20.0, 'mL/min',
+      'offset-free: prior σ of d at t = 0 (how large an unknown bleed may be)', ASSUMED, 0, 1000),
     S('rhc.rbf', str, 'gaussian', '-', 'radial basis function', 'Sec. II (global RBFs)',
       choices=('gaussian', 'multiquadric', 'inverse_multiquadric')),
     S('rhc.node_family', str, 'lgl', '-', 'node set on τ ∈ [−1, 1]', 'Sec. II (arbitrary nodes)',
@@ -241,7 +247,15 @@ SCHEMA: tuple[ParamSpec, ...] = (
     S('rhc.fallback_rate_ml_min', float, 0.0, 'mL/min',
       'dose when neither a new nor a shifted plan is available', ASSUMED, 0, 1000),
     S('rhc.hemorrhage_estimate_ml_min', float, 0.0, 'mL/min',
-      'bleed rate assumed over the horizon (v̂)', ASSUMED, 0, 2000),
+      'feed-forward bleed estimate v̂_ff over the horizon; 0: the bleed is unknown to the RHC '
+      '(the observer estimates it)', ASSUMED, 0, 2000),
+    S('rhc.urgency_deficit_ml', float, 500.0, 'mL',
+      'dose when it matters: while the estimated BV is more than this below target and '
+      'falling, no dose-change penalty or continuity holds the dose back; 0 = off',
+      ASSUMED + ' (10 % of the paper target)', 0, 10000),
+    S('pid.feedback', str, 'measured', '-',
+      "measured: the raw BV (the paper's PID); estimate: the same Kalman estimate the RHC "
+      'uses (separates filter from optimiser)', PAPER, choices=('measured', 'estimate')),
     S('pid.auto_tune', bool, True, '-', 'tune gains from the model (loop shaping)', ASSUMED),
     S('pid.phase_margin_deg', float, 60.0, 'deg', 'design phase margin for auto-tuning',
       'MATLAB PID Tuner default (60°)', 20, 89),

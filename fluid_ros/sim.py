@@ -55,14 +55,21 @@ class Run:
         """Arrays for reports and metrics.
 
         t_min, true_bv_ml and infused_ml at every t_k *and* at the end of the
-        session; measured, command and delivered once per period.
+        session; measured, command, delivered, the true bleed and the controller's
+        estimates (BV, loss rate v̂; NaN where it has none) once per period.
         """
+        def est(name: str) -> np.ndarray:
+            return np.array([np.nan if getattr(d, name) is None else getattr(d, name)
+                             for d in self.decisions], dtype=float)
         return {'t_min': np.append(self.column('t_min'), self.final_t_min),
                 'true_bv_ml': np.append(self.column('true_bv_ml'), self.final_true_bv_ml),
                 'measured_bv_ml': self.column('measured_bv_ml'),
                 'command_ml_min': self.column('command_ml_min'),
                 'delivered_ml_min': self.column('delivered_ml_min'),
-                'infused_ml': np.append(0.0, self.column('infused_ml'))}
+                'infused_ml': np.append(0.0, self.column('infused_ml')),
+                'hemorrhage_ml_min': self.column('hemorrhage_ml_min'),
+                'estimate_bv_ml': est('estimate_bv_ml'),
+                'estimate_loss_ml_min': est('estimate_loss_ml_min')}
 
 
 class Patient:
@@ -115,16 +122,16 @@ def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None
     return out
 
 
-def plan_checks(run_: Run, v_hat_ml_min: float = 0.0) -> dict[str, float]:
+def plan_checks(run_: Run) -> dict[str, float]:
     """RHC plan quality over a run: fidelity [mL] and fine-grid bound excursion [mL/min].
 
     Fidelity is the largest |predicted BV − exact BV| over all plans, exact being
-    eq. (7) integrated under each plan's own û (physiology.BighamianModel.response).
+    eq. (7) integrated under each plan's own û and v̂ (physiology.BighamianModel.response).
     """
     fid, excursion = 0.0, 0.0
     for d in run_.decisions:
         if d.plan is not None:
-            fid = max(fid, d.plan.fidelity_ml(v_hat_ml_min))
+            fid = max(fid, d.plan.fidelity_ml())
             excursion = max(excursion, fine_grid_bound_violation(d.plan, d.plan._ocp.bounds))
     return {'plan_fidelity_ml': fid, 'plan_bound_excursion_ml_min': excursion}
 
@@ -140,6 +147,6 @@ def summary(run_: Run, params: Mapping[str, Any], verify_plans: bool = True) -> 
     out['status_counts'] = {s: sum(1 for st in run_.steps if st.status == s)
                             for s in sorted({st.status for st in run_.steps})}
     if verify_plans and any(d.plan is not None for d in run_.decisions):
-        out.update(plan_checks(run_, p['rhc.hemorrhage_estimate_ml_min']))
+        out.update(plan_checks(run_))
     out['controller_settings'] = run_.describe
     return out

@@ -36,6 +36,52 @@ VARIANTS = {
                   '--port /tmp/pump0'),
 }
 
+# In-silico trial scenarios (issue 9): 180-min sessions, the bleed and the patient's K, α
+# unknown to every controller (they believe model.* = the paper's nominal values).
+TRIAL_MIN = 180.0
+HAHN = ("Plausible corners of K and alpha, from Hahn's review of crystalloid volume\n"
+        "kinetics (Hahn 2020, Acta Anaesthesiol Scand, doi:10.1111/aas.13533): plasma volume\n"
+        "expansion is 50-60 % of the infused volume while an infusion lasts and 15-20 %\n"
+        "within 30 min after it ends. Here alpha in [0.5, 4] (long-run retained fraction\n"
+        "1/(1+alpha) = 67-20 %) and K in [0.02, 0.12] 1/min (redistribution e-folding time\n"
+        "50-8 min) bracket those figures; the corners are our reading, not fitted values.")
+
+
+def _trial(name: str, values: dict, header: str) -> tuple:
+    vals = {'scenario.name': name, 'scenario.duration_min': TRIAL_MIN, **values}
+    return (vals, list(vals), header + '\nThe controllers are not told (model.* stays nominal;'
+            ' rhc.hemorrhage_estimate_ml_min = 0).')
+
+
+VARIANTS.update({
+    'bleed-constant': _trial('bleed-constant', {'hemorrhage.breakpoints_min': [0.0],
+                                                'hemorrhage.rates_ml_min': [10.0]},
+                             'Paper patient with an unknown constant bleed of 10 mL/min from '
+                             't = 0,\n180 min.'),
+    'bleed-onset': _trial('bleed-onset', {'hemorrhage.breakpoints_min': [20.0],
+                                          'hemorrhage.rates_ml_min': [20.0]},
+                          'Paper patient; an unknown 20 mL/min bleed starts at minute 20 '
+                          '(re-bleed\nduring resuscitation), 180 min.'),
+    'bleed-multi': _trial('bleed-multi', {'hemorrhage.breakpoints_min': [10.0, 25.0, 35.0, 50.0],
+                                          'hemorrhage.rates_ml_min': [15.0, 0.0, 25.0, 0.0]},
+                          'Paper patient; two unknown bleeds that start and stop: 15 mL/min '
+                          'over\nminutes 10-25 and 25 mL/min over minutes 35-50, 180 min.'),
+    'bleed-overwhelming': _trial('bleed-overwhelming', {'hemorrhage.breakpoints_min': [0.0],
+                                                        'hemorrhage.rates_ml_min': [80.0]},
+                                 'Paper patient; an unknown 80 mL/min bleed from t = 0, above '
+                                 'u_max\n(58.3 mL/min): the target is unreachable; every '
+                                 'controller must dose at\nu_max (dose when it matters), '
+                                 '180 min.'),
+    'mismatch-fast-leak': _trial('mismatch-fast-leak', {'patient.K_per_min': 0.12,
+                                                        'patient.alpha': 0.5},
+                                 'No bleed; the patient shifts fluid fast (K = 0.12 1/min) and '
+                                 'keeps much of\nit (alpha = 0.5), 180 min. ' + HAHN),
+    'mismatch-slow-leak': _trial('mismatch-slow-leak', {'patient.K_per_min': 0.02,
+                                                        'patient.alpha': 4.0},
+                                 'No bleed; the patient shifts fluid slowly (K = 0.02 1/min) '
+                                 'but keeps little\n(alpha = 4), 180 min. ' + HAHN),
+})
+
 
 def main() -> None:
     """Write every variant."""

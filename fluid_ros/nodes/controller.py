@@ -148,7 +148,7 @@ class ControllerNode(c.FluidNode):
             msg.layout.dim = [MultiArrayDimension(label=lb, size=n, stride=st)
                               for lb, n, st in dims]
             self.pub_plan.publish(msg)
-            fidelity = dec.plan.fidelity_ml(self.params['rhc.hemorrhage_estimate_ml_min'])
+            fidelity = dec.plan.fidelity_ml()
         level, message, values = records.decision_record(dec, fidelity)
         self.diagnose(bytes([level]), message, **values)
 

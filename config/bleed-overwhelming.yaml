@@ -1,0 +1,12 @@
+# Paper patient; an unknown 80 mL/min bleed from t = 0, above u_max
+# (58.3 mL/min): the target is unreachable; every controller must dose at
+# u_max (dose when it matters), 180 min.
+# The controllers are not told (model.* stays nominal; rhc.hemorrhage_estimate_ml_min = 0).
+/**:
+  ros__parameters:
+    scenario:
+      name: bleed-overwhelming  # [-] scenario label; -
+      duration_min: 180.0  # [min] session length; Grant & Mirinejad, Sec. III (60 min)
+    hemorrhage:
+      breakpoints_min: [0.0]  # [min] start times of piecewise-constant bleeds; Grant & Mirinejad, Sec. III (no active hemorrhage)
+      rates_ml_min: [80.0]  # [mL/min] bleed rate v from each breakpoint on; Grant & Mirinejad, Sec. III (no active hemorrhage)
