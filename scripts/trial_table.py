@@ -24,6 +24,7 @@ CONTROLLERS = ('rhc', 'pid', 'pid_estimate')
 
 
 def main() -> None:
+    """Print both tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seeds', type=int, default=10)
     args = ap.parse_args()
