@@ -529,15 +529,20 @@ class RbfGalerkinOcp:
         t_start = time.perf_counter()
         qp = self.qp_matrices(p, relax)
         args: dict[str, Any] = {k: qp[k] for k in ('h', 'g', 'a', 'lba', 'uba', 'lbx', 'ubx')}
-        if warm_start and self._warm is not None:
+        warm = warm_start and self._warm is not None
+        if warm:
             args['x0'] = self._warm
             args['lam_a0'], args['lam_x0'] = self._lam_a, self._lam_x
         try:
-            sol = self._solver(**args)
-        except RuntimeError as exc:          # some plugins raise instead of flagging
-            raise SolverFailure(f'{self.settings.solver}: {exc}') from exc
-        ub = np.asarray(sol['x']).ravel()
-        self._check(self._solver.stats(), ub, qp)
+            sol, ub = self._solve_checked(args, qp)
+        except SolverFailure:
+            if not warm:
+                raise
+            # a working set from a different problem (e.g. before the urgency rule changed
+            # the cost) can exhaust qpOASES' recalculations: one cold retry, then give up
+            for k in ('x0', 'lam_a0', 'lam_x0'):
+                args.pop(k)
+            sol, ub = self._solve_checked(args, qp)
         F1, f1, F2, f2 = qp['F']
         elapsed = time.perf_counter() - t_start
         self._warm = ub
@@ -550,6 +555,16 @@ class RbfGalerkinOcp:
                     cost=float(sol['cost']) + qp['const'], solve_time_s=elapsed,
                     solver=self.settings.solver, _ocp=self,
                     v_hat_ml_min=float(v_hat_ml_min), relaxed=relax)
+
+    def _solve_checked(self, args: dict[str, Any],
+                       qp: dict[str, Any]) -> tuple[dict[str, Any], FloatArray]:
+        try:
+            sol = self._solver(**args)
+        except RuntimeError as exc:          # some plugins raise instead of flagging
+            raise SolverFailure(f'{self.settings.solver}: {exc}') from exc
+        ub = np.asarray(sol['x']).ravel()
+        self._check(self._solver.stats(), ub, qp)
+        return sol, ub
 
     def _check(self, stats: dict[str, Any], ub: FloatArray, qp: dict[str, Any]) -> None:
         """Independent verification: plugins do not all flag failure reliably."""
