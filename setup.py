@@ -31,6 +31,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/config/cohorts', glob('config/cohorts/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
         ('share/' + PACKAGE + '/msg_docs', glob('msg_docs/*.md')),
     ],
@@ -47,6 +48,9 @@ setup(
         'pyserial==3.5',
         'zstandard>=0.21',
         'rosbags==0.11.9',          # typestore: CDR for bags recorded without rclpy
+        'tqdm==4.70.1',             # fluid-ros trial: progress and ETA
+        'dask==2026.8.0',           # fluid-ros trial --scheduler: a Dask distributed cluster
+        'distributed==2026.8.0',
     ],
     extras_require={
         'ros-wheels': ROS_WHEELS,

@@ -11,3 +11,4 @@ cd "$root"
 "$venv/bin/python" bench/bench_graph.py
 "$venv/bin/python" bench/bench_recorder.py
 "$venv/bin/python" bench/bench_hil.py
+"$venv/bin/python" bench/bench_trial.py

@@ -6,6 +6,7 @@ and pump limits here, so a graph run and an in-process run use identical objects
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Mapping
 
 from fluid_ros.control import Controller
@@ -115,6 +116,18 @@ def observer(p: P) -> BloodVolumeObserver:
                                d0_sigma_ml_min=p['observer.disturbance_prior_sigma_ml_min'])
 
 
+@functools.lru_cache(maxsize=64)
+def _tuned(K: float, alpha: float, h: float, pm: float, ratio: float,
+           n_filter: float) -> tuple[PidGains, dict[str, float]]:
+    """PID design for a nominal model, once per process.
+
+    A design takes ~0.2 s and a cohort's patients share the controllers' model. V_B0 does
+    not enter: eq. (7) in mL does not contain it.
+    """
+    gains, report = tune(BighamianModel(K, alpha, 3940.0), h, pm, ratio, n_filter)
+    return gains, dict(report)
+
+
 def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -> Controller:
     """A fresh controller by name (``rhc`` or ``pid``).
 
@@ -135,8 +148,9 @@ def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -
     if name == 'pid':
         h = p['scenario.control_period_min']
         if p['pid.auto_tune']:
-            gains, report = tune(controller_model(p), h, p['pid.phase_margin_deg'],
-                                 p['pid.ti_td_ratio'], p['pid.derivative_filter_n'])
+            m = controller_model(p)
+            gains, report = _tuned(m.K_per_min, m.alpha, h, p['pid.phase_margin_deg'],
+                                   p['pid.ti_td_ratio'], p['pid.derivative_filter_n'])
         else:
             from fluid_ros.pid import margins
             gains = PidGains(p['pid.kp'], p['pid.ki'], p['pid.kd'], p['pid.derivative_filter_n'])

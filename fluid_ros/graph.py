@@ -78,6 +78,7 @@ TARGET = 'controller/target_request'
 DELIVERED = 'pump/infusion_rate'
 INFUSED = 'pump/infused_volume'
 PLAN = 'controller/plan'
+ESTIMATE = 'controller/estimate'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 
@@ -91,6 +92,7 @@ TOPICS: tuple[Topic, ...] = (
     Topic(DELIVERED, F64, 'mL/min (delivered)', (PUMP,)),
     Topic(INFUSED, F64, 'mL (cumulative delivered)', (PUMP,)),
     Topic(PLAN, F64A, 'see msg_docs/topics.md', (CONTROLLER_NODE['rhc'],)),
+    Topic(ESTIMATE, F64A, 'min, mL, mL/min (msg_docs/topics.md)', CONTROLLER_NODES),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', '-', (), QOS_DIAG),
 )
 TOPIC_BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}

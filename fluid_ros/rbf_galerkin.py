@@ -414,6 +414,7 @@ class RbfGalerkinOcp:
             self._solver(h=np.eye(n), g=np.zeros(n), a=np.zeros(self._A_base.shape),
                          lba=-np.ones(self._A_base.shape[0]), uba=np.ones(self._A_base.shape[0]),
                          lbx=self._lbx, ubx=self._ubx)
+        self._backup: ca.Function | None = None      # IPOPT, built on first need
         self._warm: FloatArray | None = None
         self._lam_a: FloatArray | None = None
         self._lam_x: FloatArray | None = None
@@ -533,16 +534,24 @@ class RbfGalerkinOcp:
         if warm:
             args['x0'] = self._warm
             args['lam_a0'], args['lam_x0'] = self._lam_a, self._lam_x
+        solver = self.settings.solver
         try:
-            sol, ub = self._solve_checked(args, qp)
-        except SolverFailure:
-            if not warm:
-                raise
-            # a working set from a different problem (e.g. before the urgency rule changed
-            # the cost) can exhaust qpOASES' recalculations: one cold retry, then give up
+            sol, ub = self._solve_checked(self._solver, args, qp)
+        except SolverFailure as first:
+            # A working set from a different problem (e.g. before the urgency rule changed
+            # the cost) can exhaust qpOASES' recalculations: a cold retry; then the same QP
+            # with IPOPT (interior point: no working set). Every answer is verified.
             for k in ('x0', 'lam_a0', 'lam_x0'):
-                args.pop(k)
-            sol, ub = self._solve_checked(args, qp)
+                args.pop(k, None)
+            try:
+                sol, ub = self._solve_checked(self._solver, args, qp)
+            except SolverFailure:
+                if solver == 'ipopt':
+                    raise
+                if self._backup is None:
+                    self._backup = self._make_solver(*self._A_base.shape[::-1], 'ipopt')
+                sol, ub = self._solve_checked(self._backup, args, qp)
+                solver = f'ipopt (after {first})'
         F1, f1, F2, f2 = qp['F']
         elapsed = time.perf_counter() - t_start
         self._warm = ub
@@ -553,17 +562,17 @@ class RbfGalerkinOcp:
                     u_nodes_ml_min=ub * self._u_scale,
                     state_coeffs=np.vstack([F1 @ ub + f1, F2 @ ub + f2]),
                     cost=float(sol['cost']) + qp['const'], solve_time_s=elapsed,
-                    solver=self.settings.solver, _ocp=self,
+                    solver=solver, _ocp=self,
                     v_hat_ml_min=float(v_hat_ml_min), relaxed=relax)
 
-    def _solve_checked(self, args: dict[str, Any],
+    def _solve_checked(self, fn: ca.Function, args: dict[str, Any],
                        qp: dict[str, Any]) -> tuple[dict[str, Any], FloatArray]:
         try:
-            sol = self._solver(**args)
+            sol = fn(**args)
         except RuntimeError as exc:          # some plugins raise instead of flagging
             raise SolverFailure(f'{self.settings.solver}: {exc}') from exc
         ub = np.asarray(sol['x']).ravel()
-        self._check(self._solver.stats(), ub, qp)
+        self._check(fn.stats(), ub, qp)
         return sol, ub
 
     def _check(self, stats: dict[str, Any], ub: FloatArray, qp: dict[str, Any]) -> None:

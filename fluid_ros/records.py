@@ -56,6 +56,19 @@ def decision_record(dec: Decision, fidelity_ml: float | None) -> tuple[int, str,
     return level, message, values
 
 
+def estimate_array(dec: Decision) -> tuple[list[tuple[str, int, int]], list[float]] | None:
+    """``controller/estimate`` layout: [t_min, estimate_bv_ml, estimate_loss_ml_min].
+
+    None for a decision without an estimate (the PID on measured BV).
+    """
+    if dec.estimate_bv_ml is None:
+        return None
+    loss = dec.estimate_loss_ml_min
+    return ([('t_min', 1, 3), ('estimate_bv_ml', 1, 2), ('estimate_loss_ml_min', 1, 1)],
+            [float(dec.t_min), float(dec.estimate_bv_ml),
+             float('nan') if loss is None else float(loss)])
+
+
 def plan_array(plan: Any, samples_per_min: int = 1) -> tuple[list[tuple[str, int, int]],
                                                              list[float]]:
     """``controller/plan`` layout: dims and data [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]."""
@@ -189,15 +202,15 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
     ts = get_typestore(Stores.ROS2_KILTED)
     T = ts.types
     f64, diag_t = 'std_msgs/msg/Float64', 'diagnostic_msgs/msg/DiagnosticArray'
+    mlt = 'std_msgs/msg/Float64MultiArray'
     ns = '/' + namespace.strip('/')
     topics = {k: f'{ns}/{k}' for k in ('patient/blood_volume', 'patient/blood_volume_true',
                                        'patient/hemorrhage_rate', 'infusion_rate/command',
                                        'pump/infusion_rate', 'pump/infused_volume',
-                                       'controller/plan')}
+                                       'controller/plan', 'controller/estimate')}
     w = bag.BagWriter(Path(path))
     for k, name in topics.items():
-        w.add_topic(name, 'std_msgs/msg/Float64MultiArray' if k == 'controller/plan' else f64,
-                    bag.QOS_DATA)
+        w.add_topic(name, mlt if k.startswith('controller/') else f64, bag.QOS_DATA)
     w.add_topic('/diagnostics', diag_t, bag.QOS_DIAG)
     w.add_record('fluid_ros', params_record(params))
 
@@ -206,6 +219,15 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
 
     def put(key: str, value: float, t_ns: int) -> None:
         w.write(topics[key], ts.serialize_cdr(T[f64](data=float(value)), f64), t_ns)
+
+    def put_array(key: str, dims_data: tuple[list[tuple[str, int, int]], list[float]],
+                  t_ns: int) -> None:
+        dims, data = dims_data
+        layout = T['std_msgs/msg/MultiArrayLayout'](dim=[
+            T['std_msgs/msg/MultiArrayDimension'](label=lb, size=n, stride=s)
+            for lb, n, s in dims], data_offset=0)
+        w.write(topics[key], ts.serialize_cdr(T[mlt](layout=layout, data=np.array(data)), mlt),
+                t_ns)
 
     def diag(node: str, level: int, message: str, values: dict[str, str], t_ns: int) -> None:
         st = T['diagnostic_msgs/msg/DiagnosticStatus'](
@@ -217,7 +239,6 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
                 t_ns)
 
     node = CONTROLLER_NODE.get(run.controller, run.controller)
-    mlt = 'std_msgs/msg/Float64MultiArray'
     for st, dec in zip(run.steps, run.decisions):
         t_ns = int(round(st.t_min * 60e9))
         put('patient/blood_volume_true', st.true_bv_ml, t_ns)
@@ -226,13 +247,11 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
         put('infusion_rate/command', dec.rate_ml_min, t_ns)
         fidelity = None
         if dec.plan is not None:
-            dims, data = plan_array(dec.plan)
-            layout = T['std_msgs/msg/MultiArrayLayout'](dim=[
-                T['std_msgs/msg/MultiArrayDimension'](label=lb, size=n, stride=s)
-                for lb, n, s in dims], data_offset=0)
-            w.write(topics['controller/plan'],
-                    ts.serialize_cdr(T[mlt](layout=layout, data=np.array(data)), mlt), t_ns)
+            put_array('controller/plan', plan_array(dec.plan), t_ns)
             fidelity = dec.plan.fidelity_ml()
+        est = estimate_array(dec)
+        if est is not None:
+            put_array('controller/estimate', est, t_ns)
         level, message, values = decision_record(dec, fidelity)
         diag(node, level, message, values, t_ns)
         put('pump/infused_volume', st.infused_ml, t_ns)

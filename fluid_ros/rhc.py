@@ -120,6 +120,8 @@ class RecedingHorizonController(Controller):
                                 plan=None, **extra)
             rate, status, why = self._fallback(t_min, f'solver failed ({exc}); no previous plan')
             return Decision(t_min, rate, status, why, **extra)
+        if plan.solver != self.ocp.settings.solver:
+            why.append(f'solved by {plan.solver}')
         self.plan = plan
         if self.keep_plans:
             self.plans.append(plan)

@@ -344,7 +344,8 @@ def read_text_file(path: Path, what: str, max_bytes: int = MAX_FILE_BYTES) -> st
         raise ParameterError(f'{path}: {what} is not UTF-8 text (byte {exc.start})') from None
 
 
-def _one_line(exc: Exception) -> str:
+def one_line(exc: Exception) -> str:
+    """An exception's message on one line (CLI errors are one line)."""
     return ' '.join(str(exc).split())
 
 
@@ -380,7 +381,7 @@ def load_file(path: str | Path) -> dict[str, Any]:
     try:
         doc = yaml.load(text, Loader=StrictLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
-        raise ParameterError(f'{path}: not valid YAML ({_one_line(exc)})') from None
+        raise ParameterError(f'{path}: not valid YAML ({one_line(exc)})') from None
     if not isinstance(doc, dict) or not doc:
         raise ParameterError(f'{path}: expected "<node>: ros__parameters: {{...}}"')
     values: dict[str, Any] = {}

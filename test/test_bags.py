@@ -65,7 +65,7 @@ def test_graph_bag_reads_with_rosbags_and_mcap(graph_bags, ctrl):
     ns = f'/{ctrl}/'
     expected = {ns + t for t in DATA_TOPICS} | {'/diagnostics'}
     if ctrl == 'rhc':
-        expected.add(ns + 'controller/plan')
+        expected |= {ns + 'controller/plan', ns + 'controller/estimate'}
     assert set(counts) == expected
     assert counts[ns + 'patient/blood_volume'] == 60
     assert counts[ns + 'patient/blood_volume_true'] == 61
@@ -190,7 +190,7 @@ def test_replay_into_a_fresh_graph_reproduces_the_messages(inproc_bags, tmp_path
         rec.communicate(timeout=20)
     assert rec.returncode == 0
     rep = compare(src, out)
-    for t in DATA_TOPICS + ['controller/plan']:
+    for t in DATA_TOPICS + ['controller/plan', 'controller/estimate']:
         assert rep[t]['count_b'] == rep[t]['count_a'], t
     for t in DATA_TOPICS:
         assert rep[t]['max_abs_diff'] == 0.0, t

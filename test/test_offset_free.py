@@ -109,3 +109,17 @@ def test_pid_feedback_variant_uses_the_estimate():
     assert estimate.describe['feedback'] == 'estimate'
     assert measured.describe['feedback'] == 'measured'
     assert not np.allclose(measured.column('command_ml_min'), estimate.column('command_ml_min'))
+
+
+def test_a_bag_carries_the_estimates(tmp_path):
+    """records.from_bag (what `fluid-ros report` reads) gives back the run's estimates."""
+    from fluid_ros import bag, records
+    p = scenarios.load('bleed-onset')
+    run = sim.run(p, 'rhc')
+    records.write_run_bag(run, p, tmp_path / 'bag', 'rhc')
+    back = records.from_bag(tmp_path / 'bag')['rhc'].series()
+    for key in ('estimate_bv_ml', 'estimate_loss_ml_min', 'hemorrhage_ml_min'):
+        assert back[key] == pytest.approx(run.series()[key], abs=1e-9), key
+    topic = [m.msg.data for m in bag.read(tmp_path / 'bag', {'/rhc/controller/estimate'})]
+    assert len(topic) == len(run.decisions)
+    assert [d[2] for d in topic] == pytest.approx(run.series()['estimate_loss_ml_min'])

@@ -54,7 +54,7 @@ from fluid_ros.physiology import ParameterError
 # Topic contract (msg_docs/topics.md), from the one table in fluid_ros.graph.
 MEASURED_BV, TRUE_BV, HEMORRHAGE = graph.MEASURED_BV, graph.TRUE_BV, graph.HEMORRHAGE
 COMMAND, TARGET, DELIVERED, INFUSED = graph.COMMAND, graph.TARGET, graph.DELIVERED, graph.INFUSED
-PLAN, DIAGNOSTICS, CLOCK = graph.PLAN, graph.DIAGNOSTICS, graph.CLOCK
+PLAN, ESTIMATE, DIAGNOSTICS, CLOCK = graph.PLAN, graph.ESTIMATE, graph.DIAGNOSTICS, graph.CLOCK
 
 
 def qos_profile(q: graph.Qos) -> QoSProfile:

@@ -2,7 +2,8 @@
 
 Subscribes the measured BV and the pump's infused volume; once per control
 period publishes ``infusion_rate/command`` [mL/min] (and, for the RHC, its plan on
-``controller/plan``) plus a ``decision`` diagnostic. All logic — measurement gate,
+``controller/plan``), its state estimate on ``controller/estimate`` (when it has one)
+plus a ``decision`` diagnostic. All logic — measurement gate,
 observer, OCP, fallbacks, output limits — is in the core controller.
 
 lockstep: each measurement is the next control instant t_k = kΔ (the patient
@@ -33,6 +34,13 @@ GROUPS = ('scenario', 'model', 'pump', 'measurement', 'observer', 'rhc', 'pid', 
           'graph')
 
 
+def multi_array(dims: list[tuple[str, int, int]], data: list[float]) -> Float64MultiArray:
+    """A Float64MultiArray with labelled dimensions (records.plan_array / estimate_array)."""
+    msg = Float64MultiArray(data=data)
+    msg.layout.dim = [MultiArrayDimension(label=lb, size=n, stride=st) for lb, n, st in dims]
+    return msg
+
+
 class ControllerNode(c.FluidNode):
     """Adapter from topics to a core ``Controller`` (``rhc`` or ``pid``)."""
 
@@ -58,6 +66,7 @@ class ControllerNode(c.FluidNode):
         self.target_authority = CommandAuthority(graph.TARGET_SOURCE, self.get_namespace())
         self.create_subscription(Float64, c.TARGET, self.on_target, c.QOS_DATA)
         self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
+        self.pub_est = self.create_publisher(Float64MultiArray, c.ESTIMATE, c.QOS_DATA)
         self.vol_sub = self.create_subscription(Float64, c.INFUSED, self.on_infused,
                                                 c.QOS_DATA)
         self.delivered: float | None = None
@@ -143,12 +152,11 @@ class ControllerNode(c.FluidNode):
         self.k, self.last_step_k, self.last_step_wall = k + 1, k, time.monotonic()
         fidelity = None
         if dec.plan is not None:
-            dims, data = records.plan_array(dec.plan)
-            msg = Float64MultiArray(data=data)
-            msg.layout.dim = [MultiArrayDimension(label=lb, size=n, stride=st)
-                              for lb, n, st in dims]
-            self.pub_plan.publish(msg)
+            self.pub_plan.publish(multi_array(*records.plan_array(dec.plan)))
             fidelity = dec.plan.fidelity_ml()
+        est = records.estimate_array(dec)
+        if est is not None:
+            self.pub_est.publish(multi_array(*est))
         level, message, values = records.decision_record(dec, fidelity)
         self.diagnose(bytes([level]), message, **values)
 

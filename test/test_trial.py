@@ -1,0 +1,229 @@
+"""Issue 10: cohorts and `fluid-ros trial` (local pool, Dask, resume, failures, bookkeeping).
+
+Oracles: numpy's own percentiles and medians for the aggregates; a Dask LocalCluster
+(real scheduler and worker processes on 127.0.0.1) against the local pool; an
+uninterrupted trial against an interrupted-then-resumed one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fluid_ros import cohort, scenarios, trial
+from fluid_ros.physiology import ParameterError
+
+EXE = [sys.executable, '-m', 'fluid_ros.cli']
+
+
+def cli(args: list[str], **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(EXE + args, capture_output=True, text=True, timeout=600, **kw)
+
+
+def rows(out: Path) -> list[str]:
+    return (out / 'patients.csv').read_text().splitlines()
+
+
+def stable(result: dict) -> dict:
+    return {k: v for k, v in result.items() if k != 'wall_s'}
+
+
+# ----- cohort files
+@pytest.mark.parametrize('name', ['nominal', 'mismatch', 'trauma'])
+def test_shipped_cohorts_load_and_keep_the_nominal_model(name):
+    co = cohort.load(name)
+    p = co.sample(7, 3)
+    assert (p['model.K_per_min'], p['model.alpha']) == (0.05, 1.5)
+    assert p['sensor.noise'] == 'uniform'
+    for d in co.patient.values():
+        assert d.provenance
+
+
+def test_a_patient_is_the_same_whatever_the_order():
+    co = cohort.load('trauma')
+    forward = [co.sample(11, i) for i in range(20)]
+    backward = [co.sample(11, i) for i in reversed(range(20))][::-1]
+    assert forward == backward
+    assert forward[0] != forward[1]
+    bleeding = [p for p in forward if p['hemorrhage.rates_ml_min']]
+    assert 0 < len(bleeding) < 20          # probability 0.5
+
+
+@pytest.mark.parametrize('bad, words', [
+    ({'dist': 'gamma', 'provenance': 'x'}, 'dist'),
+    ({'dist': 'normal', 'mean': 0.05, 'provenance': 'x'}, 'sd'),
+    ({'dist': 'normal', 'mean': 0.05, 'sd': -1, 'provenance': 'x'}, 'spread'),
+    ({'dist': 'lognormal', 'median': 0.05, 'sigma': 0.5}, 'provenance'),
+    ({'dist': 'uniform', 'lo': 0.2, 'hi': 0.1, 'provenance': 'x'}, 'lo < hi'),
+    ({'dist': 'fixed', 'value': float('nan'), 'provenance': 'x'}, 'finite'),
+    ({'dist': 'fixed', 'value': 99.0, 'provenance': 'x'}, 'outside'),
+])
+def test_a_bad_distribution_fails_naming_the_field(tmp_path, bad, words):
+    f = tmp_path / 'bad.yaml'
+    import yaml
+    f.write_text(yaml.safe_dump({'cohort': {'name': 'bad', 'patient': {
+        'patient.K_per_min': bad}}}))
+    with pytest.raises(ParameterError) as e:
+        cohort.load(str(f))
+    assert 'patient.K_per_min' in str(e.value) and words in str(e.value)
+    out = tmp_path / 'out'
+    r = cli(['trial', '--cohort', str(f), '--patients', '3', '--out', str(out)])
+    assert r.returncode == 2 and r.stderr.count('\n') == 1, r.stderr
+    assert not out.exists()                 # nothing written
+
+
+def test_a_cohort_cannot_change_the_controllers_model(tmp_path):
+    f = tmp_path / 'bad.yaml'
+    f.write_text('cohort:\n  name: x\n  overrides: {model.alpha: 3.0}\n')
+    with pytest.raises(ParameterError, match="never the controllers' model"):
+        cohort.load(str(f))
+
+
+# ----- failures are results
+def test_a_patient_that_raises_is_recorded_not_fatal():
+    p = dict(scenarios.load('paper'), **{'rhc.epsilon': 1e4})   # singular transcription
+    rec = trial.run_patient(5, p, ('rhc', 'pid'))
+    assert rec['results']['rhc']['status'] == 'failed'
+    assert 'epsilon' in rec['results']['rhc']['reason']
+    assert rec['results']['pid']['status'] == 'ok'
+
+
+# ----- aggregates against numpy
+def test_quantiles_and_bootstrap_against_numpy():
+    rng = np.random.default_rng(1)
+    x = rng.normal(3.0, 2.0, 501)
+    q = trial.quantiles(list(x) + [float('nan')])
+    assert q['median'] == pytest.approx(np.median(x))
+    assert q['iqr'] == pytest.approx(np.percentile(x, 75) - np.percentile(x, 25))
+    assert q['p5'] == pytest.approx(np.percentile(x, 5))
+    lo, hi = trial.bootstrap_median_ci(x, seed=3)
+    assert lo < np.median(x) < hi
+    assert hi - lo < 1.0                      # ~ 2·1.96·1.25·σ/√n = 0.55
+
+
+def test_bands_match_numpy_percentiles_to_the_bin_width():
+    rng = np.random.default_rng(2)
+    data = rng.normal(5000.0, 300.0, (400, 61))
+    b = trial.Bands(1500.0, 8000.0, 5.0)
+    for row in data:
+        b.add(row)
+    got = b.percentiles([5, 50, 95])
+    # the bands are rank-based: the smallest value whose empirical CDF reaches q
+    want = np.percentile(data, [5, 50, 95], axis=0, method='inverted_cdf')
+    assert np.max(np.abs(got - want)) <= 5.0
+
+
+def test_bookkeeping_of_10000_patients_stays_flat(tmp_path):
+    """A 10,000-patient journal (180-min trajectories) is aggregated without holding them."""
+    rng = np.random.default_rng(4)
+    j = trial.Journal(tmp_path / trial.JOURNAL)
+    bv = list(np.linspace(3940.0, 5000.0, 181))
+    rate = [20.0] * 180
+    for i in range(10_000):
+        res = {c: {'status': 'ok', 'reason': '', 'failed_solves': 0, 'bv_ml': bv,
+                   'rate_ml_min': rate,
+                   **{m: float(rng.normal()) for m in trial.METRICS}} for c in ('rhc', 'pid')}
+        j.fh.write(json.dumps({'patient': i, 'reachable': True, 'params': {'sensor.seed': i},
+                               'results': res}) + '\n')
+    j.close()
+    tracemalloc.start()
+    result, _ = trial.aggregate(tmp_path, 'synthetic', 10_000, 0, ['rhc', 'pid'], 0.0)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert result['controllers']['rhc']['completed'] == 10_000
+    assert len(rows(tmp_path)) == 1 + 20_000
+    # held trajectories alone would be 10,000 × 2 × 361 floats ≈ 115 MB as Python lists
+    assert peak < 40e6, peak
+
+
+# ----- executors and resume (real processes)
+@pytest.fixture(scope='module')
+def reference_trial(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp('trial') / 'jobs1'
+    r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5', '--jobs', '1',
+             '--out', str(out)])
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.mark.slow
+def test_jobs_do_not_change_any_patient(reference_trial, tmp_path):
+    out = tmp_path / 'jobs2'
+    r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5', '--jobs', '2',
+             '--out', str(out)])
+    assert r.returncode == 0, r.stderr
+    assert rows(out) == rows(reference_trial)
+    a = json.loads((out / 'trial.json').read_text())
+    b = json.loads((reference_trial / 'trial.json').read_text())
+    assert stable(a) == stable(b)
+    for f in ('report.html', 'bands.png', 'metrics.png', 'volume.png'):
+        assert (out / f).stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_same_patients(reference_trial, tmp_path):
+    distributed = pytest.importorskip('distributed')
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as lc:
+        out = tmp_path / 'dask'
+        r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5',
+                 '--scheduler', lc.scheduler_address, '--out', str(out)])
+    assert r.returncode == 0, r.stderr
+    assert rows(out) == rows(reference_trial)
+
+
+@pytest.mark.slow
+def test_a_killed_trial_resumes_to_the_same_result(reference_trial, tmp_path):
+    out = tmp_path / 'killed'
+    proc = subprocess.Popen(EXE + ['trial', '--cohort', 'trauma', '--patients', '8',
+                                   '--seed', '5', '--jobs', '1', '--out', str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    journal = out / trial.JOURNAL
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (
+            not journal.exists() or journal.read_text().count('\n') < 3):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert 'resume' in err
+    done = journal.read_text().count('\n')
+    assert 3 <= done < 8
+    with journal.open('a') as fh:        # and a torn line, as a crash mid-write leaves
+        fh.write('{"patient": 99, "resul')
+    r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5', '--jobs', '1',
+             '--out', str(out)])
+    assert r.returncode == 2 and '--resume' in r.stderr
+    r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5', '--jobs', '1',
+             '--out', str(out), '--resume'])
+    assert r.returncode == 0, r.stderr
+    assert rows(out) == rows(reference_trial)
+    a = json.loads((out / 'trial.json').read_text())
+    b = json.loads((reference_trial / 'trial.json').read_text())
+    assert stable(a) == stable(b)
+
+
+def test_one_patient_reruns_exactly(reference_trial, tmp_path):
+    r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5',
+             '--patient', '3', '--controllers', 'rhc', '--out', str(tmp_path)])
+    assert r.returncode == 0, r.stderr
+    f = tmp_path / 'patient-3.yaml'
+    r2 = cli(['simulate', '--scenario', str(f), '--controllers', 'rhc', '--out',
+              str(tmp_path / 'sim')])
+    assert r2.returncode == 0, r2.stderr
+    got = json.loads((tmp_path / 'sim' / 'summary.json').read_text())['controllers']['rhc']
+    import csv
+    with (reference_trial / 'patients.csv').open() as fh:
+        row = next(r for r in csv.DictReader(fh)
+                   if (r['patient'], r['controller']) == ('3', 'rhc'))
+    want = float(row['final_bv_ml'])
+    assert math.isclose(got['final_bv_ml'], want, rel_tol=0, abs_tol=1e-6)
