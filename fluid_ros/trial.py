@@ -53,7 +53,9 @@ def run_patient(index: int, params: Mapping[str, Any],
             s = sim.summary(run, params, verify_plans=False)
             failed = sum(1 for d in run.decisions if d.status != 'ok')
             res = {k: s.get(k) for k in METRICS}
+            backups = sum(1 for d in run.decisions if any('solved by' in r for r in d.reasons))
             res.update(status='ok' if failed == 0 else 'degraded', failed_solves=failed,
+                       backup_solves=backups,
                        reason='; '.join(sorted({r for d in run.decisions if d.status != 'ok'
                                                 for r in d.reasons}))[:300],
                        bv_ml=[round(float(v), 3) for v in run.series()['true_bv_ml']],
@@ -249,7 +251,7 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
     vals: dict[str, dict[str, list[float]]] = {c: {m: [] for m in METRICS} for c in controllers}
     paired: dict[str, list[float]] = {m: [] for m in METRICS}
     volume_pairs: list[tuple[float, float]] = []
-    counts = {c: {'completed': 0, 'failed_patients': 0, 'failed_solves': 0,
+    counts = {c: {'completed': 0, 'failed_patients': 0, 'failed_solves': 0, 'backup_solves': 0,
                   'bound_violations': 0, 'within_2': 0, 'within_5': 0, 'reachable': 0,
                   'within_2_reachable': 0, 'overshoot_gt5': 0} for c in controllers}
     bands = {c: (Bands(1500.0, 8000.0, 5.0), Bands(0.0, 1000.0, 0.5)) for c in controllers}
@@ -278,6 +280,7 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
                     continue
                 k['completed'] += 1
                 k['failed_solves'] += r.get('failed_solves', 0)
+                k['backup_solves'] += r.get('backup_solves', 0)
                 k['bound_violations'] += int(r.get('bound_violations') or 0)
                 err = abs(r['final_error_pct'])
                 k['within_2'] += err <= 2.0
@@ -309,7 +312,8 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
         done = max(1, k['completed'])
         result['controllers'][c] = {
             'completed': k['completed'], 'failed_patients': k['failed_patients'],
-            'failed_solves': k['failed_solves'], 'bound_violations': k['bound_violations'],
+            'failed_solves': k['failed_solves'], 'backup_solves': k['backup_solves'],
+            'bound_violations': k['bound_violations'],
             'within_2pct_final': k['within_2'] / done, 'within_5pct_final': k['within_5'] / done,
             'reachable_patients': k['reachable'],
             'within_2pct_final_reachable': k['within_2_reachable'] / max(1, k['reachable']),
