@@ -49,6 +49,7 @@ setup(
         'zstandard>=0.21',
         'rosbags==0.11.9',          # typestore: CDR for bags recorded without rclpy
         'tqdm==4.70.1',             # fluid-ros trial: progress and ETA
+        'threadpoolctl==3.8.0',     # single-threaded BLAS in every process (fluid_ros/blas.py)
         'dask==2026.8.0',           # fluid-ros trial --scheduler: a Dask distributed cluster
         'distributed==2026.8.0',
     ],

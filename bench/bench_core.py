@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from fluid_ros import assembly, scenarios, sim
+from fluid_ros import assembly, blas, scenarios, sim
 
 
 def closed_loop_step_times(params, solver: str) -> np.ndarray:
@@ -94,6 +94,7 @@ def fmt(name: str, t: np.ndarray, base: float | None) -> str:
 
 
 def main() -> None:
+    blas.single_thread()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--reps', type=int, default=5, help='repetitions of each measurement')
     args = ap.parse_args()

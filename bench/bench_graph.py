@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fluid_ros import graph, launcher, records, scenarios, sim
+from fluid_ros import blas, graph, launcher, records, scenarios, sim
 
 HERE = Path(__file__).resolve().parent
 
@@ -84,6 +84,7 @@ def paced_latency(tmp: Path, rate: float, minutes: float) -> np.ndarray:
 
 
 def main() -> None:
+    blas.single_thread()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--reps', type=int, default=3)
     ap.add_argument('--paced-rate', type=float, default=60.0, help='real-time factor')

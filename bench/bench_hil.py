@@ -18,11 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from fluid_ros import blas
 from fluid_ros.pump_serial import SerialPumpBackend
 from fluid_ros.pump_standin import Ne1000Emulator, PtyStandin
 
 
 def main() -> None:
+    blas.single_thread()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--steps', type=int, default=20)
     args = ap.parse_args()

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fluid_ros import bag, graph, launcher, records, scenarios, sim
+from fluid_ros import bag, blas, graph, launcher, records, scenarios, sim
 
 
 def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
@@ -56,6 +56,7 @@ def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
 
 
 def main() -> None:
+    blas.single_thread()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=3.0)
     ap.add_argument('--rates', default='200,1000,2000,5000')

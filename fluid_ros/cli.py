@@ -611,6 +611,8 @@ def domain_id(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fluid-ros`` console script."""
+    from fluid_ros import blas
+    blas.single_thread()
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))

@@ -71,8 +71,8 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
             raise scenarios.ParameterError(f'ROS_DOMAIN_ID: {exc}') from None
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(graph.FASTDDS_PROFILE))
-    for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS'):   # see fluid_ros/nodes/__init__.py
-        env.setdefault(var, '1')
+    from fluid_ros import blas
+    blas.set_env(env)                      # one BLAS thread per node (fluid_ros/blas.py)
     env['PYTHONUNBUFFERED'] = '1'
     return env
 

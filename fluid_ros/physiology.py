@@ -22,6 +22,7 @@ integrator and transcription in this package is tested against.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -50,6 +51,18 @@ def require_range(name: str, value: float, lo: float, hi: float,
         bracket = '(' if lo_open else '['
         raise ParameterError(f'{name}: {x!r} is outside {bracket}{lo}, {hi}]')
     return x
+
+
+@functools.lru_cache(maxsize=1024)
+def _zoh(model: 'BighamianModel', h_min: float) -> tuple[FloatArray, FloatArray]:
+    """Matrix exponential of [[A h, B h], [0, 0]] (a frozen model is hashable)."""
+    M = np.zeros((3, 3))
+    M[:2, :2] = model.A * h_min
+    M[:2, 2] = model.B * h_min
+    E = expm(M)
+    Phi, Gam = E[:2, :2].copy(), E[:2, 2].copy()
+    Phi.flags.writeable = Gam.flags.writeable = False
+    return Phi, Gam
 
 
 @dataclass(frozen=True)
@@ -95,14 +108,14 @@ class BighamianModel:
         return np.array([blood_volume_ml - self.V_B0_ml, 0.0])
 
     def zoh(self, h_min: float) -> tuple[FloatArray, FloatArray]:
-        """Exact discretisation over h [min]: x⁺ = Φ x + Γ w for constant w."""
+        """Exact discretisation over h [min]: x⁺ = Φ x + Γ w for constant w.
+
+        Cached per (K, α, h) — a run asks for the same few steps hundreds of times, and
+        ``expm`` is the costly part; the arrays returned are read-only.
+        """
         if not (math.isfinite(h_min) and h_min >= 0.0):
             raise ParameterError(f'step length must be finite and ≥ 0 min, got {h_min!r}')
-        M = np.zeros((3, 3))
-        M[:2, :2] = self.A * h_min
-        M[:2, 2] = self.B * h_min
-        E = expm(M)
-        return E[:2, :2], E[:2, 2]
+        return _zoh(self, float(h_min))
 
     def step(self, x: ArrayLike, w_ml_min: float, h_min: float) -> FloatArray:
         """Advance the state exactly by h [min] under a constant net rate w [mL/min]."""

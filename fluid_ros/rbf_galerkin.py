@@ -74,6 +74,11 @@ def _quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
+# Gauss–Legendre rule for a plan's mean rate over one period (computed once: it was 0.17 ms
+# of every RHC step)
+_GL16 = np.polynomial.legendre.leggauss(16)
+
+
 # --------------------------------------------------------------------------- RBFs
 def rbf(name: str, d: FloatArray, eps: float) -> FloatArray:
     """ρ(|d|) for signed distance d = τ − c and shape parameter ε (eq. 6)."""
@@ -254,7 +259,7 @@ class Plan:
 
     def mean_rate_ml_min(self, t_start_min: float, t_end_min: float) -> float:
         """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min]."""
-        s, w = np.polynomial.legendre.leggauss(16)
+        s, w = _GL16
         t = 0.5 * (t_end_min - t_start_min) * (s + 1.0) + t_start_min
         return float(0.5 * np.dot(w, self.u_ml_min(t)))
 

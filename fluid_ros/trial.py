@@ -25,7 +25,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from fluid_ros import reachability, sim
+from fluid_ros import blas, reachability, sim
 from fluid_ros.cohort import Cohort
 
 # the summary.json metrics a trial aggregates (scalars of sim.summary)
@@ -41,6 +41,7 @@ def run_patient(index: int, params: Mapping[str, Any],
 
     Top-level and picklable: this is what a pool or Dask worker executes.
     """
+    blas.single_thread()                          # a Dask worker has no initializer
     out: dict[str, Any] = {'patient': index, 'results': {}}
     try:
         out['reachable'] = bool(reachability.target_reachable(params)['target_reachable'])
@@ -125,11 +126,11 @@ class Journal:
 
 
 def local_executor(jobs: int) -> cf.Executor:
-    """A process pool whose workers use single-threaded BLAS (fluid_ros/nodes/__init__.py)."""
-    for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-        os.environ.setdefault(var, '1')          # inherited by the spawned workers
+    """A process pool whose workers use single-threaded BLAS (fluid_ros/blas.py)."""
     import multiprocessing as mp
-    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context('spawn'))
+    blas.set_env()                               # inherited by the spawned workers
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context('spawn'),
+                                  initializer=blas.single_thread)
 
 
 def dask_executor(address: str) -> tuple[cf.Executor, Any]:

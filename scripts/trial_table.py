@@ -9,10 +9,10 @@ Prints Markdown; every number is computed here, in-process (sim.py).
 from __future__ import annotations
 
 import argparse
-import os
 
-os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')      # see fluid_ros/nodes/__init__.py
-os.environ.setdefault('OMP_NUM_THREADS', '1')
+from fluid_ros import blas
+
+blas.set_env()
 
 import numpy as np  # noqa: E402
 
@@ -28,6 +28,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seeds', type=int, default=10)
     args = ap.parse_args()
+    blas.single_thread()
     print('Noiseless (paper: 60 min; trials: 180 min). Final error = V_B(t_end) − V* [%].\n')
     print('| scenario | target reachable | RHC | PID | PID on estimate | RHC volume / PID [%] '
           '| failed QP solves (IPOPT backups) |')

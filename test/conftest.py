@@ -7,8 +7,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from fluid_ros import assembly, scenarios  # noqa: E402
+from fluid_ros import assembly, blas, scenarios  # noqa: E402
 
+blas.single_thread()        # tests run single-threaded BLAS like everything else
 
 @pytest.fixture(scope='session')
 def paper() -> dict:

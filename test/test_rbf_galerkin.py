@@ -139,10 +139,15 @@ class _FakeSolver:
     ('big', True, 'constraint violation'),
 ])
 def test_silent_solver_failures_are_caught(paper, x, success, match):
-    ocp, _ = solve(paper)
+    """A wrong answer never becomes a plan: the backup solves it, or the solve fails."""
+    ocp, good = solve(paper)
     n = ocp.settings.n_nodes
     vec = {None: np.zeros(n), 'nan': np.full(n, np.nan), 'big': np.full(n, 3.0)}[x]
     ocp._solver = _FakeSolver(vec, success)
+    plan = ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)     # qpOASES "failed" twice
+    assert plan.solver.startswith('ipopt (after') and match in plan.solver
+    assert plan.u_nodes_ml_min == pytest.approx(good.u_nodes_ml_min, abs=1e-4)
+    ocp._backup = _FakeSolver(vec, success)                    # and the backup too
     with pytest.raises(SolverFailure, match=match):
         ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)
 

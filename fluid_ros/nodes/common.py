@@ -270,6 +270,8 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     hardware last words such as stopping a pump. Parameter errors print one line
     and return 2.
     """
+    from fluid_ros import blas
+    blas.single_thread()
     node = None
     code = 0
     try:
