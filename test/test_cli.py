@@ -88,7 +88,8 @@ def test_unwritable_out_dir(tmp_path):
     assert r.returncode == 2 and 'not writable' in r.stderr
 
 
-VERBS = ('simulate', 'ocp', 'launch', 'report', 'compare', 'redrive', 'replay', 'bag-recover')
+VERBS = ('simulate', 'ocp', 'launch', 'report', 'compare', 'redrive', 'replay', 'bag-recover',
+         'trial')
 
 
 @pytest.mark.parametrize('verb', VERBS)

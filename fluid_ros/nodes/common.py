@@ -270,7 +270,10 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     hardware last words such as stopping a pump. Parameter errors print one line
     and return 2.
     """
+    import faulthandler
+
     from fluid_ros import blas
+    faulthandler.enable()      # a native crash leaves the Python stacks in the node's log
     blas.single_thread()
     node = None
     code = 0
