@@ -12,3 +12,4 @@ cd "$root"
 "$venv/bin/python" bench/bench_recorder.py
 "$venv/bin/python" bench/bench_hil.py
 "$venv/bin/python" bench/bench_trial.py
+"$venv/bin/python" bench/bench_safety.py

@@ -117,8 +117,10 @@ def print_summary(summary: dict[str, Any], stream: Any = sys.stdout) -> None:
             v = ctrls[c].get(k)
             cells.append(f'{v:>14.2f}' if isinstance(v, float) else f'{str(v):>14}')
         print(f'{k:<22}' + ''.join(cells), file=stream)
-    print(f"{'solve_time_ms median':<22}" + ''.join(
-        f"{ctrls[c]['solve_time_ms']['median']:>14.3f}" for c in ctrls), file=stream)
+    for key in ('step_time_ms', 'solve_time_ms'):      # the PID solves nothing: no solve time
+        print(f'{key + " median":<22}' + ''.join(
+            f"{ctrls[c][key]['median']:>14.3f}" if key in ctrls[c] else f"{'–':>14}"
+            for c in ctrls), file=stream)
     reach = summary.get('reachability', {})
     if reach and not reach.get('target_reachable', True):
         print(f"target_reachable: false — {reach['why']}", file=stream)

@@ -115,16 +115,30 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
     return g
 
 
-def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None) -> None:
+RECORDER_DRAIN_TIMEOUT_S = 15.0
+
+
+def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None,
+         drain: bool = False) -> None:
     """SIGINT, then SIGTERM, then SIGKILL whatever still runs (of ``loop``); the pumps first.
 
     The actuator stops first (its last words are STP), so nothing after the session —
-    e.g. the pump's safe state when its controller exits — is dosed or recorded.
+    e.g. the pump's safe state when its controller exits — is dosed or recorded. The
+    recorders go last; with ``drain`` (the session ended) each is first given time to
+    finish on its own, once its queue is drained.
     """
     mine = [p for p in g.procs if loop is None or p.loop == loop]
     pumps = [p.name for p in mine if p.name.endswith('/' + graph.PUMP)]
-    for names in (pumps, [p.name for p in mine]):
-        _stop(g, names, grace_s)
+    recorders = [p.name for p in mine if p.name.endswith('/' + graph.RECORDER)]
+    others = [p.name for p in mine if p.name not in pumps and p.name not in recorders]
+    _stop(g, pumps, grace_s)
+    _stop(g, others, grace_s)
+    # a recorder ends itself once the session end is in and its queue is drained
+    # (nodes/recorder.py); only one that does not is stopped
+    deadline = time.monotonic() + (RECORDER_DRAIN_TIMEOUT_S if drain else 0.0)
+    while g.alive(recorders) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    _stop(g, recorders, grace_s)
 
 
 def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
@@ -155,7 +169,7 @@ def wait_for_patients(g: Graph, timeout_s: float) -> bool:
     while time.monotonic() < deadline:
         for loop in list(pending):
             if not g.alive([f'{loop}/{graph.PATIENT}']):
-                stop(g, loop=loop)
+                stop(g, loop=loop, drain=True)
                 pending.remove(loop)
         if not pending:
             return True

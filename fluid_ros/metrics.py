@@ -45,11 +45,15 @@ def settling_time(t: np.ndarray, bv: np.ndarray, target: float,
 def compute(t_min: Sequence[float], true_bv_ml: Sequence[float], delivered_ml_min: Sequence[float],
             infused_ml: Sequence[float], target_bv_ml: float, u_min_ml_min: float,
             u_max_ml_min: float, volume_cap_ml: float | None,
-            compute_time_s: Sequence[float] = ()) -> dict[str, Any]:
+            step_time_s: Sequence[float] = (),
+            solve_time_s: Sequence[float] = ()) -> dict[str, Any]:
     """Summary metrics of one run.
 
     ``t_min``/``true_bv_ml`` include the final sample; ``delivered_ml_min`` holds
     one rate per period and ``infused_ml`` the cumulative volume after each period.
+    ``step_time_s``: the whole controller step per period (wall clock: gate, observer,
+    QP assembly, solve, verification, plan); ``solve_time_s``: the solver call alone,
+    reported only for a controller that solves something (the RHC).
     """
     t = np.asarray(t_min, dtype=float)
     bv = np.asarray(true_bv_ml, dtype=float)
@@ -82,5 +86,6 @@ def compute(t_min: Sequence[float], true_bv_ml: Sequence[float], delivered_ml_mi
         'peak_rate_ml_min': float(u.max()) if u.size else 0.0,
         'first_dose_ml_min': float(u[0]) if u.size else 0.0,
         'bound_violations': viol,
-        'solve_time_ms': _time_stats_ms(compute_time_s),
+        'step_time_ms': _time_stats_ms(step_time_s),
+        **({'solve_time_ms': _time_stats_ms(solve_time_s)} if len(solve_time_s) else {}),
     }

@@ -51,6 +51,8 @@ def decision_record(dec: Decision, fidelity_ml: float | None) -> tuple[int, str,
               'urgent': str(dec.urgent)}
     if fidelity_ml is not None:
         values['plan_fidelity_ml'] = repr(float(fidelity_ml))
+    if dec.plan is not None:
+        values['solve_time_ms'] = repr(dec.plan.solve_time_s * 1e3)
     level = {DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}.get(dec.status, LEVEL_OK)
     message = 'decision' + (': ' + '; '.join(dec.reasons) if dec.reasons else '')
     return level, message, values
@@ -125,8 +127,9 @@ class Record:
                 'estimate_bv_ml': per_step('estimate_bv_ml'),
                 'estimate_loss_ml_min': per_step('estimate_loss_ml_min')}
 
-    def compute_times_s(self) -> list[float]:
-        return [d['compute_time_ms'] / 1e3 for d in self.decisions if 'compute_time_ms' in d]
+    def compute_times_s(self, key: str = 'compute_time_ms') -> list[float]:
+        """Per-decision times [s]: the whole step, or ``solve_time_ms`` (the solver call)."""
+        return [d[key] / 1e3 for d in self.decisions if isinstance(d.get(key), float)]
 
 
 def _num(v: str) -> Any:
@@ -162,7 +165,7 @@ def summary(rec: Record, params: Mapping[str, Any]) -> dict[str, Any]:
     out = metrics.compute(s['t_min'], s['true_bv_ml'], s['delivered_ml_min'], s['infused_ml'],
                           params['scenario.target_bv_ml'], params['pump.u_min_ml_min'],
                           params['pump.u_max_ml_min'], assembly.volume_cap(params),
-                          rec.compute_times_s())
+                          rec.compute_times_s(), rec.compute_times_s('solve_time_ms'))
     statuses = [d.get('status') for d in rec.decisions]
     out['status_counts'] = {k: statuses.count(k) for k in sorted(set(statuses))}
     fid = [d['plan_fidelity_ml'] for d in rec.decisions if 'plan_fidelity_ml' in d]

@@ -12,7 +12,7 @@ from fluid_ros import cli
 SUMMARY_KEYS = {'target_bv_ml', 'final_bv_ml', 'final_error_pct', 'overshoot_pct',
                 'settling_time_min', 'iae_ml_min', 'mdpe_pct', 'mdape_pct', 'wobble_pct',
                 'divergence_pct_per_h', 'total_volume_ml', 'peak_rate_ml_min',
-                'first_dose_ml_min', 'bound_violations', 'solve_time_ms'}
+                'first_dose_ml_min', 'bound_violations', 'step_time_ms'}
 
 
 def fluid_ros(*args, check=True):
@@ -31,7 +31,11 @@ def test_simulate_writes_contract(tmp_path):
     assert s['scenario'] == 'paper-noise' and s['seed'] == 5
     for c in ('rhc', 'pid'):
         assert SUMMARY_KEYS <= set(s['controllers'][c])
-        assert set(s['controllers'][c]['solve_time_ms']) == {'median', 'p99', 'max'}
+        assert set(s['controllers'][c]['step_time_ms']) == {'median', 'p99', 'max'}
+    # the solver call alone, for the controller that solves something; inside its step
+    rhc = s['controllers']['rhc']
+    assert 'solve_time_ms' not in s['controllers']['pid']
+    assert 0 < rhc['solve_time_ms']['median'] < rhc['step_time_ms']['median']
     assert s['controllers']['rhc']['plan_fidelity_ml'] <= 1.0
     rows = list(csv.DictReader((tmp_path / 'trajectory.csv').open()))
     assert len(rows) == 61 and rows[0]['t_min'] == '0'

@@ -37,6 +37,9 @@ def test_launch_runs_the_paper_scenario_through_the_graph(lockstep_run):
         assert m['bound_violations'] == 0
         assert abs(m['final_error_pct']) < 4.0
         assert (out / ctrl / 'bag' / 'metadata.yaml').exists()
+        # each loop's recorder finished on its own after draining its queue (the PID loop
+        # ends first; cutting its recorder off lost 6 step records under load)
+        assert 'queue drained' in (out / 'logs' / f'{ctrl}_recorder.log').read_text()
     assert s['controllers']['rhc']['plan_fidelity_ml'] <= 1.0
 
 

@@ -25,7 +25,8 @@ def test_varvel_and_volume_metrics():
     assert m['overshoot_pct'] == pytest.approx(5.0)
     assert m['iae_ml_min'] == pytest.approx(0.5 * 60 * 15 + 0.5 * 60 * 5)
     assert m['total_volume_ml'] == 600.0 and m['first_dose_ml_min'] == 10.0
-    assert m['solve_time_ms']['median'] == pytest.approx(2.0)
+    assert m['step_time_ms']['median'] == pytest.approx(2.0)
+    assert 'solve_time_ms' not in m            # nothing solved: no solve time
     assert m['bound_violations'] == 0
 
 

@@ -6,14 +6,21 @@ channel's ``offered_qos_profiles`` and ``topic_type_hash`` from the publishers
 it discovers. Chunks are closed and flushed every ``recorder.flush_period_s``
 (wall) or ``recorder.chunk_bytes``, so a crash loses at most the chunk in
 progress; SIGINT/SIGTERM finish the file properly (``last_words``).
+
+With ``recorder.wait_for_loop`` (a loop's recorder) it ends on its own once its patient's
+``session end`` record is in and nothing has arrived for ``DRAIN_S``: a recorder that is
+behind (a loaded machine) drains its queue instead of being cut off by the launcher.
 """
 
 from __future__ import annotations
+
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -25,6 +32,7 @@ _CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray,
 TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
                                              for t in graph.TOPICS)
 
+DRAIN_S = 1.0      # quiet time after the session end before a loop's recorder finishes
 _POLICY = {1: 'reliable', 2: 'best_effort'}
 _DURABILITY = {1: 'transient_local', 2: 'volatile'}
 _HISTORY = {1: 'keep_last', 2: 'keep_all'}
@@ -67,6 +75,9 @@ class RecorderNode(Node):
             self.writer.add_record('fluid_ros',
                                    records.params_record(scenarios.load_file(params_file)))
         self.done, self.exit_code = Future(), 0
+        self._session_end = f"{self.get_namespace().strip('/')}/{graph.PATIENT}"
+        self.session_ended = False
+        self.last_message = time.monotonic()
         self._types: dict[str, str] = {}
         self._subs: dict[str, object] = {}
         for rel, cls in TOPICS:
@@ -106,11 +117,21 @@ class RecorderNode(Node):
             self.get_logger().fatal(str(exc))
             self.exit_code = c.EXIT_FAULT
             self.done.set_result(False)
+            return
+        self.last_message = time.monotonic()
+        if self.wait_for_loop and not self.session_ended and topic == graph.DIAGNOSTICS:
+            arr = deserialize_message(data, DiagnosticArray)
+            self.session_ended = any(st.name == self._session_end and st.message == 'session end'
+                                     for st in arr.status)
 
     def tick(self) -> None:
         """Arm when ready; keep the crash-loss bound even when no messages arrive."""
         if not self.armed:
             self.arm()
+        if self.session_ended and not self.done.done() and \
+                time.monotonic() - self.last_message > DRAIN_S:
+            self.get_logger().info('session end recorded and the queue drained: finishing')
+            self.done.set_result(True)
         if not self.done.done():
             try:
                 self.writer.maybe_flush()
