@@ -27,6 +27,7 @@ import numpy as np
 
 from fluid_ros import blas, reachability, sim
 from fluid_ros.cohort import Cohort
+from fluid_ros.physiology import ParameterError
 
 # the summary.json metrics a trial aggregates (scalars of sim.summary)
 METRICS = ('final_bv_ml', 'final_error_pct', 'overshoot_pct', 'settling_time_min',
@@ -161,7 +162,17 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
                 i = next(it, None)
                 if i is None:
                     break
-                params = cohort.sample(seed, i)
+                try:
+                    params = cohort.sample(seed, i)
+                except ParameterError as exc:      # an invalid draw is a result, not a stop
+                    journal.write({'patient': i, 'reachable': None,
+                                   'params': dict.fromkeys(param_names(cohort)),
+                                   'results': {c: {'status': 'failed', 'reason': str(exc)}
+                                               for c in controllers}})
+                    n += 1
+                    if progress is not None:
+                        progress(1)
+                    continue
                 fut = executor.submit(run_patient, i, params, tuple(controllers))
                 fut.fluid_params = params             # type: ignore[attr-defined]
                 pending.add(fut)
@@ -182,11 +193,15 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
     return n
 
 
-def sampled_params(params: Mapping[str, Any], cohort: Cohort) -> dict[str, Any]:
-    """The parameters that vary between patients (for patients.csv)."""
-    keys = sorted(cohort.patient) + ['hemorrhage.breakpoints_min', 'hemorrhage.rates_ml_min',
+def param_names(cohort: Cohort) -> list[str]:
+    """The parameters that vary between patients (columns of patients.csv)."""
+    return sorted(cohort.patient) + ['hemorrhage.breakpoints_min', 'hemorrhage.rates_ml_min',
                                      'sensor.seed']
-    return {k: params[k] for k in keys}
+
+
+def sampled_params(params: Mapping[str, Any], cohort: Cohort) -> dict[str, Any]:
+    """One patient's values of :func:`param_names`."""
+    return {k: params[k] for k in param_names(cohort)}
 
 
 # ----------------------------------------------------------------- aggregation

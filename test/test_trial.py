@@ -227,3 +227,22 @@ def test_one_patient_reruns_exactly(reference_trial, tmp_path):
                    if (r['patient'], r['controller']) == ('3', 'rhc'))
     want = float(row['final_bv_ml'])
     assert math.isclose(got['final_bv_ml'], want, rel_tol=0, abs_tol=1e-6)
+
+
+def test_an_invalid_draw_is_recorded_and_the_trial_goes_on(tmp_path):
+    """A sampled value outside the schema is that patient's failure, with its reason."""
+    import concurrent.futures as cf
+    f = tmp_path / 'c.yaml'
+    f.write_text('cohort:\n  name: sometimes-invalid\n  patient:\n    patient.K_per_min:\n'
+                 '      {dist: uniform, lo: 0.00005, hi: 0.0002, provenance: "test"}\n')
+    co = cohort.load(str(f))
+    with cf.ThreadPoolExecutor(1) as ex:     # any concurrent.futures executor will do
+        assert trial.run(co, range(6), ['pid'], 3, tmp_path / 'out', ex) == 6
+    result, _ = trial.aggregate(tmp_path / 'out', co.name, 6, 3, ['pid'], 0.0)
+    import csv
+    with (tmp_path / 'out' / 'patients.csv').open() as fh:
+        status = {int(r['patient']): (r['status'], r['reason']) for r in csv.DictReader(fh)}
+    assert status[1][0] == status[2][0] == 'failed' and 'K_per_min' in status[1][1]
+    assert status[0][0] == 'ok'
+    assert result['controllers']['pid']['failed_patients'] == 2
+    assert result['controllers']['pid']['completed'] == 4
