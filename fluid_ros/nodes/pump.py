@@ -43,6 +43,10 @@ from fluid_ros.nodes import common as c
 from fluid_ros.pump import PumpBackend, PumpSafety, SimulatedPumpBackend
 
 LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
+# A loss must persist this long [s, steady clock] before the pump acts on it: a starved but
+# live controller's lease can lapse and come back within tens of ms (seen on a loaded
+# 2-core machine), while a dead one never comes back. Lease + this stays under 1 s.
+LIVELINESS_CONFIRM_S = 0.2
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -63,6 +67,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.active = False
         self.rate = 0.0                     # what the backend was last told [mL/min]
         self.commanded_rate = 0.0           # the last valid command, limited [mL/min]
+        self.liveliness_lost_at: float | None = None   # steady time of an unconfirmed loss
         self.safe_reason: str | None = None  # set while in the safe state
         self.commanded_once = False
         self.faults = 0
@@ -114,6 +119,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.authority.release()
         self.watchdog = assembly.command_watchdog(self.params)
         self.commanded_once, self.safe_reason, self.active = False, None, True
+        self.liveliness_lost_at = None
         self.diagnose(c.OK, f'active: obeying {self.authority.who} only')
         return OK_
 
@@ -260,7 +266,12 @@ class PumpNode(c.FluidNode, LifecycleNode):
                           f'({len(foreign)} foreign writer(s) present): the command watchdog '
                           'guards the controller')
         elif event.alive_count_change < 0:
-            self.enter_safe_state(LIVELINESS_LOST)
+            if self.liveliness_lost_at is None:
+                self.liveliness_lost_at = time.monotonic()     # confirmed in tick()
+        elif self.liveliness_lost_at is not None:
+            self.diagnose(c.WARN, 'controller liveliness lapsed and came back after '
+                          f'{time.monotonic() - self.liveliness_lost_at:.3f} s: not acted on')
+            self.liveliness_lost_at = None
         else:
             self.on_liveliness_regained()
 
@@ -289,6 +300,10 @@ class PumpNode(c.FluidNode, LifecycleNode):
             return
         if not self.active:
             return
+        if self.liveliness_lost_at is not None and \
+                time.monotonic() - self.liveliness_lost_at >= LIVELINESS_CONFIRM_S:
+            self.liveliness_lost_at = None
+            self.enter_safe_state(LIVELINESS_LOST)
         self.observe_writers()
         if self.commanded_once and self.watchdog.tripped(None if self.lockstep else self.sim_s()):
             self.enter_safe_state(f'no valid command for {self.watchdog.silence_s:.2f} s wall '

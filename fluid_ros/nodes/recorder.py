@@ -8,8 +8,9 @@ it discovers. Chunks are closed and flushed every ``recorder.flush_period_s``
 progress; SIGINT/SIGTERM finish the file properly (``last_words``).
 
 With ``recorder.wait_for_loop`` (a loop's recorder) it ends on its own once its patient's
-``session end`` record is in and nothing has arrived for ``DRAIN_S``: a recorder that is
-behind (a loaded machine) drains its queue instead of being cut off by the launcher.
+``session end`` record is in and nothing has arrived for ``DRAIN_S`` (at most
+``DRAIN_MAX_S`` after it, should something keep publishing): a recorder that is behind (a
+loaded machine) drains its queue instead of being cut off by the launcher.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
                                              for t in graph.TOPICS)
 
 DRAIN_S = 1.0      # quiet time after the session end before a loop's recorder finishes
+DRAIN_MAX_S = 3.0  # ... or this long after it, whatever traffic goes on (a rogue's flood)
 _POLICY = {1: 'reliable', 2: 'best_effort'}
 _DURABILITY = {1: 'transient_local', 2: 'volatile'}
 _HISTORY = {1: 'keep_last', 2: 'keep_all'}
@@ -76,7 +78,7 @@ class RecorderNode(Node):
                                    records.params_record(scenarios.load_file(params_file)))
         self.done, self.exit_code = Future(), 0
         self._session_end = f"{self.get_namespace().strip('/')}/{graph.PATIENT}"
-        self.session_ended = False
+        self.session_ended, self.session_ended_at = False, 0.0
         self.last_message = time.monotonic()
         self._types: dict[str, str] = {}
         self._subs: dict[str, object] = {}
@@ -121,15 +123,17 @@ class RecorderNode(Node):
         self.last_message = time.monotonic()
         if self.wait_for_loop and not self.session_ended and topic == graph.DIAGNOSTICS:
             arr = deserialize_message(data, DiagnosticArray)
-            self.session_ended = any(st.name == self._session_end and st.message == 'session end'
-                                     for st in arr.status)
+            if any(st.name == self._session_end and st.message == 'session end'
+                   for st in arr.status):
+                self.session_ended, self.session_ended_at = True, time.monotonic()
 
     def tick(self) -> None:
         """Arm when ready; keep the crash-loss bound even when no messages arrive."""
         if not self.armed:
             self.arm()
-        if self.session_ended and not self.done.done() and \
-                time.monotonic() - self.last_message > DRAIN_S:
+        now = time.monotonic()
+        if self.session_ended and not self.done.done() and (
+                now - self.last_message > DRAIN_S or now - self.session_ended_at > DRAIN_MAX_S):
             self.get_logger().info('session end recorded and the queue drained: finishing')
             self.done.set_result(True)
         if not self.done.done():
