@@ -52,6 +52,16 @@ class SupervisorNode(c.FluidNode):
 
     def on_transition(self, ev: TransitionEvent) -> None:
         goal = ev.goal_state.id
+        # The pump's own transition event says what happened even when the service response
+        # is lost (seen under load: "failed to send response (timeout)"), which would leave
+        # the request pending for ever.
+        if self.state == 'configuring' and goal == State.PRIMARY_STATE_INACTIVE:
+            self.pending, self.state = None, 'activating'
+            return
+        if self.state == 'activating' and goal == State.PRIMARY_STATE_ACTIVE:
+            self.pending, self.state = None, 'active'
+            self.diagnose(c.OK, 'pump active')
+            return
         if self.state == 'active' and goal == State.PRIMARY_STATE_INACTIVE:
             self.faults += 1
             self.exit_code = c.EXIT_FAULT           # a fault latched: the run is not clean
