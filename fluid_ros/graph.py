@@ -47,7 +47,7 @@ class Qos:
     lease_s: float | None = None
 
 
-# data: a lost sample is a fault (depth 100 absorbs a busy recorder in a fast lockstep run),
+# data: a lost sample is a fault (the recorder reads keep-all: nodes/recorder.py),
 # a late joiner must not act on old values.
 QOS_DATA = Qos()
 # the pump command: as data, plus a liveliness lease (ros-safety/software_watchdogs style).

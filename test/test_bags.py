@@ -363,3 +363,58 @@ def test_disk_full_is_a_clear_error(tmp_path):
 def test_parameters_are_embedded_and_validated():
     p = records.params_from_bag(ROOT / 'bags' / 'paper-noise' / 'rhc' / 'bag')
     assert p == scenarios.load('paper-noise')
+
+
+@pytest.mark.ros
+def test_a_recorder_behind_a_burst_loses_nothing(tmp_path, monkeypatch):
+    """Finding (CI): 55 of 60 step records in a lockstep bag, the session end present.
+
+    A keep-last reader drops the oldest samples once its executor is more than ``depth``
+    (100) behind — an fsync or a starved CPU in the recorder, while ~10 nodes of two loops
+    share /diagnostics. Here the recorder's executor is held back on purpose while 10x
+    that depth arrives; every message must be in the bag, counted by the mcap library.
+    """
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from mcap.reader import make_reader
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64
+
+    from fluid_ros.nodes import common as c
+    from fluid_ros.nodes.recorder import RecorderNode
+
+    n = 1000
+    out = tmp_path / 'bag'
+    domain = fresh_domain()
+    for k, v in env_for(domain).items():
+        monkeypatch.setenv(k, v)
+    ctx = rclpy.Context()
+    rclpy.init(args=['recorder', '--ros-args', '-r', '__ns:=/t', '-p',
+                     f'recorder.output_dir:={out}', '-p', 'recorder.wait_for_loop:=false'],
+               context=ctx, domain_id=domain)
+    try:
+        rec = RecorderNode(context=ctx)
+        src = rclpy.create_node('patient', namespace='/t', context=ctx)
+        diag = src.create_publisher(DiagnosticArray, c.DIAGNOSTICS, c.QOS_DIAG)
+        data = src.create_publisher(Float64, c.MEASURED_BV, c.QOS_DATA)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(rec)
+        t0 = time.monotonic()
+        while min(diag.get_subscription_count(), data.get_subscription_count()) < 1:
+            assert time.monotonic() - t0 < 10, 'the recorder never matched'
+            time.sleep(0.05)
+        for i in range(n):                      # the recorder's executor does not run here
+            diag.publish(DiagnosticArray(status=[DiagnosticStatus(name='t/patient',
+                                                                  message=f'step {i}')]))
+            data.publish(Float64(data=float(i)))
+        seen = spin_until(ex, lambda: sum(t.count for t in rec.writer.topics.values())
+                          >= 2 * n, 20)
+        rec.last_words()
+    finally:
+        rclpy.shutdown(context=ctx)
+    counts: dict[str, int] = {}
+    with open(out / 'bag_0.mcap', 'rb') as fh:
+        reader = make_reader(fh)
+        for _, channel, _ in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert counts == {'/diagnostics': n, '/t/patient/blood_volume': n}, (seen, counts)

@@ -15,12 +15,14 @@ loaded machine) drains its queue instead of being cut off by the launcher.
 
 from __future__ import annotations
 
+import copy
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_msgs.msg import Float64, Float64MultiArray
@@ -54,8 +56,8 @@ def offered_qos(qos: QoSProfile) -> str:
 class RecorderNode(Node):
     """Raw subscriptions → bag.BagWriter."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, context: Context | None = None) -> None:
+        super().__init__('recorder', context=context)
         ro = ParameterDescriptor(read_only=True)
         out = self.declare_parameter('recorder.output_dir', '', ro).value
         chunk = self.declare_parameter('recorder.chunk_bytes', 64 * 1024, ro).value
@@ -91,7 +93,12 @@ class RecorderNode(Node):
     def subscribe(self, rel: str, cls: type) -> None:
         name = self.resolve_topic_name(rel)
         self._types[name] = _type_name(cls)
-        qos = c.QOS_DIAG if rel == c.DIAGNOSTICS else c.QOS_DATA
+        qos = copy.copy(c.QOS_DIAG if rel == c.DIAGNOSTICS else c.QOS_DATA)
+        # KEEP_ALL: a keep-last reader drops the oldest samples when this executor falls
+        # more than ``depth`` behind (an fsync, a starved CPU) — seen in CI as lost step
+        # records. The middleware thread queues them for us instead, and a full queue
+        # holds a reliable writer back rather than losing samples.
+        qos.history = HistoryPolicy.KEEP_ALL
         self._subs[rel] = self.create_subscription(
             cls, name, lambda data, n=name: self.on_message(n, data), qos, raw=True)
 
