@@ -41,6 +41,7 @@ setup(
         'numpy>=2.0,<3',
         'scipy>=1.11',
         'casadi>=3.6.5,<4',
+        'daqp==0.11.0',             # the RHC's QP on the hot path, through its own API
         'pyyaml>=6',
         'matplotlib>=3.7',
         'mcap>=1.2,<2',

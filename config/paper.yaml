@@ -69,7 +69,7 @@
       n_nodes: 24  # [-] RBF centres / nodes N; assumed (convergence study)
       epsilon: 0.0  # [-] RBF shape parameter ε; 0 = conditioning guard chooses; assumed
       kappa_max: 100000000.0  # [-] conditioning guard: max cond(Φ); assumed
-      solver: qpoases  # [-] QP/NLP solver (CasADi plugin); bench/ measurement
+      solver: daqp  # [-] QP/NLP solver: daqp (its own API), qpoases (CasADi), ipopt (CasADi, as an NLP); bench/ measurement
       horizon_mode: shrinking  # [-] shrinking: to the end of the session (paper); moving: fixed length; Grant & Mirinejad, Sec. III
       horizon_min: 60.0  # [min] horizon length in moving mode; assumed
       q_track: 1.0  # [-] weight on ((V_B − V*)/V*)² per min; assumed

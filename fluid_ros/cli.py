@@ -514,7 +514,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--node-family', dest='node_family', choices=spec['rhc.node_family'].choices)
     p.add_argument('--epsilon', type=float, default=None, help='shape parameter (default: guard)')
     p.add_argument('--solver', choices=spec['rhc.solver'].choices,
-                   help='qpoases (default, QP) or ipopt (same transcription as an NLP)')
+                   help='daqp (default, QP), qpoases (QP, CasADi) or ipopt (same '
+                   'transcription as an NLP)')
     p.set_defaults(func=cmd_ocp)
 
     p = sub.add_parser('launch', help='the ROS 2 node graph, one loop per controller',

@@ -37,10 +37,12 @@ import math
 import os
 import sys
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Any, Iterator, Literal
 
 import casadi as ca
+import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -52,7 +54,8 @@ NodeFamily = Literal['lgl', 'lg', 'cgl', 'equispaced']
 
 RBF_NAMES: tuple[str, ...] = ('gaussian', 'multiquadric', 'inverse_multiquadric')
 NODE_FAMILIES: tuple[str, ...] = ('lgl', 'lg', 'cgl', 'equispaced')
-QP_SOLVERS: tuple[str, ...] = ('qpoases', 'osqp', 'hpipm', 'qrqp', 'daqp', 'proxqp')
+# 'daqp': DAQP's own Python API (the hot path); the others are CasADi conic plugins
+QP_SOLVERS: tuple[str, ...] = ('daqp', 'qpoases', 'osqp', 'hpipm', 'qrqp', 'proxqp')
 SOLVERS: tuple[str, ...] = QP_SOLVERS + ('ipopt',)
 
 
@@ -180,7 +183,7 @@ class TranscriptionSettings:
     kappa_max: float = 1e8
     bound_points: int | None = None    # bound points inside each node interval; None: ≥ 100 in all
     quad_points: int | None = None     # None: 3·N (Gauss–Legendre)
-    solver: str = 'qpoases'
+    solver: str = 'daqp'
     control_continuity: bool = True    # û(t0) = recent control (paper Sec. II)
 
     def __post_init__(self) -> None:
@@ -282,6 +285,118 @@ class Plan:
 
 class SolverFailure(RuntimeError):
     """The QP/NLP solver did not return a verified optimum."""
+
+
+# ---------------------------------------------------------------- DAQP (hot path)
+_DAQP_EXIT = {1: 'optimal', 2: 'soft optimal', -1: 'infeasible', -2: 'cycling',
+              -3: 'unbounded', -4: 'iteration limit', -5: 'non-convex', -6: 'overdetermined'}
+
+
+class DaqpSolver:
+    """DAQP's own dense API behind the call signature of a CasADi conic function.
+
+    DAQP factorises H at set-up (most of its time), and a receding horizon sees the
+    same H again at the same horizon, target and urgency (``key``): one workspace is
+    kept per key (bounded LRU), and each solve only updates f and the bounds. The warm
+    start is the previous solve's active set (DAQP's ``sense`` flags: 1 active, +2 at
+    the lower bound, 5 equality), whatever its key. A call without ``x0`` (the first
+    solve, the cold retry) starts from no active set.
+    """
+
+    ACTIVE, LOWER, EQUALITY = 1, 2, 5
+    MAX_MODELS = 256
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self._models: OrderedDict[Any, tuple[Any, NDArray[np.int32]]] = OrderedDict()
+        self._a: FloatArray | None = None
+        self._active: NDArray[np.int32] | None = None
+        self._stats: dict[str, Any] = {}
+
+    def __call__(self, h: FloatArray, g: FloatArray, a: FloatArray, lba: FloatArray,
+                 uba: FloatArray, lbx: FloatArray, ubx: FloatArray,
+                 x0: FloatArray | None = None, key: Any = None,
+                 **_warm: Any) -> dict[str, Any]:
+        bu, bl = np.concatenate([ubx, uba]), np.concatenate([lbx, lba])
+        sense = np.where(bl == bu, self.EQUALITY, 0).astype(np.int32)
+        if a is not self._a:            # another transcription: no workspace applies
+            self._models.clear()
+            self._a = a
+        if x0 is None:                  # cold: no active set carried over
+            self._active = None
+        warm = sense if self._active is None else np.maximum(sense, self._active)
+        entry = self._models.get(key) if key is not None else None
+        if entry is None or not np.array_equal(entry[1], sense):
+            model = self._setup(h, g, a, bu, bl, sense, warm, key)
+        else:
+            model = entry[0]
+            self._models.move_to_end(key)
+            model.update(f=np.array(g, dtype=np.float64), bupper=bu, blower=bl, sense=warm)
+        x, fval, flag, info = model.solve()
+        lam = np.asarray(info['lam'])
+        self._active = np.where(lam != 0.0, self.ACTIVE + self.LOWER * (lam < 0.0), 0
+                                ).astype(np.int32)
+        self._stats = {'success': flag >= 1, 'return_status': _DAQP_EXIT.get(flag, str(flag)),
+                       'iter_count': info['iterations']}
+        return {'x': x, 'cost': fval, 'lam_x': lam[:self.n], 'lam_a': lam[self.n:]}
+
+    def _setup(self, h: FloatArray, g: FloatArray, a: FloatArray, bu: FloatArray,
+               bl: FloatArray, sense: NDArray[np.int32], warm: NDArray[np.int32],
+               key: Any) -> Any:
+        model = daqp.Model()
+        model.settings = {'primal_tol': 1e-9}
+        # DAQP takes writable C buffers; the transcription's H and A are read-only
+        model.setup(np.array(h, dtype=np.float64, order='C'), np.array(g, dtype=np.float64),
+                    np.array(a, dtype=np.float64, order='C'), bu, bl, warm)
+        if key is not None:
+            self._models[key] = (model, sense)
+            if len(self._models) > self.MAX_MODELS:
+                self._models.popitem(last=False)
+        return model
+
+    def prepare(self, qp: dict[str, Any]) -> None:
+        """Set up (factorise) the workspace of ``qp['key']`` ahead of its first solve."""
+        if qp['key'] in self._models:
+            return
+        if qp['a'] is not self._a:
+            self._models.clear()
+            self._a, self._active = qp['a'], None
+        bu = np.concatenate([qp['ubx'], qp['uba']])
+        bl = np.concatenate([qp['lbx'], qp['lba']])
+        sense = np.where(bl == bu, self.EQUALITY, 0).astype(np.int32)
+        self._setup(qp['h'], qp['g'], qp['a'], bu, bl, sense, sense, qp['key'])
+
+    def stats(self) -> dict[str, Any]:
+        """As ``casadi.Function.stats()``: success, return_status, iter_count."""
+        return self._stats
+
+
+@dataclass(frozen=True)
+class _HorizonTerms:
+    """Everything of the condensed QP that depends on the horizon alone (h = T/2).
+
+    The states are affine in ū and in the two per-step scalars y₂₀ = X2(t0)/V_B0 and v̂:
+    c₁ = F₁ ū + y₂₀ a₁ + v̂ b₁,  c₂ = F₂ ū + y₂₀ a₂ + v̂ b₂ (see ``_build``).
+    """
+
+    F1: FloatArray
+    F2: FloatArray
+    a1: FloatArray
+    b1: FloatArray
+    a2: FloatArray
+    b2: FloatArray
+    SF1: FloatArray         # S_q F₁: relative-error sensitivity at the quadrature points / s
+    Sa1: FloatArray
+    Sb1: FloatArray
+    H_track: FloatArray     # tracking Hessian / s² (s = V_B0/V*)
+    H_reg: FloatArray       # r_rate and dose-change terms
+    H_relaxed: FloatArray   # r_rate term alone (the urgency rule drops the dose change)
+    r: FloatArray           # (S_q F₁)ᵀ w_q
+    Qa: FloatArray          # (S_q F₁)ᵀ diag(w_q) S_q a₁
+    Qb: FloatArray
+
+
+HORIZON_CACHE_SIZE = 256    # distinct horizons kept (a shrinking session has one per step)
 
 
 # ---------------------------------------------------------------- transcription
@@ -412,8 +527,10 @@ class RbfGalerkinOcp:
             lba.append(np.array([-np.inf]))
             uba.append(np.zeros(1))
         self._A_base = np.vstack(rows)
+        self._A_base.setflags(write=False)
         self._lba_base, self._uba_base = np.concatenate(lba), np.concatenate(uba)
         self._lbx, self._ubx = np.full(n, lo), np.full(n, hi)
+        self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
         with _quiet_stdout():   # qpOASES prints a licence banner on first use
             self._solver = self._make_solver(n, self._A_base.shape[0], s.solver)
             self._solver(h=np.eye(n), g=np.zeros(n), a=np.zeros(self._A_base.shape),
@@ -425,8 +542,10 @@ class RbfGalerkinOcp:
         self._lam_x: FloatArray | None = None
 
     @staticmethod
-    def _make_solver(n: int, m: int, name: str) -> ca.Function:
-        """A CasADi conic (QP) function for dense H (n×n) and A (m×n)."""
+    def _make_solver(n: int, m: int, name: str) -> ca.Function | DaqpSolver:
+        """DAQP, or a CasADi conic (QP) function for dense H (n×n) and A (m×n)."""
+        if name == 'daqp':
+            return DaqpSolver(n)
         sp = {'h': ca.Sparsity.dense(n, n), 'a': ca.Sparsity.dense(m, n)}
         opts: dict[str, Any] = {'print_time': False, 'error_on_fail': False}
         if name == 'ipopt':
@@ -462,65 +581,82 @@ class RbfGalerkinOcp:
         return np.array([x0[0], x0[1], u_prev_ml_min, target_bv_ml, v_hat_ml_min,
                          horizon_min, vleft])
 
-    def _states_affine(self, p: FloatArray) -> tuple[FloatArray, ...]:
-        """c₁ = F₁ ū + f₁ and c₂ = F₂ ū + f₂ from the Galerkin equations."""
-        mdl = self.model
+    def _horizon(self, h: float) -> _HorizonTerms:
+        """The horizon-only terms for h = T/2, computed once per distinct h (bounded LRU)."""
+        terms = self._terms.get(h)
+        if terms is not None:
+            self._terms.move_to_end(h)
+            return terms
+        mdl, w, n = self.model, self.weights, self.settings.n_nodes
         vb0, K, beta = mdl.V_B0_ml, mdl.K_per_min, mdl.alpha / (1.0 + mdl.alpha)
-        h = p[self.P_T] / 2.0
-        y20, v = p[self.P_X2] / vb0, p[self.P_V]
         Wu = self._W * (self._u_scale / vb0)             # ū → projected w/V_B0
-        wv = -v / vb0 * self._gvec                       # v̂ part of projected w/V_B0
-        M2 = self._D + h * K * self._G
-        F2 = np.linalg.solve(M2, -h * K * beta * Wu)
-        f2 = np.linalg.solve(M2, -h * K * (y20 * self._gvec + beta * wv))
-        F1 = np.linalg.solve(self._D, h * (self._G @ F2 + Wu))
-        f1 = np.linalg.solve(self._D, h * (self._G @ f2 + y20 * self._gvec + wv))
-        return F1, f1, F2, f2
+        gv = self._gvec
+        # right-hand sides of the Galerkin equations per unit ū (columns), y₂₀ and v̂
+        X2 = np.linalg.solve(self._D + h * K * self._G,
+                             -h * K * np.column_stack([beta * Wu, gv, -beta * gv / vb0]))
+        X1 = np.linalg.solve(self._D, h * (self._G @ X2 + np.column_stack([Wu, gv, -gv / vb0])))
+        F1, a1, b1 = X1[:, :n], X1[:, n], X1[:, n + 1]
+        SF1, Sa1, Sb1 = self._Sq @ F1, self._Sq @ a1, self._Sq @ b1
+        WSF1 = self.w_q[:, None] * SF1
+        sym = lambda m: 0.5 * (m + m.T)                  # noqa: E731 - exact symmetry for the QP
+        terms = _HorizonTerms(
+            F1=F1, F2=X2[:, :n], a1=a1, b1=b1, a2=X2[:, n], b2=X2[:, n + 1],
+            SF1=SF1, Sa1=Sa1, Sb1=Sb1, H_track=sym(2.0 * h * w.q_track * (SF1.T @ WSF1)),
+            H_relaxed=sym(2.0 * h * w.r_rate * self._UWU),
+            H_reg=sym(2.0 * h * w.r_rate * self._UWU + (2.0 * w.r_rate_change / h) * self._dUWdU),
+            r=WSF1.sum(axis=0), Qa=WSF1.T @ Sa1, Qb=WSF1.T @ Sb1)
+        for arr in vars(terms).values():
+            arr.setflags(write=False)
+        self._terms[h] = terms
+        if len(self._terms) > HORIZON_CACHE_SIZE:
+            self._terms.popitem(last=False)
+        return terms
 
     def qp_matrices(self, p: FloatArray, relax: bool = False) -> dict[str, Any]:
         """Numeric H, g, A and bounds of the condensed QP for parameters p.
+
+        With s = V_B0/V*, c₀ = (X1(t0) − (V* − V_B0))/V* and the horizon terms of
+        :meth:`_horizon`, the relative tracking error at the quadrature points is
+        e(ū) = c₀ + s S_q c₁ = s S_q F₁ ū + e₀, so the per-step work is a few
+        vector operations and two N×N scalings.
 
         ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
         with u_prev for this solve; bounds, volume cap and dynamics stay.
         """
         w, vb0 = self.weights, self.model.V_B0_ml
-        r_change = 0.0 if relax else w.r_rate_change
         h, target = p[self.P_T] / 2.0, p[self.P_TARGET]
-        F1, f1, F2, f2 = self._states_affine(p)
+        T = self._horizon(float(h))
         s = vb0 / target
-        e0 = (p[self.P_X1] - (target - vb0)) / target + s * (self._Sq @ f1)   # rel. error at q
-        E = s * (self._Sq @ F1)
-        WE = self.w_q[:, None] * E
-        H = 2.0 * h * w.q_track * (E.T @ WE) + (2.0 * r_change / h) * self._dUWdU \
-            + 2.0 * h * w.r_rate * self._UWU
-        g = 2.0 * h * w.q_track * (WE.T @ e0)
+        c0 = (p[self.P_X1] - (target - vb0)) / target
+        y20, v = p[self.P_X2] / vb0, p[self.P_V]
+        e0 = c0 + s * (y20 * T.Sa1 + v * T.Sb1)          # relative error at q for ū = 0
+        H = s * s * T.H_track + (T.H_relaxed if relax else T.H_reg)
+        g = (2.0 * h * w.q_track * s) * (c0 * T.r + s * (y20 * T.Qa + v * T.Qb))
         # r_rate weighs the dose above the one that holds the target against the loss v̂
         # (u_ss = v̂, clipped to the bounds): penalising u itself would leave an offset
         # wherever holding the target needs a dose (offset-free MPC).
-        u_ss = min(max(p[self.P_V], self.bounds.u_min_ml_min),
-                   self.bounds.u_max_ml_min) / self._u_scale
-        g -= 2.0 * h * w.r_rate * u_ss * self._vol_row
-        if w.q_terminal > 0.0:
-            e_end0 = (p[self.P_X1] - (target - vb0)) / target + s * (self._S_end @ f1)
-            e_end = s * (self._S_end @ F1)
-            H += 2.0 * w.q_terminal * np.outer(e_end, e_end)
-            g += 2.0 * w.q_terminal * e_end0 * e_end
+        u_ss = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min) / self._u_scale
+        g = g - 2.0 * h * w.r_rate * u_ss * self._vol_row
         const = h * w.q_track * float(self.w_q @ e0 ** 2) + 2.0 * h * w.r_rate * u_ss ** 2
+        f1, f2 = y20 * T.a1 + v * T.b1, y20 * T.a2 + v * T.b2
         if w.q_terminal > 0.0:
+            e_end0 = c0 + s * (self._S_end @ f1)
+            e_end = s * (self._S_end @ T.F1)
+            H = H + 2.0 * w.q_terminal * np.outer(e_end, e_end)
+            g = g + 2.0 * w.q_terminal * e_end0 * e_end
             const += w.q_terminal * e_end0 ** 2
-        A = self._A_base.copy()
         lba, uba = self._lba_base.copy(), self._uba_base.copy()
         if self._row_cont is not None:
             if relax:                                   # û(t0) free within the rate bounds
                 lba[self._row_cont], uba[self._row_cont] = self._lbx[0], self._ubx[0]
             else:
                 lba[self._row_cont] = uba[self._row_cont] = p[self.P_UPREV] / self._u_scale
-        if self._row_vol is not None:
-            A[self._row_vol] = h * self._u_scale * self._vol_row
-            uba[self._row_vol] = p[self.P_VLEFT]
-        return {'h': 0.5 * (H + H.T), 'g': g, 'a': A, 'lba': lba, 'uba': uba,
+        if self._row_vol is not None:       # h·u_max·∫ℓ ū dτ ≤ V_left, A kept constant
+            uba[self._row_vol] = p[self.P_VLEFT] / (h * self._u_scale)
+        return {'h': H, 'g': g, 'a': self._A_base, 'lba': lba, 'uba': uba,
                 'lbx': self._lbx, 'ubx': self._ubx, 'const': const,
-                'F': (F1, f1, F2, f2)}
+                'key': (float(h), float(target), relax),      # what H depends on (DAQP)
+                'F': (T.F1, f1, T.F2, f2)}
 
     def solve(self, t0_min: float, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
               horizon_min: float, v_hat_ml_min: float = 0.0,
@@ -570,11 +706,12 @@ class RbfGalerkinOcp:
                     solver=solver, _ocp=self,
                     v_hat_ml_min=float(v_hat_ml_min), relaxed=relax)
 
-    def _solve_checked(self, fn: ca.Function, args: dict[str, Any],
+    def _solve_checked(self, fn: ca.Function | DaqpSolver, args: dict[str, Any],
                        qp: dict[str, Any]) -> tuple[dict[str, Any], FloatArray]:
+        extra = {'key': qp['key']} if isinstance(fn, DaqpSolver) else {}
         try:
-            sol = fn(**args)
-        except RuntimeError as exc:          # some plugins raise instead of flagging
+            sol = fn(**args, **extra)
+        except (RuntimeError, ValueError) as exc:   # some raise instead of flagging
             raise SolverFailure(f'{self.settings.solver}: {exc}') from exc
         ub = np.asarray(sol['x']).ravel()
         self._check(fn.stats(), ub, qp)
@@ -587,12 +724,23 @@ class RbfGalerkinOcp:
         if not np.all(np.isfinite(ub)):
             raise SolverFailure(f'{self.settings.solver}: non-finite solution')
         g = qp['a'] @ ub
-        viol = max(float(np.max(qp['lba'] - g, initial=0.0)),
-                   float(np.max(g - qp['uba'], initial=0.0)),
-                   float(np.max(qp['lbx'] - ub, initial=0.0)),
-                   float(np.max(ub - qp['ubx'], initial=0.0)))
+        viol = max(0.0, (qp['lba'] - g).max(), (g - qp['uba']).max(),
+                   (qp['lbx'] - ub).max(), (ub - qp['ubx']).max())
         if viol > 1e-6:
             raise SolverFailure(f'{self.settings.solver}: constraint violation {viol:.3g}')
+
+    def prepare_horizons(self, horizons_min: ArrayLike, target_bv_ml: float) -> None:
+        """Compute the terms of these horizons T [min] and target V* [mL] now.
+
+        E.g. every step of a shrinking session: the horizon terms and DAQP's
+        factorisation, so that no step pays for them; other horizons and targets stay lazy.
+        """
+        for T in np.atleast_1d(np.asarray(horizons_min, dtype=float)):
+            if T > 0.0:
+                self._horizon(float(T) / 2.0)
+                if isinstance(self._solver, DaqpSolver):
+                    p = self.parameters(np.zeros(2), 0.0, target_bv_ml, float(T))
+                    self._solver.prepare(self.qp_matrices(p))
 
     def reset_warm_start(self) -> None:
         """Forget the previous solution (e.g. after a fault)."""

@@ -65,6 +65,10 @@ class RecedingHorizonController(Controller):
         self.plans: list[Plan] = []
         self._t_last: float | None = None
         self.keep_plans = True
+        if horizon_mode == 'shrinking':     # one horizon per control step: all known now
+            steps = np.arange(round(self.session_end_min / self.period_min))
+            self.ocp.prepare_horizons(self.session_end_min - steps * self.period_min,
+                                      self.target_bv_ml)
 
     def horizon_at(self, t_min: float) -> float:
         """Horizon length T = t_f − t_0 [min] for a solve at t."""

@@ -103,8 +103,9 @@ def test_volume_cap_respected(paper):
     assert np.trapezoid(plan.u_ml_min(t), t) <= 1200.0 + 0.5
 
 
-def test_ipopt_agrees_with_qp_solver(paper):
-    _, a = solve(paper, solver='qpoases')
+@pytest.mark.parametrize('qp_solver', ['daqp', 'qpoases'])
+def test_ipopt_agrees_with_qp_solver(paper, qp_solver):
+    _, a = solve(paper, solver=qp_solver)
     _, b = solve(paper, solver='ipopt')
     assert b.cost == pytest.approx(a.cost, rel=1e-6)
     assert np.allclose(a.u_nodes_ml_min, b.u_nodes_ml_min, atol=1e-3)

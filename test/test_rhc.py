@@ -43,6 +43,23 @@ def test_paper_noise_same_qualitatively(paper_noise, seed):
     assert rhc['mdape_pct'] < pid['mdape_pct']
 
 
+@pytest.mark.parametrize('scenario', ['paper', 'paper-noise', 'bleed-onset', 'paper-capped'])
+def test_daqp_hot_path_gives_the_doses_of_casadi_qpoases(scenario):
+    """The fast path against the CasADi/qpOASES path as the oracle.
+
+    Fast: horizon terms precomputed, DAQP's own API, one factorisation per horizon, warm
+    active set. The same closed loop within 1e-3 mL/min per dose, every step by DAQP.
+    """
+    from fluid_ros import scenarios
+    p = scenarios.load(scenario)
+    fast = sim.run(p, 'rhc', seed=1)
+    slow = sim.run(scenarios.with_overrides(p, {'rhc.solver': 'qpoases'}), 'rhc', seed=1)
+    a, b = fast.series()['command_ml_min'], slow.series()['command_ml_min']
+    assert a.shape == b.shape and np.max(np.abs(a - b)) <= 1e-3
+    assert [d.plan.solver if d.plan is not None else None for d in fast.decisions] \
+        == ['daqp'] * len(fast.decisions)
+
+
 def test_runs_are_deterministic(paper_noise):
     a = sim.run(paper_noise, 'rhc', seed=7).series()
     b = sim.run(paper_noise, 'rhc', seed=7).series()
