@@ -1,9 +1,19 @@
-"""Core benchmark: RHC per-step time vs IPOPT (same transcription) vs do-mpc; whole runs.
+"""Core benchmark: the whole RHC step against do-mpc's whole step, interleaved; whole runs.
 
-All three run the same closed loop in this one process (paper scenario, exact patient,
-60 steps, fixed 60-min moving horizon so do-mpc's fixed-horizon MPC is comparable, same
-bounds, same tracking and rate-change weights). Prints medians, p99 and ratios against
-our default (qpOASES) measured in the same run. Not a test: numbers vary with load.
+Like for like: the same closed loop (paper scenario, exact patient, 60 one-minute steps),
+the same bounds and weights, the same 60-min moving horizon (do-mpc's MPC has a fixed
+horizon); ours also in its shipped shrinking mode. Timed per step, wall clock:
+
+* ours: ``Controller.step`` whole (observer, QP assembly, solve, verification, plan);
+* do-mpc: ``MPC.make_step`` whole, with orthogonal collocation on the continuous model
+  and with its discrete model (our exact ZOH of eq. 7).
+
+Every repetition runs each contender once, in turn (interleaved), so load drifts hit all
+of them alike. Prints min / median / max over the repetitions of each one's median step,
+its p99 over all steps, the ratios of medians, and the machine's load average next to
+the numbers. Then whole runs: an in-process 60-min paper run (controller construction
+and closed loop) and ``fluid-ros simulate --scenario paper`` end to end (process start
+included). Not a test: the numbers vary with load.
 
     python bench/bench_core.py [--reps N]
 """
@@ -11,16 +21,23 @@ our default (qpOASES) measured in the same run. Not a test: numbers vary with lo
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
+from typing import Callable
 
 import numpy as np
 
 from fluid_ros import assembly, blas, scenarios, sim
 
 
-def closed_loop_step_times(params, solver: str) -> np.ndarray:
+def ours_step_times(params, horizon_mode: str, solver: str = 'daqp') -> np.ndarray:
+    """Whole ``Controller.step`` wall times [s] of one closed-loop run."""
     from dataclasses import replace
-    p = scenarios.with_overrides(params, [('rhc.horizon_mode', 'moving'),
+    p = scenarios.with_overrides(params, [('rhc.horizon_mode', horizon_mode),
                                           ('rhc.horizon_min', 60.0)])
     ctrl = assembly.controller('rhc', p, replace(assembly.transcription(p), solver=solver))
     ctrl.keep_plans = False
@@ -28,10 +45,11 @@ def closed_loop_step_times(params, solver: str) -> np.ndarray:
     failed = sum(1 for d in run.decisions if d.plan is None)
     if failed:
         print(f'  note: {solver} failed verification on {failed}/{len(run.decisions)} steps')
-    return np.array([d.plan.solve_time_s for d in run.decisions if d.plan is not None])
+    return np.array([d.compute_time_s for d in run.decisions])
 
 
-def do_mpc_step_times(params) -> np.ndarray:
+def do_mpc_step_times(params, discrete: bool) -> np.ndarray:
+    """Whole ``make_step`` wall times [s] of one do-mpc closed-loop run."""
     import warnings
     warnings.filterwarnings('ignore', category=UserWarning)     # do-mpc's optional extras
     warnings.filterwarnings('ignore', category=FutureWarning)   # casadi notice inside do-mpc
@@ -40,17 +58,23 @@ def do_mpc_step_times(params) -> np.ndarray:
     w = assembly.weights(params)
     target, vb0 = params['scenario.target_bv_ml'], m.V_B0_ml
     u_max = params['pump.u_max_ml_min']
-    model = do_mpc.model.Model('continuous')
+    dt = params['scenario.control_period_min']
+    model = do_mpc.model.Model('discrete' if discrete else 'continuous')
     x1 = model.set_variable('_x', 'x1')
     x2 = model.set_variable('_x', 'x2')
     u = model.set_variable('_u', 'u')
-    beta = m.alpha / (1 + m.alpha)
-    model.set_rhs('x1', x2 + u)
-    model.set_rhs('x2', -m.K_per_min * x2 - m.K_per_min * beta * u)
+    if discrete:                            # exact ZOH of eq. (7): x⁺ = Φ x + Γ u
+        Phi, Gam = m.zoh(dt)
+        model.set_rhs('x1', Phi[0, 0] * x1 + Phi[0, 1] * x2 + Gam[0] * u)
+        model.set_rhs('x2', Phi[1, 0] * x1 + Phi[1, 1] * x2 + Gam[1] * u)
+    else:
+        beta = m.alpha / (1 + m.alpha)
+        model.set_rhs('x1', x2 + u)
+        model.set_rhs('x2', -m.K_per_min * x2 - m.K_per_min * beta * u)
     model.setup()
     mpc = do_mpc.controller.MPC(model)
-    mpc.settings.n_horizon = 60
-    mpc.settings.t_step = params['scenario.control_period_min']
+    mpc.settings.n_horizon = int(round(60.0 / dt))
+    mpc.settings.t_step = dt
     mpc.settings.store_full_solution = False
     mpc.settings.supress_ipopt_output()
     err = (vb0 + x1 - target) / target
@@ -64,57 +88,83 @@ def do_mpc_step_times(params) -> np.ndarray:
     mpc.x0 = x
     mpc.set_initial_guess()
     times = []
-    for _ in range(int(params['scenario.duration_min'])):
+    for _ in range(int(params['scenario.duration_min'] / dt)):
         t0 = time.perf_counter()
         uk = float(np.asarray(mpc.make_step(x.reshape(2, 1))).ravel()[0])
         times.append(time.perf_counter() - t0)
-        x = m.step(x, uk, 1.0)
+        x = m.step(x, uk, dt)
     return np.array(times)
 
 
-def whole_run_times(params, reps: int) -> tuple[np.ndarray, np.ndarray]:
-    full, loop_only = [], []
+def load() -> str:
+    return 'load average %.2f %.2f %.2f' % os.getloadavg()
+
+
+def report(name: str, per_rep: list[np.ndarray], base_ms: float | None) -> float:
+    """One line: min/median/max of the per-repetition medians, p99 of all, ratio."""
+    meds = np.array([np.median(t) for t in per_rep]) * 1e3
+    p99 = np.percentile(np.concatenate(per_rep), 99) * 1e3
+    med = float(np.median(meds))
+    ratio = f'{med / base_ms:7.1f}x' if base_ms else '   1.0x (baseline)'
+    print(f'  {name:<40} {meds.min():8.3f} / {med:8.3f} / {meds.max():8.3f} ms'
+          f'   p99 {p99:8.3f} ms   {ratio}')
+    return med
+
+
+def whole_runs(params, reps: int) -> None:
+    build, loop = [], []
     for _ in range(reps):
         t0 = time.perf_counter()
         ctrl = assembly.controller('rhc', params)
         t1 = time.perf_counter()
         sim.run(params, 'rhc', controller=ctrl)
         t2 = time.perf_counter()
-        full.append(t2 - t0)
-        loop_only.append(t2 - t1)
-    return np.array(full), np.array(loop_only)
-
-
-def fmt(name: str, t: np.ndarray, base: float | None) -> str:
-    if t.size == 0:
-        return f'  {name:<34} no successful solves'
-    med, p99 = np.median(t) * 1e3, np.percentile(t, 99) * 1e3
-    ratio = f'{med / base:8.1f}x' if base else '   1.0x (baseline)'
-    return f'  {name:<34} median {med:9.3f} ms   p99 {p99:9.3f} ms   {ratio}'
+        build.append(t1 - t0)
+        loop.append(t2 - t1)
+    print('Whole 60-minute paper run, in-process (shrinking horizon, paper default)')
+    b_ms, l_ms = np.median(build) * 1e3, np.median(loop) * 1e3
+    print(f'  controller construction (horizons prepared)  median {b_ms:7.1f} ms')
+    print(f'  closed loop (controller + simulation)        median {l_ms:7.1f} ms'
+          '   (target <= 20 ms)')
+    exe = shutil.which('fluid-ros') or os.path.join(os.path.dirname(sys.executable), 'fluid-ros')
+    wall = []
+    for _ in range(3):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            r = subprocess.run([exe, 'simulate', '--scenario', 'paper', '--out', tmp],
+                               capture_output=True, text=True)
+            wall.append(time.perf_counter() - t0)
+            if r.returncode != 0:
+                print(f'  fluid-ros simulate failed: {r.stderr.strip()[-300:]}')
+                return
+    print(f'  fluid-ros simulate --scenario paper, end to end  median {np.median(wall):.2f} s '
+          f'(min {min(wall):.2f}, max {max(wall):.2f}; process start, report and figure included)')
 
 
 def main() -> None:
     blas.single_thread()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--reps', type=int, default=5, help='repetitions of each measurement')
+    ap.add_argument('--reps', type=int, default=10, help='repetitions (interleaved)')
     args = ap.parse_args()
     params = scenarios.load('paper')
-    print('RHC per-step OCP solve time (60 closed-loop steps x reps, 60-min moving horizon)')
-    ours = np.concatenate([closed_loop_step_times(params, 'qpoases') for _ in range(args.reps)])
-    base = float(np.median(ours)) * 1e3
-    print(fmt('RBF-Galerkin + qpOASES (default)', ours, None))
-    for solver in ('osqp', 'ipopt'):
-        t = np.concatenate([closed_loop_step_times(params, solver) for _ in range(args.reps)])
-        print(fmt(f'RBF-Galerkin + {solver}', t, base))
-    dm = np.concatenate([do_mpc_step_times(params) for _ in range(max(1, args.reps // 2))])
-    print(fmt('do-mpc (collocation + IPOPT)', dm, base))
-    print(f'  do-mpc / ours median ratio: {np.median(dm) / np.median(ours):.1f}x '
-          '(target >= 10x)')
-    full, loop = whole_run_times(params, args.reps)
-    print('Whole 60-minute paper run, in-process (shrinking horizon, paper default)')
-    print(f'  including controller construction   median {np.median(full):.3f} s')
-    print(f'  closed loop only                    median {np.median(loop):.3f} s '
-          '(target <= 0.2 s)')
+    contenders: dict[str, Callable[[], np.ndarray]] = {
+        'ours, moving 60 min (DAQP)': lambda: ours_step_times(params, 'moving'),
+        'ours, shrinking (shipped default)': lambda: ours_step_times(params, 'shrinking'),
+        'ours, moving, CasADi qpOASES': lambda: ours_step_times(params, 'moving', 'qpoases'),
+        'do-mpc, discrete exact model': lambda: do_mpc_step_times(params, True),
+        'do-mpc, collocation': lambda: do_mpc_step_times(params, False),
+    }
+    print(f'Whole RHC step, {args.reps} interleaved repetitions x 60 steps; {load()}')
+    times: dict[str, list[np.ndarray]] = {k: [] for k in contenders}
+    for _ in range(args.reps):
+        for name, fn in contenders.items():
+            times[name].append(fn())
+    print(f'  {"":<40} min / median / max of per-run medians   ({load()})')
+    base = None
+    for name in contenders:
+        med = report(name, times[name], base)
+        base = base or med
+    whole_runs(params, args.reps)
 
 
 if __name__ == '__main__':

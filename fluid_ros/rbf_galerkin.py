@@ -26,8 +26,9 @@ Choices made here (see msg_docs/ocp.md for the reasoning):
   well-scaled unknowns even when the RBF matrices are ill-conditioned.
 * The shape parameter ε is the smallest (most accurate, flattest) value whose
   node interpolation matrix has condition number ≤ κ_max: the conditioning guard.
-* The problem is built once as a parametric CasADi QP; each receding-horizon
-  step only changes the parameters p = (x₀, u_prev, target, v̂, T, V_left).
+* The condensed QP's horizon-only terms are computed once per horizon T; a
+  receding-horizon step only changes the parameters p = (x₀, u_prev, target, v̂, T,
+  V_left) and is solved by DAQP's own API (CasADi's qpOASES and IPOPT optional).
 """
 
 from __future__ import annotations
@@ -245,9 +246,23 @@ class Plan:
         """Map absolute time to τ (eq. 5)."""
         return 2.0 * (np.asarray(t_min, dtype=float) - self.t0_min) / self.horizon_min - 1.0
 
-    def u_ml_min(self, t_min: ArrayLike) -> FloatArray:
-        """Planned infusion rate û(t) [mL/min] from the RBF expansion."""
+    def u_raw_ml_min(self, t_min: ArrayLike) -> FloatArray:
+        """The RBF expansion û(t) [mL/min] itself (for verification).
+
+        Bounded at the nodes and check points; between them it can stray slightly
+        outside [u_min, u_max].
+        """
         return self._ocp.control_basis(self.tau(t_min)) @ self.u_nodes_ml_min
+
+    def u_ml_min(self, t_min: ArrayLike) -> FloatArray:
+        """Planned infusion rate [mL/min]: û(t) held within [u_min, u_max].
+
+        Wherever the plan is evaluated, applied or published; the excursion between
+        check points is ≈ 1e-3 mL/min, and ``fine_grid_bound_violation`` measures it on
+        the raw expansion.
+        """
+        b = self._ocp.bounds
+        return np.clip(self.u_raw_ml_min(t_min), b.u_min_ml_min, b.u_max_ml_min)
 
     def state(self, t_min: ArrayLike) -> FloatArray:
         """Planned state (X1 [mL], X2 [mL/min]) at t, shape (n, 2)."""
@@ -758,7 +773,7 @@ class RbfGalerkinOcp:
 def fine_grid_bound_violation(plan: Plan, bounds: OcpBounds, n: int = 2001) -> float:
     """Largest excursion of û outside [u_min, u_max] on a fine grid [mL/min] (0 if none)."""
     t = np.linspace(plan.t0_min, plan.t0_min + plan.horizon_min, n)
-    u = plan.u_ml_min(t)
+    u = plan.u_raw_ml_min(t)
     return float(max(np.max(bounds.u_min_ml_min - u, initial=0.0),
                      np.max(u - bounds.u_max_ml_min, initial=0.0)))
 
