@@ -30,6 +30,7 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
+from scipy.signal import lfilter
 
 FloatArray = NDArray[np.float64]
 
@@ -139,12 +140,26 @@ class BighamianModel:
         s, wq = np.polynomial.legendre.leggauss(gauss_points)
         s = 0.5 * h0 * (s + 1.0)
         wq = 0.5 * h0 * wq
-        Phi = expm(self.A * h0)
-        kern = np.stack([expm(self.A * (h0 - si)) @ self.B for si in s])  # (G, 2)
         w = np.asarray(w_of_t((t[:-1, None] + s[None, :]).ravel()), dtype=float)
-        forcing = (w.reshape(t.size - 1, gauss_points) * wq) @ kern     # (n-1, 2)
+        w = w.reshape(t.size - 1, gauss_points) * wq                      # (n-1, G)
+        x0 = np.asarray(x0, dtype=float)
+        if self.K_per_min > 1e-3:      # W is ill-conditioned as K → 0 (error ~ eps/K)
+            # A = W diag(μ) W⁻¹ with μ = (0, −K): in the modal coordinates z = W⁻¹x the
+            # recursion z⁺ = e^{μh} z + Σ_q w_q e^{μ(h−s_q)} (W⁻¹B) w(t+s_q) decouples, and
+            # each mode is a first-order recursion (scipy.signal.lfilter, not a Python loop).
+            mu = np.array([0.0, -self.K_per_min])
+            W = np.array([[1.0, 1.0], [0.0, -self.K_per_min]])
+            Wi_B = np.linalg.solve(W, self.B)
+            g = (w @ np.exp(np.outer(h0 - s, mu))) * Wi_B                  # (n-1, 2)
+            z0 = np.linalg.solve(W, x0)
+            z = np.column_stack([lfilter([1.0], [1.0, -np.exp(m * h0)], np.r_[z0[j], g[:, j]])
+                                 for j, m in enumerate(mu)])
+            return z @ W.T
+        Phi = expm(self.A * h0)                 # K → 0: A is not diagonalisable (loop)
+        kern = np.stack([expm(self.A * (h0 - si)) @ self.B for si in s])  # (G, 2)
+        forcing = w @ kern                                                 # (n-1, 2)
         out = np.empty((t.size, 2))
-        out[0] = np.asarray(x0, dtype=float)
+        out[0] = x0
         for i in range(t.size - 1):
             out[i + 1] = Phi @ out[i] + forcing[i]
         return out

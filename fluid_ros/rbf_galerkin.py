@@ -292,7 +292,8 @@ class Plan:
         if key not in self._fidelity:
             model = self._ocp.model
             t = np.linspace(self.t0_min, self.t0_min + self.horizon_min, n_grid)
-            exact = model.response(self.x0, lambda tt: self.u_ml_min(tt) - v_ml_min, t)
+            # the raw expansion: the prediction was made under it (transcription fidelity)
+            exact = model.response(self.x0, lambda tt: self.u_raw_ml_min(tt) - v_ml_min, t)
             self._fidelity[key] = float(np.max(np.abs(self.bv_ml(t)
                                                       - model.blood_volume_ml(exact))))
         return self._fidelity[key]
