@@ -29,8 +29,6 @@ from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import expm
-from scipy.signal import lfilter
 
 FloatArray = NDArray[np.float64]
 
@@ -57,6 +55,7 @@ def require_range(name: str, value: float, lo: float, hi: float,
 @functools.lru_cache(maxsize=1024)
 def _zoh(model: 'BighamianModel', h_min: float) -> tuple[FloatArray, FloatArray]:
     """Matrix exponential of [[A h, B h], [0, 0]] (a frozen model is hashable)."""
+    from scipy.linalg import expm  # here: most node processes never need scipy
     M = np.zeros((3, 3))
     M[:2, :2] = model.A * h_min
     M[:2, 2] = model.B * h_min
@@ -143,6 +142,8 @@ class BighamianModel:
         w = np.asarray(w_of_t((t[:-1, None] + s[None, :]).ravel()), dtype=float)
         w = w.reshape(t.size - 1, gauss_points) * wq                      # (n-1, G)
         x0 = np.asarray(x0, dtype=float)
+        from scipy.linalg import expm
+        from scipy.signal import lfilter  # 0.6 s to import: only where it is used
         if self.K_per_min > 1e-3:      # W is ill-conditioned as K → 0 (error ~ eps/K)
             # A = W diag(μ) W⁻¹ with μ = (0, −K): in the modal coordinates z = W⁻¹x the
             # recursion z⁺ = e^{μh} z + Σ_q w_q e^{μ(h−s_q)} (W⁻¹B) w(t+s_q) decouples, and

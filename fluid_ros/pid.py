@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from fluid_ros.control import DEGRADED, OK, Controller, Decision
 from fluid_ros.measurement import GateResult, MeasurementGate
@@ -98,6 +97,7 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
          ti_td_ratio: float = 4.0, n_filter: float = 10.0,
          ms_max: float = 1.6) -> tuple[PidGains, dict[str, float]]:
     """Loop-shaping PID design; returns gains and the achieved margins."""
+    from scipy.optimize import brentq  # here: the pump and patient nodes never tune
     best: tuple[PidGains, dict[str, float]] | None = None
     target = math.radians(phase_margin_deg) - math.pi
     for wc in np.logspace(-3, math.log10(0.8 * math.pi / h), 120):
