@@ -262,7 +262,9 @@ class Plan:
         the raw expansion.
         """
         b = self._ocp.bounds
-        return np.clip(self.u_raw_ml_min(t_min), b.u_min_ml_min, b.u_max_ml_min)
+        u = self.u_raw_ml_min(t_min)            # a fresh array: clipped in place (np.clip's
+        np.maximum(u, b.u_min_ml_min, out=u)    # wrapper was 5 µs of every RHC step)
+        return np.minimum(u, b.u_max_ml_min, out=u)
 
     def state(self, t_min: ArrayLike) -> FloatArray:
         """Planned state (X1 [mL], X2 [mL/min]) at t, shape (n, 2)."""
