@@ -16,6 +16,7 @@ sensitivity Ms ≤ 1.6 (Åström & Hägglund's robust range 1.2–2.0).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -57,15 +58,16 @@ def _plant_response(model: BighamianModel, h: float, omega: np.ndarray) -> np.nd
 
 
 def _pid_response(kp: float, ki: float, kd: float, n_filter: float, h: float,
-                  omega: np.ndarray) -> np.ndarray:
+                  omega: np.ndarray, zi: np.ndarray | None = None) -> np.ndarray:
     """C(e^{jωh}) of the discrete law in :class:`PidController`.
 
     The loop transfer is the same whether the derivative acts on the error or,
     as in the controller, on the measurement (that only changes the set-point path).
+    ``zi`` = e^{−jωh} if the caller has it already (a fixed frequency grid).
     """
-    zi = np.exp(-1j * omega * h)
+    zi = np.exp(-1j * omega * h) if zi is None else zi
     c = kp + ki * h / (1.0 - zi)
-    if kd > 0.0:
+    if np.any(np.asarray(kd) > 0.0):        # scalars, or one candidate per ω (tune)
         td = kd / kp
         a = td / (td + n_filter * h)
         b = kd * n_filter / (td + n_filter * h)
@@ -73,11 +75,23 @@ def _pid_response(kp: float, ki: float, kd: float, n_filter: float, h: float,
     return c
 
 
-def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float]:
-    """Phase margin [deg], gain margin [dB], Ms and crossover ω_c [rad/min] of the loop."""
+@functools.lru_cache(maxsize=64)
+def _margin_grid(model: BighamianModel, h: float) -> tuple[np.ndarray, ...]:
+    """6,000 frequencies ω up to Nyquist, e^{−jωh} and G(e^{jωh}) on them.
+
+    The same for every gain candidate of a design (a frozen model is hashable); read-only.
+    """
     w = np.logspace(-5, math.log10(math.pi / h * 0.999), 6000)
-    L = (_pid_response(gains.kp, gains.ki, gains.kd, gains.n_filter, h, w)
-         * _plant_response(model, h, w))
+    out = (w, np.exp(-1j * w * h), _plant_response(model, h, w))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _loop(model: BighamianModel, gains: PidGains, h: float) -> tuple[np.ndarray, ...]:
+    """ω, the loop transfer L = C·G on the margin grid, |L|, Ms and (ω_c, phase margin)."""
+    w, zi, G = _margin_grid(model, h)
+    L = _pid_response(gains.kp, gains.ki, gains.kd, gains.n_filter, h, w, zi) * G
     mag = np.abs(L)
     ms = float(np.max(1.0 / np.abs(1.0 + L)))
     cross = np.nonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))[0]
@@ -87,6 +101,12 @@ def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float
         wc = float(np.interp(0.0, [-np.log(mag[i]), -np.log(mag[i + 1])], [w[i], w[i + 1]]))
         l_c = np.interp(wc, w, L.real) + 1j * np.interp(wc, w, L.imag)
         pm = float(180.0 + np.degrees(np.angle(l_c)))
+    return w, L, mag, ms, wc, pm
+
+
+def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float]:
+    """Phase margin [deg], gain margin [dB], Ms and crossover ω_c [rad/min] of the loop."""
+    _, L, mag, ms, wc, pm = _loop(model, gains, h)
     ph = np.unwrap(np.angle(L))
     pc = np.nonzero((ph[:-1] > -np.pi) & (ph[1:] <= -np.pi))[0]
     gm = float(-20 * np.log10(mag[pc[0]])) if pc.size else float('inf')
@@ -97,32 +117,44 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
          ti_td_ratio: float = 4.0, n_filter: float = 10.0,
          ms_max: float = 1.6) -> tuple[PidGains, dict[str, float]]:
     """Loop-shaping PID design; returns gains and the achieved margins."""
-    from scipy.optimize import brentq  # here: the pump and patient nodes never tune
-    best: tuple[PidGains, dict[str, float]] | None = None
+    best: PidGains | None = None
     target = math.radians(phase_margin_deg) - math.pi
-    for wc in np.logspace(-3, math.log10(0.8 * math.pi / h), 120):
-        gp = _plant_response(model, h, np.array([wc]))[0]
+    wcs = np.logspace(-3, math.log10(0.8 * math.pi / h), 120)     # crossover candidates
+    gps = _plant_response(model, h, wcs)
 
-        def phase_err(log_ti: float, wc: float = wc, gp: complex = gp) -> float:
-            ti = math.exp(log_ti)
-            c = _pid_response(1.0, 1.0 / ti, ti / ti_td_ratio, n_filter, h, np.array([wc]))[0]
-            ang = np.angle(c * gp)
-            return float(np.angle(np.exp(1j * (ang - target))))
-        lo, hi = math.log(h), math.log(1e4 * h)
-        if phase_err(lo) * phase_err(hi) > 0.0:
-            continue
-        ti = math.exp(brentq(phase_err, lo, hi, xtol=1e-10))
+    def phase_err(log_ti: np.ndarray) -> np.ndarray:
+        """Loop phase at each ω_c minus the target, wrapped to (−π, π], per candidate."""
+        ti = np.exp(log_ti)
+        c = _pid_response(1.0, 1.0 / ti, ti / ti_td_ratio, n_filter, h, wcs)
+        return np.angle(np.exp(1j * (np.angle(c * gps) - target)))
+
+    # T_i for every candidate at once: bisection of the bracket [h, 1e4 h] to 1e-13 in
+    # log T_i (the earlier per-candidate brentq asked for 1e-10). A sign change that is
+    # the phase wrap at ±π, not a root, is dropped.
+    lo, hi = np.full(wcs.size, math.log(h)), np.full(wcs.size, math.log(1e4 * h))
+    f_lo = phase_err(lo)
+    bracketed = f_lo * phase_err(hi) <= 0.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        f_mid = phase_err(mid)
+        left = f_lo * f_mid <= 0.0
+        hi, lo = np.where(left, mid, hi), np.where(left, lo, mid)
+        f_lo = np.where(left, f_lo, f_mid)
+    log_ti = 0.5 * (lo + hi)
+    is_root = bracketed & (np.abs(phase_err(log_ti)) < 1e-6)
+    for wc, gp, lt in zip(wcs[is_root], gps[is_root], log_ti[is_root]):
+        ti = math.exp(lt)
         c = _pid_response(1.0, 1.0 / ti, ti / ti_td_ratio, n_filter, h, np.array([wc]))[0]
         kp = 1.0 / abs(c * gp)
         if not (0 < kp < 100 and kp * ti / ti_td_ratio <= 1000):
             continue
         gains = PidGains(kp, kp / ti, kp * ti / ti_td_ratio, n_filter)
-        m = margins(model, gains, h)
-        if m['ms'] <= ms_max and abs(m['phase_margin_deg'] - phase_margin_deg) < 1.0:
-            best = (gains, m)
+        _, _, _, ms, _, pm = _loop(model, gains, h)      # the gain margin only for the pick
+        if ms <= ms_max and abs(pm - phase_margin_deg) < 1.0:
+            best = gains
     if best is None:
         raise ParameterError('pid: no design meets the phase margin and Ms targets')
-    return best
+    return best, margins(model, best, h)
 
 
 class PidController(Controller):
