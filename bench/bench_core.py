@@ -12,8 +12,8 @@ Every repetition runs each contender once, in turn (interleaved), so load drifts
 of them alike. Prints min / median / max over the repetitions of each one's median step,
 its p99 over all steps, the ratios of medians, and the machine's load average next to
 the numbers. Then whole runs: an in-process 60-min paper run (controller construction
-and closed loop) and ``fluid-ros simulate --scenario paper`` end to end (process start
-included). Not a test: the numbers vary with load.
+and closed loop), PID tuning, and ``fluid-ros simulate --scenario paper`` end to end
+(process start included). Not a test: the numbers vary with load.
 
     python bench/bench_core.py [--reps N]
 """
@@ -125,6 +125,16 @@ def whole_runs(params, reps: int) -> None:
     b_ms, l_ms = np.median(build) * 1e3, np.median(loop) * 1e3
     print(f'  controller construction (horizons prepared)  median {b_ms:7.1f} ms')
     print(f'  closed loop (controller + simulation)        median {l_ms:7.1f} ms'
+          '   (target <= 20 ms)')
+    from fluid_ros import pid
+    model, h = assembly.controller_model(params), params['scenario.control_period_min']
+    tune = []
+    for _ in range(reps):
+        pid._margin_grid.cache_clear()          # cold: nothing of a previous design reused
+        t0 = time.perf_counter()
+        pid.tune(model, h)
+        tune.append(time.perf_counter() - t0)
+    print(f'  PID tuning (loop shaping, cold)              median {np.median(tune) * 1e3:7.1f} ms'
           '   (target <= 20 ms)')
     exe = shutil.which('fluid-ros') or os.path.join(os.path.dirname(sys.executable), 'fluid-ros')
     wall = []
