@@ -95,7 +95,9 @@ class BloodVolumeObserver:
         S = float(self.P[0, 0] + self.R)
         K = self.P[:, 0] / S
         self.z = self.z + K * innov
-        # Joseph form: stays symmetric positive semidefinite.
-        IKH = np.eye(self.z.size) - np.outer(K, self.H[0])
-        self.P = IKH @ self.P @ IKH.T + self.R * np.outer(K, K)
+        # Joseph form: stays symmetric positive semidefinite. H = [1 0 …], so K Hᵀ only
+        # has its first column: I − K H is the identity less K in column 0.
+        IKH = np.eye(self.z.size)
+        IKH[:, 0] -= K
+        self.P = IKH @ self.P @ IKH.T + self.R * (K[:, None] * K[None, :])
         return innov

@@ -277,11 +277,19 @@ class Plan:
         """Predicted blood volume V_B(t) [mL]."""
         return self._ocp.model.V_B0_ml + self.state(t_min)[:, 0]
 
-    def mean_rate_ml_min(self, t_start_min: float, t_end_min: float) -> float:
-        """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min]."""
-        s, w = _GL16
-        t = 0.5 * (t_end_min - t_start_min) * (s + 1.0) + t_start_min
-        return float(0.5 * np.dot(w, self.u_ml_min(t)))
+    def mean_rate_ml_min(self, t_start_min: float, t_end_min: float | None = None) -> float:
+        """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min].
+
+        16-point Gauss–Legendre of û held within the bounds; without t_end, the rate at
+        t_start. The basis is cached per (T, t_start − t0, t_end − t0): every RHC step
+        asks for its first period and the previous plan's rate now.
+        """
+        B, w = self._ocp.gauss_basis(self.horizon_min, t_start_min - self.t0_min,
+                                     None if t_end_min is None else t_end_min - self.t0_min)
+        b = self._ocp.bounds
+        u = B @ self.u_nodes_ml_min
+        return float(w @ np.minimum(np.maximum(u, b.u_min_ml_min, out=u), b.u_max_ml_min,
+                                    out=u))
 
     def fidelity_ml(self, v_ml_min: float | None = None, n_grid: int = 501) -> float:
         """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û − v.
@@ -336,7 +344,7 @@ class DaqpSolver:
                  x0: FloatArray | None = None, key: Any = None,
                  **_warm: Any) -> dict[str, Any]:
         bu, bl = np.concatenate([ubx, uba]), np.concatenate([lbx, lba])
-        sense = np.where(bl == bu, self.EQUALITY, 0).astype(np.int32)
+        sense = (bl == bu).astype(np.int32) * self.EQUALITY
         if a is not self._a:            # another transcription: no workspace applies
             self._models.clear()
             self._a = a
@@ -344,7 +352,7 @@ class DaqpSolver:
             self._active = None
         warm = sense if self._active is None else np.maximum(sense, self._active)
         entry = self._models.get(key) if key is not None else None
-        if entry is None or not np.array_equal(entry[1], sense):
+        if entry is None or entry[1].tobytes() != sense.tobytes():
             model = self._setup(h, g, a, bu, bl, sense, warm, key)
         else:
             model = entry[0]
@@ -352,8 +360,7 @@ class DaqpSolver:
             model.update(f=np.array(g, dtype=np.float64), bupper=bu, blower=bl, sense=warm)
         x, fval, flag, info = model.solve()
         lam = np.asarray(info['lam'])
-        self._active = np.where(lam != 0.0, self.ACTIVE + self.LOWER * (lam < 0.0), 0
-                                ).astype(np.int32)
+        self._active = ((lam != 0.0) * self.ACTIVE + (lam < 0.0) * self.LOWER).astype(np.int32)
         self._stats = {'success': flag >= 1, 'return_status': _DAQP_EXIT.get(flag, str(flag)),
                        'iter_count': info['iterations']}
         return {'x': x, 'cost': fval, 'lam_x': lam[:self.n], 'lam_a': lam[self.n:]}
@@ -393,25 +400,19 @@ class DaqpSolver:
 class _HorizonTerms:
     """Everything of the condensed QP that depends on the horizon alone (h = T/2).
 
-    The states are affine in ū and in the two per-step scalars y₂₀ = X2(t0)/V_B0 and v̂:
-    c₁ = F₁ ū + y₂₀ a₁ + v̂ b₁,  c₂ = F₂ ū + y₂₀ a₂ + v̂ b₂ (see ``_build``).
+    The state coefficients are affine in ū and in the two per-step scalars
+    y₂₀ = X2(t0)/V_B0 and v̂: [c₁; c₂] = X [ū; y₂₀; v̂] (see ``_build``), and the relative
+    tracking error at the quadrature points for ū = 0 is e₀ = c₀ + s y₂₀ S_q a₁ + s v̂ S_q b₁
+    (a₁, b₁ the y₂₀ and v̂ columns of c₁'s map).
     """
 
-    F1: FloatArray
-    F2: FloatArray
-    a1: FloatArray
-    b1: FloatArray
-    a2: FloatArray
-    b2: FloatArray
-    SF1: FloatArray         # S_q F₁: relative-error sensitivity at the quadrature points / s
-    Sa1: FloatArray
-    Sb1: FloatArray
+    X: FloatArray           # (2N, N+2): [c₁; c₂] from [ū; y₂₀; v̂]
+    X_end: FloatArray       # (N+2,): S(τ=1) c₁ from [ū; y₂₀; v̂] (terminal cost)
     H_track: FloatArray     # tracking Hessian / s² (s = V_B0/V*)
     H_reg: FloatArray       # r_rate and dose-change terms
     H_relaxed: FloatArray   # r_rate term alone (the urgency rule drops the dose change)
-    r: FloatArray           # (S_q F₁)ᵀ w_q
-    Qa: FloatArray          # (S_q F₁)ᵀ diag(w_q) S_q a₁
-    Qb: FloatArray
+    G4: FloatArray          # (4, N): g = [2hq s c₀, 2hq s² y₂₀, 2hq s² v̂, −2h r u_ss] · G4
+    gram: FloatArray        # (3, 3): Σ_q w_q φφᵀ, φ = (1, S_q a₁, S_q b₁): Σ w e₀² = zᵀ gram z
 
 
 HORIZON_CACHE_SIZE = 256    # distinct horizons kept (a shrinking session has one per step)
@@ -476,6 +477,29 @@ class RbfGalerkinOcp:
         """R⁻¹ with values·R⁻¹ orthonormal in the quadrature inner product."""
         _, r = np.linalg.qr(np.sqrt(self.w_q)[:, None] * values_q)
         return np.linalg.solve(r, np.eye(r.shape[0]))
+
+    def gauss_basis(self, horizon_min: float, a_min: float,
+                    b_min: float | None = None) -> tuple[FloatArray, FloatArray]:
+        """ℓ_j at the 16 Gauss–Legendre points of [t0 + a, t0 + b] of a horizon T.
+
+        With the weights of the mean over that interval; without b, ℓ_j at t0 + a alone
+        (weight 1). Cached, LRU-bounded: every RHC step asks for the same few.
+        """
+        key = (horizon_min, a_min, b_min)
+        hit = self._gauss.get(key)
+        if hit is None:
+            if b_min is None:
+                t_rel, w = np.array([a_min]), np.ones(1)
+            else:
+                s, w = _GL16
+                t_rel, w = 0.5 * (b_min - a_min) * (s + 1.0) + a_min, 0.5 * w
+            hit = (self.control_basis(2.0 * t_rel / horizon_min - 1.0), w)
+            for arr in hit:
+                arr.setflags(write=False)
+            self._gauss[key] = hit
+            if len(self._gauss) > HORIZON_CACHE_SIZE:
+                self._gauss.popitem(last=False)
+        return hit
 
     def state_basis(self, tau: FloatArray) -> FloatArray:
         """Orthonormal state trial functions ψ̃_j(τ) (vanish at τ = −1)."""
@@ -548,7 +572,11 @@ class RbfGalerkinOcp:
         self._A_base.setflags(write=False)
         self._lba_base, self._uba_base = np.concatenate(lba), np.concatenate(uba)
         self._lbx, self._ubx = np.full(n, lo), np.full(n, hi)
+        self._C_all = np.vstack([np.eye(n), self._A_base])     # [ū; Aū]: one check product
+        self._C_all.setflags(write=False)
         self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
+        self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
+            OrderedDict()
         with _quiet_stdout():   # qpOASES prints a licence banner on first use
             self._solver = self._make_solver(n, self._A_base.shape[0], s.solver)
             self._solver(h=np.eye(n), g=np.zeros(n), a=np.zeros(self._A_base.shape),
@@ -587,7 +615,7 @@ class RbfGalerkinOcp:
                    volume_left_ml: float = math.inf) -> FloatArray:
         """Pack and validate the per-step parameter vector p."""
         x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (2,) or not np.all(np.isfinite(x0)):
+        if x0.shape != (2,) or not np.isfinite(x0).all():
             raise ParameterError(f'x0: expected two finite numbers, got {x0!r}')
         require_range('u_prev_ml_min', u_prev_ml_min, 0.0, self.bounds.u_max_ml_min)
         require_range('target_bv_ml', target_bv_ml, 500.0, 15000.0)
@@ -616,13 +644,15 @@ class RbfGalerkinOcp:
         F1, a1, b1 = X1[:, :n], X1[:, n], X1[:, n + 1]
         SF1, Sa1, Sb1 = self._Sq @ F1, self._Sq @ a1, self._Sq @ b1
         WSF1 = self.w_q[:, None] * SF1
+        phi = np.column_stack([np.ones_like(Sa1), Sa1, Sb1])
         sym = lambda m: 0.5 * (m + m.T)                  # noqa: E731 - exact symmetry for the QP
         terms = _HorizonTerms(
-            F1=F1, F2=X2[:, :n], a1=a1, b1=b1, a2=X2[:, n], b2=X2[:, n + 1],
-            SF1=SF1, Sa1=Sa1, Sb1=Sb1, H_track=sym(2.0 * h * w.q_track * (SF1.T @ WSF1)),
+            X=np.vstack([X1, X2]), X_end=self._S_end @ X1,
+            H_track=sym(2.0 * h * w.q_track * (SF1.T @ WSF1)),
             H_relaxed=sym(2.0 * h * w.r_rate * self._UWU),
             H_reg=sym(2.0 * h * w.r_rate * self._UWU + (2.0 * w.r_rate_change / h) * self._dUWdU),
-            r=WSF1.sum(axis=0), Qa=WSF1.T @ Sa1, Qb=WSF1.T @ Sb1)
+            G4=np.vstack([WSF1.sum(axis=0), WSF1.T @ Sa1, WSF1.T @ Sb1, self._vol_row]),
+            gram=phi.T @ (self.w_q[:, None] * phi))
         for arr in vars(terms).values():
             arr.setflags(write=False)
         self._terms[h] = terms
@@ -647,19 +677,18 @@ class RbfGalerkinOcp:
         s = vb0 / target
         c0 = (p[self.P_X1] - (target - vb0)) / target
         y20, v = p[self.P_X2] / vb0, p[self.P_V]
-        e0 = c0 + s * (y20 * T.Sa1 + v * T.Sb1)          # relative error at q for ū = 0
         H = s * s * T.H_track + (T.H_relaxed if relax else T.H_reg)
-        g = (2.0 * h * w.q_track * s) * (c0 * T.r + s * (y20 * T.Qa + v * T.Qb))
         # r_rate weighs the dose above the one that holds the target against the loss v̂
         # (u_ss = v̂, clipped to the bounds): penalising u itself would leave an offset
         # wherever holding the target needs a dose (offset-free MPC).
         u_ss = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min) / self._u_scale
-        g = g - 2.0 * h * w.r_rate * u_ss * self._vol_row
-        const = h * w.q_track * float(self.w_q @ e0 ** 2) + 2.0 * h * w.r_rate * u_ss ** 2
-        f1, f2 = y20 * T.a1 + v * T.b1, y20 * T.a2 + v * T.b2
+        z = np.array([c0, s * y20, s * v])               # e₀ = z · (1, S_q a₁, S_q b₁)
+        k = 2.0 * h * w.q_track * s
+        g = np.array([k * z[0], k * z[1], k * z[2], -2.0 * h * w.r_rate * u_ss]) @ T.G4
+        const = h * w.q_track * float(z @ T.gram @ z) + 2.0 * h * w.r_rate * u_ss ** 2
         if w.q_terminal > 0.0:
-            e_end0 = c0 + s * (self._S_end @ f1)
-            e_end = s * (self._S_end @ T.F1)
+            e_end0 = c0 + s * (y20 * T.X_end[-2] + v * T.X_end[-1])
+            e_end = s * T.X_end[:-2]
             H = H + 2.0 * w.q_terminal * np.outer(e_end, e_end)
             g = g + 2.0 * w.q_terminal * e_end0 * e_end
             const += w.q_terminal * e_end0 ** 2
@@ -674,7 +703,7 @@ class RbfGalerkinOcp:
         return {'h': H, 'g': g, 'a': self._A_base, 'lba': lba, 'uba': uba,
                 'lbx': self._lbx, 'ubx': self._ubx, 'const': const,
                 'key': (float(h), float(target), relax),      # what H depends on (DAQP)
-                'F': (T.F1, f1, T.F2, f2)}
+                'states': (T.X, y20, v)}
 
     def solve(self, t0_min: float, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
               horizon_min: float, v_hat_ml_min: float = 0.0,
@@ -711,7 +740,7 @@ class RbfGalerkinOcp:
                     self._backup = self._make_solver(*self._A_base.shape[::-1], 'ipopt')
                 sol, ub = self._solve_checked(self._backup, args, qp)
                 solver = f'ipopt (after {first})'
-        F1, f1, F2, f2 = qp['F']
+        X, y20, v = qp['states']
         elapsed = time.perf_counter() - t_start
         self._warm = ub
         self._lam_a = np.asarray(sol['lam_a']).ravel()
@@ -719,7 +748,7 @@ class RbfGalerkinOcp:
         return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
                     x0=np.asarray(x0, dtype=float).copy(),
                     u_nodes_ml_min=ub * self._u_scale,
-                    state_coeffs=np.vstack([F1 @ ub + f1, F2 @ ub + f2]),
+                    state_coeffs=(X @ np.concatenate([ub, (y20, v)])).reshape(2, -1),
                     cost=float(sol['cost']) + qp['const'], solve_time_s=elapsed,
                     solver=solver, _ocp=self,
                     v_hat_ml_min=float(v_hat_ml_min), relaxed=relax)
@@ -739,23 +768,30 @@ class RbfGalerkinOcp:
         """Independent verification: plugins do not all flag failure reliably."""
         if not stats.get('success', False):
             raise SolverFailure(f"{self.settings.solver}: {stats.get('return_status', 'failed')}")
-        if not np.all(np.isfinite(ub)):
+        if not np.isfinite(ub).all():
             raise SolverFailure(f'{self.settings.solver}: non-finite solution')
-        g = qp['a'] @ ub
-        viol = max(0.0, (qp['lba'] - g).max(), (g - qp['uba']).max(),
-                   (qp['lbx'] - ub).max(), (ub - qp['ubx']).max())
+        # [ū; Aū] against the stacked bounds (one product for this transcription's A)
+        g = self._C_all @ ub if qp['a'] is self._A_base else np.concatenate([ub, qp['a'] @ ub])
+        lo, hi = np.concatenate([qp['lbx'], qp['lba']]), np.concatenate([qp['ubx'], qp['uba']])
+        viol = max(0.0, float((lo - g).max()), float((g - hi).max()))
         if viol > 1e-6:
             raise SolverFailure(f'{self.settings.solver}: constraint violation {viol:.3g}')
 
-    def prepare_horizons(self, horizons_min: ArrayLike, target_bv_ml: float) -> None:
+    def prepare_horizons(self, horizons_min: ArrayLike, target_bv_ml: float,
+                         period_min: float | None = None) -> None:
         """Compute the terms of these horizons T [min] and target V* [mL] now.
 
-        E.g. every step of a shrinking session: the horizon terms and DAQP's
-        factorisation, so that no step pays for them; other horizons and targets stay lazy.
+        E.g. every step of a shrinking session: the horizon terms, DAQP's factorisation
+        and (given the control period Δ) the bases of the first dose and of û(t0 + Δ), so
+        that no step pays for them; other horizons and targets stay lazy.
         """
         for T in np.atleast_1d(np.asarray(horizons_min, dtype=float)):
             if T > 0.0:
                 self._horizon(float(T) / 2.0)
+                if period_min is not None:
+                    self.gauss_basis(float(T), 0.0, min(period_min, float(T)))
+                    if period_min <= T:
+                        self.gauss_basis(float(T), period_min)
                 if isinstance(self._solver, DaqpSolver):
                     p = self.parameters(np.zeros(2), 0.0, target_bv_ml, float(T))
                     self._solver.prepare(self.qp_matrices(p))

@@ -68,7 +68,7 @@ class RecedingHorizonController(Controller):
         if horizon_mode == 'shrinking':     # one horizon per control step: all known now
             steps = np.arange(round(self.session_end_min / self.period_min))
             self.ocp.prepare_horizons(self.session_end_min - steps * self.period_min,
-                                      self.target_bv_ml)
+                                      self.target_bv_ml, self.period_min)
 
     def horizon_at(self, t_min: float) -> float:
         """Horizon length T = t_f − t_0 [min] for a solve at t."""
@@ -104,9 +104,9 @@ class RecedingHorizonController(Controller):
         # Continuity with the plan being followed (paper: "the recent control as the
         # initial value"): the previous plan's û(t), else the last applied rate.
         prev = self.plan
-        u_prev = (float(prev.u_ml_min(t_min)[0]) if prev is not None
+        u_prev = (prev.mean_rate_ml_min(t_min) if prev is not None
                   and t_min <= prev.t0_min + prev.horizon_min else self.last_rate_ml_min)
-        u_prev = float(np.clip(u_prev, self.bounds.u_min_ml_min, self.bounds.u_max_ml_min))
+        u_prev = min(max(u_prev, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min)
         t_end = t_min + min(self.period_min, horizon)
         urgent = self.urgent(self.applied_rate_ml_min)
         why = [f'urgent: BV {est:.0f} mL > {self.urgency_deficit_ml:g} mL below target and '
