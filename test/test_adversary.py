@@ -145,8 +145,10 @@ def test_rogue_with_an_incompatible_qos_is_still_seen(tmp_path, reference):
 
 def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_min: float,
               attack: tuple[float, float] | None = None,
-              ctrl: str = 'rhc') -> tuple[dict, records.Record, str]:
+              ctrl: str = 'rhc') -> tuple[dict, records.Record, str, bool]:
+    """A paced run, optionally under attack; the last item: whether the rogue saw the pump."""
     out = tmp_path / f'paced{rate:g}'
+    reached = False
     args = ['--scenario', 'paper', '--controllers', ctrl, '--mode', 'paced', '--rate',
             str(rate), '--out', str(out), '--set', f'scenario.duration_min={duration_min}',
             '--set', f'scenario.control_period_min={period_min}']
@@ -156,10 +158,9 @@ def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_m
         rc = proc.returncode
     else:
         rc, log, _, reached = run_under_attack(d, args, *attack)
-        assert reached, 'the rogue never discovered the pump'
     assert rc == 0, log
     summary = json.loads((out / 'summary.json').read_text())['controllers'][ctrl]
-    return summary, records.from_bag(out / ctrl / 'bag')[ctrl], log
+    return summary, records.from_bag(out / ctrl / 'bag')[ctrl], log, reached
 
 
 def watchdog_trips(bag_dir: Path, ctrl: str) -> int:
@@ -176,7 +177,7 @@ def test_paced_runs_never_trip_the_watchdog_and_deliver_what_was_commanded(
     Here ×1 runs 15 s periods (3× the old 5 s timeout) with the PID, which doses at once.
     """
     d = fresh_domain()
-    s, rec, _ = paced_run(tmp_path, d, rate, duration_min, period_min, ctrl=ctrl)
+    s, rec, _, _ = paced_run(tmp_path, d, rate, duration_min, period_min, ctrl=ctrl)
     assert watchdog_trips(tmp_path / f'paced{rate:g}' / ctrl / 'bag', ctrl) == 0
     commanded = sum(dec['command_ml_min'] for dec in rec.decisions) * period_min
     assert commanded > 10.0
@@ -193,15 +194,23 @@ def test_rogue_publisher_paced(tmp_path, payload, period_s):
     u_max every 10 ms → 582 mL, every 1 s → 525 mL; NaN/negative/0 every 10 ms → 0.2–0.5 mL.
     The unattacked run delivered 218.5 mL.
     """
-    d = fresh_domain()
-    # ×10 as in the finding (6 s wall per period), 6 sim-min to keep CI short
-    attacked, rec, _ = paced_run(tmp_path, d, 10.0, 6.0, 1.0, (payload, period_s))
-    commanded = sum(dec['command_ml_min'] for dec in rec.decisions)
-    assert attacked['total_volume_ml'] == pytest.approx(commanded, rel=0.01)
     ref_p = scenarios.with_overrides(scenarios.load('paper'), [('scenario.duration_min', 6.0)])
     ref = sim.summary(sim.run(ref_p, 'rhc'), ref_p)
-    assert attacked['total_volume_ml'] == pytest.approx(ref['total_volume_ml'], rel=0.01)
-    assert authority_alarms(tmp_path / 'paced10' / 'rhc' / 'bag')
+    for attempt in range(3):
+        # ×10 as in the finding (6 s wall per period), 6 sim-min to keep CI short. Every
+        # attempt must dose as commanded and as the unattacked reference; it counts once
+        # the rogue has seen the pump (CI once saw no discovery in a whole 36 s run on a
+        # loaded machine: then there was no attack to judge, and a fresh domain is tried).
+        tmp = tmp_path / f'attempt{attempt}'
+        attacked, rec, _, reached = paced_run(tmp, fresh_domain(), 10.0, 6.0, 1.0,
+                                              (payload, period_s))
+        commanded = sum(dec['command_ml_min'] for dec in rec.decisions)
+        assert attacked['total_volume_ml'] == pytest.approx(commanded, rel=0.01)
+        assert attacked['total_volume_ml'] == pytest.approx(ref['total_volume_ml'], rel=0.01)
+        if reached:
+            assert authority_alarms(tmp / 'paced10' / 'rhc' / 'bag')
+            return
+    pytest.fail('the rogue never discovered the pump in 3 runs')
 
 
 def test_replay_into_a_live_namespace_is_refused(tmp_path):

@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 3600000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 542
+  message_count: 602
   topics_with_message_count:
   - topic_metadata:
       name: /rhc/patient/blood_volume
@@ -134,6 +134,24 @@ rosbag2_bagfile_information:
       type_description_hash: ''
     message_count: 60
   - topic_metadata:
+      name: /rhc/controller/estimate
+      type: std_msgs/msg/Float64MultiArray
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 100
+        reliability: reliable
+        durability: volatile
+        deadline: &id008
+          sec: 9223372036
+          nsec: 854775807
+        lifespan: *id008
+        liveliness: automatic
+        liveliness_lease_duration: *id008
+        avoid_ros_namespace_conventions: false
+      type_description_hash: ''
+    message_count: 60
+  - topic_metadata:
       name: /diagnostics
       type: diagnostic_msgs/msg/DiagnosticArray
       serialization_format: cdr
@@ -142,12 +160,12 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: transient_local
-        deadline: &id008
+        deadline: &id009
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id008
+        lifespan: *id009
         liveliness: automatic
-        liveliness_lease_duration: *id008
+        liveliness_lease_duration: *id009
         avoid_ros_namespace_conventions: false
       type_description_hash: ''
     message_count: 121
@@ -161,6 +179,6 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 3600000000000
-    message_count: 542
+    message_count: 602
   custom_data: {}
   ros_distro: kilted
