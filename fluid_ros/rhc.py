@@ -65,10 +65,12 @@ class RecedingHorizonController(Controller):
         self.plans: list[Plan] = []
         self._t_last: float | None = None
         self.keep_plans = True
-        if horizon_mode == 'shrinking':     # one horizon per control step: all known now
-            steps = np.arange(round(self.session_end_min / self.period_min))
-            self.ocp.prepare_horizons(self.session_end_min - steps * self.period_min,
-                                      self.target_bv_ml, self.period_min)
+        # the horizons the steps will use, known now: one per step of a shrinking session,
+        # one for a moving horizon (a target changed at run time is prepared lazily)
+        steps = np.arange(round(self.session_end_min / self.period_min))
+        self.ocp.prepare_horizons(self.session_end_min - steps * self.period_min
+                                  if horizon_mode == 'shrinking' else [self.horizon_min],
+                                  self.target_bv_ml, self.period_min)
 
     def horizon_at(self, t_min: float) -> float:
         """Horizon length T = t_f − t_0 [min] for a solve at t."""
