@@ -277,15 +277,21 @@ class Plan:
         """Predicted blood volume V_B(t) [mL]."""
         return self._ocp.model.V_B0_ml + self.state(t_min)[:, 0]
 
-    def mean_rate_ml_min(self, t_start_min: float, t_end_min: float | None = None) -> float:
+    def mean_rate_ml_min(self, t_start_min: float, t_end_min: float) -> float:
         """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min].
 
-        16-point Gauss–Legendre of û held within the bounds; without t_end, the rate at
-        t_start. The basis is cached per (T, t_start − t0, t_end − t0): every RHC step
-        asks for its first period and the previous plan's rate now.
+        16-point Gauss–Legendre of û held within the bounds, the basis cached per
+        (T, t_start − t0, t_end − t0): every RHC step asks for its first period.
         """
-        B, w = self._ocp.gauss_basis(self.horizon_min, t_start_min - self.t0_min,
-                                     None if t_end_min is None else t_end_min - self.t0_min)
+        return self._weighted_rate(t_start_min, t_end_min)
+
+    def rate_at_ml_min(self, t_min: float) -> float:
+        """û(t) held within the bounds at one instant [mL/min] (cached basis, as above)."""
+        return self._weighted_rate(t_min, None)
+
+    def _weighted_rate(self, a_min: float, b_min: float | None) -> float:
+        B, w = self._ocp.gauss_basis(self.horizon_min, a_min - self.t0_min,
+                                     None if b_min is None else b_min - self.t0_min)
         b = self._ocp.bounds
         u = B @ self.u_nodes_ml_min
         return float(w @ np.minimum(np.maximum(u, b.u_min_ml_min, out=u), b.u_max_ml_min,
@@ -326,7 +332,7 @@ class DaqpSolver:
     kept per key (bounded LRU), and each solve only updates f and the bounds. The warm
     start is the previous solve's active set (DAQP's ``sense`` flags: 1 active, +2 at
     the lower bound, 5 equality), whatever its key. A call without ``x0`` (the first
-    solve, the cold retry) starts from no active set.
+    solve, the cold retry) starts from no active set and a fresh workspace for its key.
     """
 
     ACTIVE, LOWER, EQUALITY = 1, 2, 5
@@ -348,8 +354,9 @@ class DaqpSolver:
         if a is not self._a:            # another transcription: no workspace applies
             self._models.clear()
             self._a = a
-        if x0 is None:                  # cold: no active set carried over
+        if x0 is None:                  # cold: no active set, a fresh workspace
             self._active = None
+            self._models.pop(key, None)
         warm = sense if self._active is None else np.maximum(sense, self._active)
         entry = self._models.get(key) if key is not None else None
         if entry is None or entry[1].tobytes() != sense.tobytes():

@@ -106,7 +106,7 @@ class RecedingHorizonController(Controller):
         # Continuity with the plan being followed (paper: "the recent control as the
         # initial value"): the previous plan's û(t), else the last applied rate.
         prev = self.plan
-        u_prev = (prev.mean_rate_ml_min(t_min) if prev is not None
+        u_prev = (prev.rate_at_ml_min(t_min) if prev is not None
                   and t_min <= prev.t0_min + prev.horizon_min else self.last_rate_ml_min)
         u_prev = min(max(u_prev, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min)
         t_end = t_min + min(self.period_min, horizon)
