@@ -348,8 +348,11 @@ class DaqpSolver:
     def __call__(self, h: FloatArray, g: FloatArray, a: FloatArray, lba: FloatArray,
                  uba: FloatArray, lbx: FloatArray, ubx: FloatArray,
                  x0: FloatArray | None = None, key: Any = None,
+                 lo: FloatArray | None = None, hi: FloatArray | None = None,
                  **_warm: Any) -> dict[str, Any]:
-        bu, bl = np.concatenate([ubx, uba]), np.concatenate([lbx, lba])
+        # DAQP's bounds: simple bounds first, then the rows of A (given stacked, or built)
+        bl = np.concatenate([lbx, lba]) if lo is None else lo
+        bu = np.concatenate([ubx, uba]) if hi is None else hi
         sense = (bl == bu).astype(np.int32) * self.EQUALITY
         if a is not self._a:            # another transcription: no workspace applies
             self._models.clear()
@@ -580,6 +583,8 @@ class RbfGalerkinOcp:
         self._lba_base, self._uba_base = np.concatenate(lba), np.concatenate(uba)
         self._lbx, self._ubx = np.full(n, lo), np.full(n, hi)
         self._C_all = np.vstack([np.eye(n), self._A_base])     # [ū; Aū]: one check product
+        self._lo_base = np.concatenate([self._lbx, self._lba_base])
+        self._hi_base = np.concatenate([self._ubx, self._uba_base])
         self._C_all.setflags(write=False)
         self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
         self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
@@ -699,16 +704,20 @@ class RbfGalerkinOcp:
             H = H + 2.0 * w.q_terminal * np.outer(e_end, e_end)
             g = g + 2.0 * w.q_terminal * e_end0 * e_end
             const += w.q_terminal * e_end0 ** 2
-        lba, uba = self._lba_base.copy(), self._uba_base.copy()
+        # bounds of [ū; Aū] in one array each (DAQP's layout and the check's); the CasADi
+        # names are views into them
+        n = self._lbx.size
+        lo, hi = self._lo_base.copy(), self._hi_base.copy()
         if self._row_cont is not None:
+            r = n + self._row_cont
             if relax:                                   # û(t0) free within the rate bounds
-                lba[self._row_cont], uba[self._row_cont] = self._lbx[0], self._ubx[0]
+                lo[r], hi[r] = self._lbx[0], self._ubx[0]
             else:
-                lba[self._row_cont] = uba[self._row_cont] = p[self.P_UPREV] / self._u_scale
+                lo[r] = hi[r] = p[self.P_UPREV] / self._u_scale
         if self._row_vol is not None:       # h·u_max·∫ℓ ū dτ ≤ V_left, A kept constant
-            uba[self._row_vol] = p[self.P_VLEFT] / (h * self._u_scale)
-        return {'h': H, 'g': g, 'a': self._A_base, 'lba': lba, 'uba': uba,
-                'lbx': self._lbx, 'ubx': self._ubx, 'const': const,
+            hi[n + self._row_vol] = p[self.P_VLEFT] / (h * self._u_scale)
+        return {'h': H, 'g': g, 'a': self._A_base, 'lba': lo[n:], 'uba': hi[n:],
+                'lbx': lo[:n], 'ubx': hi[:n], 'lo': lo, 'hi': hi, 'const': const,
                 'key': (float(h), float(target), relax),      # what H depends on (DAQP)
                 'states': (T.X, y20, v)}
 
@@ -762,7 +771,8 @@ class RbfGalerkinOcp:
 
     def _solve_checked(self, fn: ca.Function | DaqpSolver, args: dict[str, Any],
                        qp: dict[str, Any]) -> tuple[dict[str, Any], FloatArray]:
-        extra = {'key': qp['key']} if isinstance(fn, DaqpSolver) else {}
+        extra = ({k: qp[k] for k in ('key', 'lo', 'hi')} if isinstance(fn, DaqpSolver)
+                 else {})
         try:
             sol = fn(**args, **extra)
         except (RuntimeError, ValueError) as exc:   # some raise instead of flagging
@@ -779,7 +789,7 @@ class RbfGalerkinOcp:
             raise SolverFailure(f'{self.settings.solver}: non-finite solution')
         # [ū; Aū] against the stacked bounds (one product for this transcription's A)
         g = self._C_all @ ub if qp['a'] is self._A_base else np.concatenate([ub, qp['a'] @ ub])
-        lo, hi = np.concatenate([qp['lbx'], qp['lba']]), np.concatenate([qp['ubx'], qp['uba']])
+        lo, hi = qp['lo'], qp['hi']
         viol = max(0.0, float((lo - g).max()), float((g - hi).max()))
         if viol > 1e-6:
             raise SolverFailure(f'{self.settings.solver}: constraint violation {viol:.3g}')

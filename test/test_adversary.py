@@ -81,8 +81,8 @@ def attacked_lockstep(tmp_path: Path, payload: float, reference: dict,
         d = fresh_domain()
         out = tmp_path / f'run{attempt}'
         rc, log, sent, _ = run_under_attack(
-            d, ['--scenario', 'paper', '--controllers', 'rhc', '--out', str(out)],
-            payload, 0.01, qos=qos)
+            d, ['--scenario', 'paper', '--controllers', 'rhc', '--out', str(out),
+                '--set', f'scenario.duration_min={ATTACK_MIN:g}'], payload, 0.01, qos=qos)
         if rc != 0 and _only_a_native_recorder_crash(log):
             # Seen once in ~30 flooded runs: the recorder died of SIGSEGV inside rclpy (the
             # faulthandler stack is in its log). The loop is not the recorder; this attempt
@@ -113,9 +113,16 @@ def authority_alarms(bag_dir: Path) -> list[str]:
             and st.level in (c.ERROR, c.ERROR[0]) and 'command authority' in st.message]
 
 
+# The attacked lockstep session: the paper scenario, 180 steps. A 60-step lockstep session
+# now lasts about a second after start-up, shorter than a rogue's DDS discovery can take on
+# a loaded machine (CI once saw no alarm in 3 attempts): the window is made 3x wider.
+ATTACK_MIN = 180.0
+
+
 @pytest.fixture(scope='module')
 def reference() -> dict:
-    p = scenarios.load('paper')
+    p = scenarios.with_overrides(scenarios.load('paper'),
+                                 [('scenario.duration_min', ATTACK_MIN)])
     return sim.summary(sim.run(p, 'rhc'), p)
 
 
@@ -131,10 +138,11 @@ def test_rogue_publisher_lockstep_does_not_change_the_dose(tmp_path, reference, 
     assert not any('(writer /rhc/controller)' in a for a in alarms), alarms  # never the loop's own
     # Finding: under a command flood the bag kept 0 of 60 BV samples, 31 of 60 step
     # records, 1 of 60 decisions and no session end. The flood stays in its own queue.
+    n = round(ATTACK_MIN)                                   # one-minute steps
     rec = records.from_bag(out / 'rhc' / 'bag')['rhc']
-    assert len(rec.steps) == 60 and len(rec.decisions) == 60 and rec.complete
+    assert len(rec.steps) == n and len(rec.decisions) == n and rec.complete
     n_bv = sum(1 for _ in bag.read(out / 'rhc' / 'bag', topics={'/rhc/patient/blood_volume'}))
-    assert n_bv == 60
+    assert n_bv == n
 
 
 def test_rogue_with_an_incompatible_qos_is_still_seen(tmp_path, reference):
