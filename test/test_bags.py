@@ -270,8 +270,12 @@ def test_truncated_corrupted_and_missing_bags_give_clear_errors(tmp_path):
     corrupt = tmp_path / 'corrupt'
     shutil.copytree(good, corrupt)
     f = bag.mcap_file(corrupt)
+    from mcap.reader import make_reader
+    with open(f, 'rb') as fh:                 # where the first chunk is, by the mcap library
+        chunk = make_reader(fh).get_summary().chunk_indexes[0]
+    mid = chunk.chunk_start_offset + chunk.chunk_length // 2
     b = bytearray(f.read_bytes())
-    for i in range(len(b) // 2, len(b) // 2 + 64):     # inside a message chunk
+    for i in range(mid, mid + 64):                       # inside a message chunk
         b[i] ^= 0xFF
     f.write_bytes(bytes(b))
     for path, match in ((trunc, 'truncated'), (corrupt, 'corrupted'),

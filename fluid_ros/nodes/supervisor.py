@@ -2,7 +2,8 @@
 
 In the style of nav2's lifecycle manager: at start-up ``configure`` then ``activate`` the
 ``pump`` of its namespace (``pump/change_state``), within
-``supervisor.activate_timeout_s``. It watches ``pump/transition_event``; a pump that
+``supervisor.activate_timeout_s``; a request left without an answer for 2 s is settled
+by asking the pump's state (``pump/get_state``). It watches ``pump/transition_event``; a pump that
 deactivated itself (a device fault) is re-activated every second while
 ``supervisor.resume_after_fault`` — the pump accepts ``activate`` only when the device is
 healthy, and doses again only at the next valid command. Exit status: 3 if the pump
@@ -15,13 +16,18 @@ from __future__ import annotations
 import time
 
 from lifecycle_msgs.msg import State, Transition, TransitionEvent
-from lifecycle_msgs.srv import ChangeState
+from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.task import Future
 
 from fluid_ros import graph
 from fluid_ros.nodes import common as c
 
 RETRY_S = 1.0
+# A request with neither a response nor the pump's transition event after this long is
+# checked against the pump's own state (get_state). Seen under load: the pump's response
+# was lost ("failed to send response (timeout)": the reply path not yet matched) *and* its
+# transition event was missed, and the loop never started.
+RESPONSE_TIMEOUT_S = 2.0
 
 
 class SupervisorNode(c.FluidNode):
@@ -30,6 +36,9 @@ class SupervisorNode(c.FluidNode):
     def __init__(self) -> None:
         super().__init__(graph.SUPERVISOR, ('supervisor',))
         self.client = self.create_client(ChangeState, f'{graph.PUMP}/change_state')
+        self.state_client = self.create_client(GetState, f'{graph.PUMP}/get_state')
+        self.query: Future | None = None
+        self.asked_at = 0.0
         self.create_subscription(TransitionEvent, f'{graph.PUMP}/transition_event',
                                  self.on_transition, 10)
         self.done, self.exit_code = Future(), 0
@@ -43,6 +52,24 @@ class SupervisorNode(c.FluidNode):
     def request(self, transition: int) -> None:
         self.pending = self.client.call_async(ChangeState.Request(
             transition=Transition(id=transition)))
+        self.asked_at = time.monotonic()
+
+    def ask_state(self) -> None:
+        """No answer in time: ask the pump where it is (idempotent, so safe to repeat)."""
+        self.pending = None
+        self.query = self.state_client.call_async(GetState.Request())
+        self.asked_at = time.monotonic()
+
+    def on_state(self, state_id: int) -> None:
+        """The pump's state from get_state: continue the start-up chain from there."""
+        if state_id == State.PRIMARY_STATE_ACTIVE and self.state in ('configuring',
+                                                                     'activating'):
+            self.state = 'active'
+            self.diagnose(c.OK, 'pump active')
+        elif state_id == State.PRIMARY_STATE_INACTIVE and self.state == 'configuring':
+            self.state = 'activating'                       # configure went through
+        elif state_id == State.PRIMARY_STATE_UNCONFIGURED and self.state == 'configuring':
+            self.request(Transition.TRANSITION_CONFIGURE)   # it never arrived: again
 
     def fail(self, why: str) -> None:
         self.diagnose(c.ERROR, why)
@@ -77,8 +104,22 @@ class SupervisorNode(c.FluidNode):
 
     def tick(self) -> None:
         now = time.monotonic()
+        if self.query is not None:
+            if self.query.done():
+                result, self.query = self.query.result(), None
+                if result is None:
+                    self.ask_state()
+                else:
+                    self.on_state(result.current_state.id)
+            elif now - self.asked_at > RESPONSE_TIMEOUT_S:
+                self.ask_state()                            # that answer was lost too
+            if self.query is not None or self.pending is not None:
+                return
         if self.pending is not None:
             if not self.pending.done():
+                if (now - self.asked_at > RESPONSE_TIMEOUT_S
+                        and self.state_client.service_is_ready()):
+                    self.ask_state()
                 return
             ok = bool(self.pending.result() and self.pending.result().success)
             self.pending = None
