@@ -269,3 +269,69 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
     assert any('12000.0 mL refused: outside the clinical range' in t for t in texts), texts
     assert any('nan mL refused' in t for t in texts), texts
     assert texts[-1] == 'target changed to 4800 mL by /t/clinician', texts
+
+
+def test_supervisor_settles_an_unanswered_transition_by_the_pumps_state(tmp_path):
+    """Finding (clean-clone CI): a lost configure response left the loop unstarted.
+
+    The pump's transition event was missed too, and the supervisor waited for ever. A
+    stand-in pump answers ``configure`` only after 4 s (the request has taken effect at
+    once) and publishes no transition event. The real supervisor must ask ``get_state``
+    after its 2 s, go on to ``activate``, and report the pump active well before the slow
+    answer would have come.
+    """
+    import threading
+
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import MultiThreadedExecutor
+
+    d = fresh_domain()
+    p = params_file(tmp_path)
+    nodes = Nodes(tmp_path, d)
+    calls: list[tuple[float, str]] = []
+    state = {'id': State.PRIMARY_STATE_UNCONFIGURED}
+    with ros_context(d, 'pump', '/t') as (node, _):
+        group = ReentrantCallbackGroup()
+
+        def change(req, res):
+            calls.append((time.monotonic(), f'change {req.transition.id}'))
+            if req.transition.id == Transition.TRANSITION_CONFIGURE:
+                state['id'] = State.PRIMARY_STATE_INACTIVE
+                time.sleep(4.0)                  # the answer comes late (or never, in CI)
+            elif req.transition.id == Transition.TRANSITION_ACTIVATE:
+                state['id'] = State.PRIMARY_STATE_ACTIVE
+            res.success = True
+            return res
+
+        def get(req, res):
+            calls.append((time.monotonic(), 'get_state'))
+            res.current_state = State(id=state['id'])
+            return res
+
+        node.create_service(ChangeState, 'pump/change_state', change, callback_group=group)
+        node.create_service(GetState, 'pump/get_state', get, callback_group=group)
+        diags: list[tuple[float, str]] = []
+        node.create_subscription(
+            DiagnosticArray, '/diagnostics',
+            lambda m: diags.extend((time.monotonic(), s.message) for s in m.status
+                                   if s.name == 't/supervisor'), c.QOS_DIAG)
+        ex = MultiThreadedExecutor(num_threads=3, context=node.context)
+        ex.add_node(node)
+        spinner = threading.Thread(target=ex.spin, daemon=True)
+        spinner.start()
+        nodes.start('supervisor', p)
+        try:
+            deadline = time.monotonic() + 30
+            while not any(m == 'pump active' for _, m in diags) and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            nodes.stop_all()
+            ex.shutdown()
+    active = [t for t, m in diags if m == 'pump active']
+    assert active, (calls, diags, nodes.log('supervisor'))
+    configure = next(t for t, k in calls if k == f'change {Transition.TRANSITION_CONFIGURE}')
+    assert any(k == 'get_state' for _, k in calls), calls
+    assert any(k == f'change {Transition.TRANSITION_ACTIVATE}' for _, k in calls), calls
+    assert active[0] - configure < 4.0, (calls, diags)    # not by the slow answer
