@@ -261,9 +261,15 @@ class Plan:
         check points is ≈ 1e-3 mL/min, and ``fine_grid_bound_violation`` measures it on
         the raw expansion.
         """
+        return self._clipped(self.u_raw_ml_min(t_min))
+
+    def _clipped(self, u: FloatArray) -> FloatArray:
+        """A fresh array of rates, held within [u_min, u_max] in place.
+
+        np.maximum/np.minimum with ``out``: np.clip's wrapper was 5 µs of every RHC step.
+        """
         b = self._ocp.bounds
-        u = self.u_raw_ml_min(t_min)            # a fresh array: clipped in place (np.clip's
-        np.maximum(u, b.u_min_ml_min, out=u)    # wrapper was 5 µs of every RHC step)
+        np.maximum(u, b.u_min_ml_min, out=u)
         return np.minimum(u, b.u_max_ml_min, out=u)
 
     def state(self, t_min: ArrayLike) -> FloatArray:
@@ -292,10 +298,7 @@ class Plan:
     def _weighted_rate(self, a_min: float, b_min: float | None) -> float:
         B, w = self._ocp.gauss_basis(self.horizon_min, a_min - self.t0_min,
                                      None if b_min is None else b_min - self.t0_min)
-        b = self._ocp.bounds
-        u = B @ self.u_nodes_ml_min
-        return float(w @ np.minimum(np.maximum(u, b.u_min_ml_min, out=u), b.u_max_ml_min,
-                                    out=u))
+        return float(w @ self._clipped(B @ self.u_nodes_ml_min))
 
     def fidelity_ml(self, v_ml_min: float | None = None, n_grid: int = 501) -> float:
         """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û − v.
@@ -353,10 +356,8 @@ class DaqpSolver:
         # DAQP's bounds: simple bounds first, then the rows of A (given stacked, or built)
         bl = np.concatenate([lbx, lba]) if lo is None else lo
         bu = np.concatenate([ubx, uba]) if hi is None else hi
-        sense = (bl == bu).astype(np.int32) * self.EQUALITY
-        if a is not self._a:            # another transcription: no workspace applies
-            self._models.clear()
-            self._a = a
+        sense = self._sense(bl, bu)
+        self._adopt(a)
         if x0 is None:                  # cold: no active set, a fresh workspace
             self._active = None
             self._models.pop(key, None)
@@ -389,17 +390,23 @@ class DaqpSolver:
                 self._models.popitem(last=False)
         return model
 
+    def _sense(self, bl: FloatArray, bu: FloatArray) -> NDArray[np.int32]:
+        """DAQP's constraint types: equality where the bounds coincide, else inequality."""
+        return (bl == bu).astype(np.int32) * self.EQUALITY
+
+    def _adopt(self, a: FloatArray) -> None:
+        """Another transcription (another A): no workspace and no active set applies."""
+        if a is not self._a:
+            self._models.clear()
+            self._a, self._active = a, None
+
     def prepare(self, qp: dict[str, Any]) -> None:
         """Set up (factorise) the workspace of ``qp['key']`` ahead of its first solve."""
         if qp['key'] in self._models:
             return
-        if qp['a'] is not self._a:
-            self._models.clear()
-            self._a, self._active = qp['a'], None
-        bu = np.concatenate([qp['ubx'], qp['uba']])
-        bl = np.concatenate([qp['lbx'], qp['lba']])
-        sense = np.where(bl == bu, self.EQUALITY, 0).astype(np.int32)
-        self._setup(qp['h'], qp['g'], qp['a'], bu, bl, sense, sense, qp['key'])
+        self._adopt(qp['a'])
+        sense = self._sense(qp['lo'], qp['hi'])
+        self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], sense, sense, qp['key'])
 
     def stats(self) -> dict[str, Any]:
         """As ``casadi.Function.stats()``: success, return_status, iter_count."""
