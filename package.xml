@@ -23,7 +23,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-serial</exec_depend>
-  <!-- casadi, mcap and rosbags are not in rosdep's base keys: pip-installed (see README). -->
+  <!-- casadi, mcap, rosbags and foxglove-sdk are not in rosdep's base keys: pip-installed (see README). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -34,6 +34,7 @@ setup(
         ('share/' + PACKAGE + '/config/cohorts', glob('config/cohorts/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
         ('share/' + PACKAGE + '/msg_docs', glob('msg_docs/*.md')),
+        ('share/' + PACKAGE + '/foxglove', glob('foxglove/*.json')),
     ],
     python_requires='>=3.10',
     install_requires=[
@@ -53,12 +54,14 @@ setup(
         'threadpoolctl==3.8.0',     # single-threaded BLAS in every process (fluid_ros/blas.py)
         'dask==2026.8.0',           # fluid-ros trial --scheduler: a Dask distributed cluster
         'distributed==2026.8.0',
+        'foxglove-sdk==0.30.3',     # fluid-ros launch --live: the Foxglove WebSocket server
     ],
     extras_require={
         'ros-wheels': ROS_WHEELS,
         # colcon + ament_package: the test that builds the package the way a ROS 2 user does
         'test': ['pytest>=8', 'ruff==0.17.7', 'control==0.10.2', 'colcon-core==0.21.3',
-                 'colcon-ros==0.5.0', 'ros-ament-package==0.17.2'],
+                 'colcon-ros==0.5.0', 'ros-ament-package==0.17.2',
+                 'websockets==17.4'],        # the live-view test's Foxglove client
         'bench': ['do-mpc==5.1.2'],
     },
     zip_safe=True,

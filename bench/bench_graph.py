@@ -13,6 +13,7 @@ import json
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -49,7 +50,41 @@ def lockstep_once(tmp: Path) -> tuple[float, dict[str, float]]:
     return wall, session
 
 
-def paced_latency(tmp: Path, rate: float, minutes: float) -> np.ndarray:
+def watch_everything(port: int, stop: threading.Event, counted: list[int]) -> None:
+    """A Foxglove client subscribed to every channel of the live view (so it does work)."""
+    import asyncio
+
+    import websockets
+
+    async def run() -> None:
+        for _ in range(200):
+            try:
+                ws = await websockets.connect(f'ws://127.0.0.1:{port}',
+                                              subprotocols=['foxglove.sdk.v1'], max_size=None)
+                break
+            except OSError:
+                await asyncio.sleep(0.1)
+        else:
+            return
+        async with ws:
+            while not stop.is_set():
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.5)
+                except (asyncio.TimeoutError, websockets.ConnectionClosed):
+                    if stop.is_set():
+                        return
+                    continue
+                if isinstance(frame, str):
+                    op = json.loads(frame)
+                    if op['op'] == 'advertise':
+                        await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                            {'id': ch['id'], 'channelId': ch['id']} for ch in op['channels']]}))
+                else:
+                    counted[0] += 1
+    asyncio.run(run())
+
+
+def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False) -> np.ndarray:
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
@@ -62,13 +97,26 @@ def paced_latency(tmp: Path, rate: float, minutes: float) -> np.ndarray:
                                  lambda m: meas.append(time.perf_counter()), c.QOS_DATA)
         node.create_subscription(Float64, '/rhc/infusion_rate/command',
                                  lambda m: cmd.append(time.perf_counter()), c.QOS_DATA)
+        port = 20000 + d
         proc = subprocess.Popen([sys.executable, '-m', 'fluid_ros.cli', 'launch',
                                  '--controllers', 'rhc', '--mode', 'paced', '--rate', str(rate),
                                  '--out', str(tmp / f'paced{d}'), '--domain-id', str(d),
-                                 '--set', f'scenario.duration_min={minutes}'], env=env,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                 '--set', f'scenario.duration_min={minutes}']
+                                + (['--live', '--live-port', str(port)] if live else []),
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        stop, counted = threading.Event(), [0]
+        client = threading.Thread(target=watch_everything, args=(port, stop, counted),
+                                  daemon=True)
+        if live:
+            client.start()
         while proc.poll() is None:
             ex.spin_once(timeout_sec=0.005)
+        stop.set()
+        if live:
+            client.join(5)
+            if counted[0] == 0:
+                raise SystemExit('--live: the Foxglove client received nothing')
     if proc.returncode != 0:
         raise SystemExit(f'paced launch failed:\n{proc.stdout.read()}')
     # Pair each command with the latest measurement before it, unless another command came
@@ -103,10 +151,19 @@ def main() -> None:
               f'(target <= 10 s)   ratio {np.median(walls) / np.median(inproc):6.1f}x')
         print(f'  graph, session only (first sample to end) median {np.median(sess):8.3f} s '
               f'  ratio {np.median(sess) / np.median(inproc):6.1f}x')
-        lat = paced_latency(tmp, args.paced_rate, args.paced_minutes) * 1e3
-        print(f'Paced mode (rate {args.paced_rate:g}, {args.paced_minutes:g} sim-min, RHC loop)')
-        print(f'  measurement -> command latency, n={lat.size}: median {np.median(lat):.2f} ms, '
-              f'p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms')
+        print(f'Paced mode (rate {args.paced_rate:g}, {args.paced_minutes:g} sim-min, RHC loop), '
+              'measurement -> command latency; live view off / on (a Foxglove client '
+              'subscribed to every channel), interleaved')
+        lat: dict[bool, list[np.ndarray]] = {False: [], True: []}
+        for _ in range(args.reps):
+            for on in (False, True):
+                lat[on].append(paced_latency(tmp, args.paced_rate, args.paced_minutes, on) * 1e3)
+        for on in (False, True):
+            a = np.concatenate(lat[on])
+            print(f"  live {'on ' if on else 'off'}  n={a.size}: median {np.median(a):.2f} ms, "
+                  f'p99 {np.percentile(a, 99):.2f} ms, max {a.max():.2f} ms')
+        ratio = np.median(np.concatenate(lat[True])) / np.median(np.concatenate(lat[False]))
+        print(f'  median latency on / off: {ratio:.3f} (target <= 1.10)')
 
 
 if __name__ == '__main__':

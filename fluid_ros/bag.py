@@ -15,6 +15,7 @@ unfinished file into a complete bag (``fluid-ros bag-recover``).
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import struct
@@ -88,6 +89,25 @@ def message_definition(full_type: str) -> str:
     return '\n'.join(parts) + '\n'
 
 
+class _Dumper(yaml.SafeDumper):
+    """YAML as rosbag2 writes it: no anchors or aliases for repeated values."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def dump_yaml(doc: Any) -> str:
+    """Block YAML, keys in insertion order, no anchors/aliases (rosbag2 never writes them)."""
+    return yaml.dump(doc, Dumper=_Dumper, sort_keys=False)
+
+
+@functools.lru_cache(maxsize=None)
+def rihs01_hash(msg_type: str) -> str:
+    """RIHS01 type description hash of a ROS 2 Kilted message type (rosbags computes it)."""
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_KILTED).hash_rihs01(msg_type)
+
+
 def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth: int = 10,
              history: str = 'keep_last') -> str:
     """``offered_qos_profiles`` as rosbag2 stores it in MCAP channel metadata (YAML text)."""
@@ -96,7 +116,7 @@ def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth:
             'durability': durability, 'deadline': never, 'lifespan': never,
             'liveliness': 'automatic', 'liveliness_lease_duration': never,
             'avoid_ros_namespace_conventions': False}
-    return yaml.safe_dump([prof], sort_keys=False)
+    return dump_yaml([prof])
 
 
 QOS_DATA = qos_yaml(depth=100)                               # msg_docs/topics.md: data
@@ -159,10 +179,11 @@ class BagWriter:
         if msg_type not in self._schemas:
             self._schemas[msg_type] = self._mcap.register_schema(
                 msg_type, 'ros2msg', message_definition(msg_type).encode())
-        t = Topic(name, msg_type, qos or qos_yaml(), type_hash)
+        # a recorder that saw no publisher (or an in-process run) still fills in the hash
+        t = Topic(name, msg_type, qos or qos_yaml(), type_hash or rihs01_hash(msg_type))
         t.channel_id = self._mcap.register_channel(
             name, 'cdr', self._schemas[msg_type],
-            {'offered_qos_profiles': t.qos, 'topic_type_hash': type_hash})
+            {'offered_qos_profiles': t.qos, 'topic_type_hash': t.type_hash})
         self.topics[name] = t
         return t
 
@@ -242,13 +263,13 @@ class BagWriter:
         try:
             try:
                 self._mcap.add_metadata('rosbag2', {
-                    'serialized_metadata': yaml.safe_dump(info, sort_keys=False),
+                    'serialized_metadata': dump_yaml(info),
                     'ROS_DISTRO': info['ros_distro']})
                 self._mcap.finish()
             finally:
                 self._fh.close()
             tmp = self.path / 'metadata.yaml.tmp'
-            tmp.write_text(yaml.safe_dump(meta, sort_keys=False), encoding='utf-8')
+            tmp.write_text(dump_yaml(meta), encoding='utf-8')
             tmp.replace(self.path / 'metadata.yaml')
         except OSError as exc:
             # the chunks flushed so far are on disk: fluid-ros bag-recover rescues them

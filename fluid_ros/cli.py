@@ -132,7 +132,8 @@ def write_report(series: dict[str, Any], params: dict[str, Any], out: Path) -> N
     report.write_trajectory_csv(series, out / 'trajectory.csv')
     report.figure(series, params['scenario.target_bv_ml'],
                   f"{params['scenario.name']}: blood volume and infusion rate", out / 'figure.png',
-                  show_measured=params['sensor.noise'] != 'none')
+                  show_measured=params['sensor.noise'] != 'none',
+                  volume_cap_ml=assembly.volume_cap(params))
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -255,10 +256,17 @@ def cmd_launch(args: argparse.Namespace) -> int:
     env = launcher.ros_env(args.domain_id)
     print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="
           f"{env['ROS_DOMAIN_ID']}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
-    g = launcher.start(params, names, out, env)
+    if args.live and not 0 < args.live_port <= 65535:
+        raise ParameterError(f'--live-port: {args.live_port} is not a TCP port')
+    live = (args.live_host, args.live_port) if args.live else None
+    g = launcher.start(params, names, out, env, live=live)
+    if live is not None:
+        print(f'live view: ws://{live[0]}:{live[1]} (Foxglove: Open connection → Foxglove '
+              'WebSocket; layout foxglove/fluid_ros.json)')
     t0 = time.monotonic()
     try:
-        finished = launcher.wait_for_patients(g, launcher.session_timeout_s(params))
+        finished = launcher.wait_for_patients(g, launcher.session_timeout_s(params),
+                                              launcher.Progress(g, params))
     except KeyboardInterrupt:
         finished = False
     launcher.stop(g)
@@ -531,6 +539,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--pump', choices=('simulated', 'serial'), default=None,
                    help="pump backend (default: the scenario's pump.backend)")
     p.add_argument('--port', default=None, help='serial device for --pump serial')
+    p.add_argument('--live', action='store_true',
+                   help='serve the running graph to Foxglove (WebSocket; msg_docs/live.md)')
+    p.add_argument('--live-port', type=int, default=8765, help='--live: TCP port (8765)')
+    p.add_argument('--live-host', default='127.0.0.1',
+                   help='--live: address to bind (127.0.0.1: this machine only)')
     p.set_defaults(func=cmd_launch)
 
     p = sub.add_parser('report', help='metrics and figure from bags',

@@ -14,6 +14,7 @@ from pathlib import Path
 CONTROLLER_NODE: dict[str, str] = {'rhc': 'controller', 'pid': 'pid_controller'}
 CONTROLLER_NODES: tuple[str, ...] = tuple(CONTROLLER_NODE.values())
 PATIENT, PUMP, RECORDER, SUPERVISOR, REPLAY = 'patient', 'pump', 'recorder', 'supervisor', 'replay'
+LIVE = 'live'         # the Foxglove live view of every loop (nodes/live.py), outside the loops
 
 # Node name → executable (``ros2 run fluid_ros EXE``); the node name equals the executable.
 EXECUTABLES: dict[str, str] = {
@@ -24,6 +25,7 @@ EXECUTABLES: dict[str, str] = {
     SUPERVISOR: 'fluid_ros.nodes.supervisor:main',
     RECORDER: 'fluid_ros.nodes.recorder:main',
     REPLAY: 'fluid_ros.nodes.replay:main',
+    LIVE: 'fluid_ros.nodes.live:main',
     'pump_standin': 'fluid_ros.pump_standin:main',
 }
 
@@ -79,6 +81,9 @@ DELIVERED = 'pump/infusion_rate'
 INFUSED = 'pump/infused_volume'
 PLAN = 'controller/plan'
 ESTIMATE = 'controller/estimate'
+STEP = 'patient/step'                 # the run's records (records.py: one field per dimension)
+SESSION_END = 'patient/session_end'
+DECISION = 'controller/decision'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 
@@ -93,6 +98,9 @@ TOPICS: tuple[Topic, ...] = (
     Topic(INFUSED, F64, 'mL (cumulative delivered)', (PUMP,)),
     Topic(PLAN, F64A, 'see msg_docs/topics.md', (CONTROLLER_NODE['rhc'],)),
     Topic(ESTIMATE, F64A, 'min, mL, mL/min (msg_docs/topics.md)', CONTROLLER_NODES),
+    Topic(STEP, F64A, 'min, mL, mL/min (msg_docs/topics.md)', (PATIENT,)),
+    Topic(SESSION_END, F64A, 'min, mL, s (msg_docs/topics.md)', (PATIENT,)),
+    Topic(DECISION, F64A, 'min, mL/min, ms, mL (msg_docs/topics.md)', CONTROLLER_NODES),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', '-', (), QOS_DIAG),
 )
 TOPIC_BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}

@@ -53,7 +53,9 @@ class Graph:
                 and (names is None or p.name in names)]
 
     def loops(self) -> list[str]:
-        return list(dict.fromkeys(p.loop for p in self.procs))
+        """The control loops (a live view is not one: it ends with the last loop)."""
+        return list(dict.fromkeys(p.loop for p in self.procs
+                                  if p.name == f'{p.loop}/{graph.PATIENT}'))
 
 
 def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -89,8 +91,13 @@ def node_command(exe: str, namespace: str, params_file: Path,
 
 
 def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
-          env: Mapping[str, str], record: bool = True) -> Graph:
-    """Write OUT/params.yaml and start every node of every loop."""
+          env: Mapping[str, str], record: bool = True,
+          live: tuple[str, int] | None = None) -> Graph:
+    """Write OUT/params.yaml and start every node of every loop (and the live view).
+
+    ``live``: (host, port) of the Foxglove WebSocket server of ``nodes/live.py``; it starts
+    first, so that a client connecting early sees every loop from its first sample.
+    """
     out.mkdir(parents=True, exist_ok=True)
     (out / 'logs').mkdir(exist_ok=True)
     params_file = out / 'params.yaml'
@@ -98,6 +105,12 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
         scenarios.validate(dict(params)), header='Effective parameters of this launch.'),
         encoding='utf-8')
     g = Graph(out)
+    if live is not None:
+        loops = ','.join(controllers)
+        cmd = [sys.executable, '-m', 'fluid_ros.nodes', graph.LIVE, '--ros-args',
+               '--params-file', str(params_file), '-p', f'live.loops:=[{loops}]',
+               '-p', f'live.host:={live[0]}', '-p', f'live.port:={live[1]}']
+        _popen(g, f'{graph.LIVE}/{graph.LIVE}', cmd, out / 'logs' / f'{graph.LIVE}.log', env)
     for ctrl in controllers:
         ns = f'/{ctrl}'
         extras = {graph.RECORDER: ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
@@ -105,14 +118,16 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
                   graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}'],
                   graph.PATIENT: ['-p', f'graph.expect_recorder:={str(record).lower()}']}
         for exe in graph.loop_nodes(ctrl, record):
-            extra = extras.get(exe, [])
-            log = out / 'logs' / f'{ctrl}_{exe}.log'
-            fh = open(log, 'w')
-            popen = subprocess.Popen(node_command(exe, ns, params_file, extra), env=dict(env),
-                                     stdout=fh, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
-            g.procs.append(Proc(f'{ctrl}/{exe}', popen, log))
+            _popen(g, f'{ctrl}/{exe}', node_command(exe, ns, params_file, extras.get(exe, [])),
+                   out / 'logs' / f'{ctrl}_{exe}.log', env)
     return g
+
+
+def _popen(g: Graph, name: str, cmd: list[str], log: Path, env: Mapping[str, str]) -> None:
+    with open(log, 'w') as fh:           # the child keeps its own descriptor
+        popen = subprocess.Popen(cmd, env=dict(env), stdout=fh, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+    g.procs.append(Proc(name, popen, log))
 
 
 RECORDER_DRAIN_TIMEOUT_S = 15.0
@@ -157,7 +172,104 @@ def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
             time.sleep(0.05)
 
 
-def wait_for_patients(g: Graph, timeout_s: float) -> bool:
+class Progress:
+    """A live line per loop while the graph runs, read from the nodes' own output.
+
+    The patient prints ``progress t_min=… true_bv_ml=… measured_bv_ml=… dose_ml_min=…`` per
+    control period and every node ``health <level> <message>`` when its health changes
+    (nodes/common.py); this reads the new lines of the patient's and the pump's logs. On a
+    terminal: one tqdm bar per loop; otherwise a plain line per loop every ``every_s``.
+    """
+
+    def __init__(self, g: Graph, params: Mapping[str, Any], every_s: float = 10.0,
+                 stream: Any = None) -> None:
+        self.g, self.every_s = g, every_s
+        self.stream = stream if stream is not None else sys.stderr
+        self.n = round(params['scenario.duration_min'] / params['scenario.control_period_min'])
+        self.h_min = params['scenario.control_period_min']
+        self.paced = params['graph.mode'] == 'paced'
+        self.rate = params['graph.real_time_factor']
+        self.state: dict[str, dict[str, Any]] = {loop: {'pump': 'starting'} for loop in g.loops()}
+        self._pos: dict[Path, int] = {}
+        self._last_print = 0.0
+        self._t0: dict[str, float] = {}
+        self._bars: dict[str, Any] = {}
+        if getattr(self.stream, 'isatty', lambda: False)():
+            from tqdm import tqdm
+            self._bars = {loop: tqdm(total=self.n, desc=loop, unit='step', position=i,
+                                     file=self.stream, leave=True, dynamic_ncols=True)
+                          for i, loop in enumerate(self.state)}
+
+    def _new_lines(self, path: Path) -> list[str]:
+        try:
+            with open(path, 'rb') as fh:
+                fh.seek(self._pos.get(path, 0))
+                data = fh.read()
+        except OSError:
+            return []
+        cut = data.rfind(b'\n') + 1            # whole lines only
+        self._pos[path] = self._pos.get(path, 0) + cut
+        return data[:cut].decode('utf-8', 'replace').splitlines()
+
+    def _read(self, loop: str) -> None:
+        st = self.state[loop]
+        logs = self.g.out / 'logs'
+        for line in self._new_lines(logs / f'{loop}_{graph.PATIENT}.log'):
+            if line.startswith('progress '):
+                try:
+                    st.update({k: float(v) for k, v in
+                               (kv.split('=', 1) for kv in line.split()[1:])})
+                except ValueError:
+                    continue
+                self._t0.setdefault(loop, time.monotonic())
+        for line in self._new_lines(logs / f'{loop}_{graph.PUMP}.log'):
+            if line.startswith('health '):
+                st['pump'] = line.split(' ', 2)[2] if line.count(' ') >= 2 else line
+
+    def line(self, loop: str) -> str:
+        """``rhc  t 12/60 min  BV 4123 true / 4101 measured mL  dose 58.3 mL/min  pump …``."""
+        st = self.state[loop]
+        if 't_min' not in st:
+            return f'{loop:<4} waiting for the loop to start  pump {st["pump"]}'
+        done = st['t_min'] / self.h_min + 1
+        left = self._left_s(loop, done)
+        return (f"{loop:<4} t {st['t_min']:g}/{self.n * self.h_min:g} min  BV "
+                f"{st['true_bv_ml']:.0f} true / {st['measured_bv_ml']:.0f} measured mL  dose "
+                f"{st['dose_ml_min']:.1f} mL/min  pump {st['pump']}"
+                + ('' if left is None else f'  ~{left:.0f} s left'))
+
+    def _left_s(self, loop: str, done: float) -> float | None:
+        if self.paced:
+            return max(0.0, (self.n - done) * self.h_min * 60.0 / self.rate)
+        elapsed = time.monotonic() - self._t0.get(loop, time.monotonic())
+        return None if done < 2 else elapsed / done * (self.n - done)
+
+    def update(self) -> None:
+        """Read what is new; redraw the bars, or print the lines when due."""
+        for loop in self.state:
+            self._read(loop)
+        if self._bars:
+            for loop, bar in self._bars.items():
+                st = self.state[loop]
+                k = int(st['t_min'] / self.h_min) + 1 if 't_min' in st else 0
+                bar.update(max(0, k - bar.n))
+                bar.set_postfix_str(self.line(loop).split(' ', 1)[1].strip(), refresh=True)
+        elif time.monotonic() - self._last_print >= self.every_s:
+            self._last_print = time.monotonic()
+            for loop in self.state:
+                print(self.line(loop), file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """Close the bars, or print each loop's last line."""
+        for bar in self._bars.values():
+            bar.close()
+        if not self._bars:
+            for loop in self.state:
+                self._read(loop)
+                print(self.line(loop), file=self.stream, flush=True)
+
+
+def wait_for_patients(g: Graph, timeout_s: float, progress: Progress | None = None) -> bool:
     """True if every patient ended the session before the timeout.
 
     Each loop is stopped as soon as its own patient has ended: its controller would
@@ -171,15 +283,21 @@ def wait_for_patients(g: Graph, timeout_s: float) -> bool:
             if not g.alive([f'{loop}/{graph.PATIENT}']):
                 stop(g, loop=loop, drain=True)
                 pending.remove(loop)
+        if progress is not None:
+            progress.update()
         if not pending:
+            if progress is not None:
+                progress.close()
             return True
         # a failed node of the loop ends the wait (the loop cannot go on); a failed recorder
         # does not: the patient is kept safe by its loop, the launch reports the failure
         others_dead = [p for p in g.procs if p.popen.poll() not in (None, 0)
                        and p.loop in pending and not p.name.endswith('/' + graph.RECORDER)]
         if others_dead:
-            return False
+            break
         time.sleep(0.05)
+    if progress is not None:
+        progress.close()
     return False
 
 

@@ -10,6 +10,7 @@ which a recorder happened to receive topics.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -17,58 +18,90 @@ from typing import Any, Mapping
 import numpy as np
 
 from fluid_ros import assembly, bag, graph, metrics
-from fluid_ros.control import DEGRADED, FALLBACK, Decision
+from fluid_ros.control import DEGRADED, FALLBACK, OK, Decision
 
 # DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 CONTROLLER_NODE = graph.CONTROLLER_NODE
 
 
-def step_values(t_min: float, true_bv_ml: float, measured_bv_ml: float,
-                delivered_ml_min: float, hemorrhage_ml_min: float) -> dict[str, str]:
-    """KeyValues of the patient's ``step`` record (exact float round trip)."""
-    return {'t_min': f'{t_min:.9g}', 'true_bv_ml': repr(float(true_bv_ml)),
-            'measured_bv_ml': repr(float(measured_bv_ml)),
-            'delivered_ml_min': repr(float(delivered_ml_min)),
-            'hemorrhage_ml_min': repr(float(hemorrhage_ml_min))}
+# ----- the run's records: std_msgs/Float64MultiArray, one labelled dimension per field -----
+# Each record is one flat array of float64; dimension i is labelled with field i's name
+# (size 1, stride = fields left), so a bag is self-describing and Foxglove plots
+# ``/rhc/patient/step.data[1]``. NaN: not available (e.g. no plan, no measurement).
+STEP_FIELDS = ('t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min',
+               'hemorrhage_ml_min')
+END_FIELDS = ('t_min', 'true_bv_ml', 'infused_ml', 'session_wall_s', 'exit_code')
+DECISION_FIELDS = ('t_min', 'command_ml_min', 'status', 'compute_time_ms', 'measurement_ml',
+                   'accepted', 'estimate_bv_ml', 'estimate_loss_ml_min', 'urgent',
+                   'plan_fidelity_ml', 'solve_time_ms')
+ESTIMATE_FIELDS = ('t_min', 'estimate_bv_ml', 'estimate_loss_ml_min')
+# the decision's status as a number (0 ok, 1 degraded, 2 fallback: the DiagnosticStatus levels)
+STATUS_CODE = {OK: 0.0, DEGRADED: 1.0, FALLBACK: 2.0}
+STATUS_NAME = {v: k for k, v in STATUS_CODE.items()}
+
+Layout = list[tuple[str, int, int]]
 
 
-def end_values(t_min: float, true_bv_ml: float, infused_ml: float,
-               session_wall_s: float) -> dict[str, str]:
-    """KeyValues of the patient's ``session end`` record."""
-    return {'t_min': f'{t_min:.9g}', 'true_bv_ml': repr(float(true_bv_ml)),
-            'infused_ml': repr(float(infused_ml)), 'session_wall_s': f'{session_wall_s:.6f}'}
+def record_array(fields: tuple[str, ...], values: Mapping[str, Any]) -> tuple[Layout, list[float]]:
+    """(dims, data) of one record: a float per field, NaN for a missing or None value."""
+    dims = [(name, 1, len(fields) - i) for i, name in enumerate(fields)]
+    return dims, [_float(values.get(name)) for name in fields]
 
 
-def decision_record(dec: Decision, fidelity_ml: float | None) -> tuple[int, str, dict[str, str]]:
-    """(level, message, KeyValues) of a controller ``decision`` record."""
-    values = {'t_min': f'{dec.t_min:.9g}', 'command_ml_min': repr(float(dec.rate_ml_min)),
-              'status': dec.status, 'compute_time_ms': repr(dec.compute_time_s * 1e3),
-              'measurement_ml': repr(dec.measurement_ml),
-              'accepted': str(dec.measurement_accepted),
-              'estimate_bv_ml': repr(dec.estimate_bv_ml),
-              'estimate_loss_ml_min': repr(dec.estimate_loss_ml_min),
-              'urgent': str(dec.urgent)}
-    if fidelity_ml is not None:
-        values['plan_fidelity_ml'] = repr(float(fidelity_ml))
-    if dec.plan is not None:
-        values['solve_time_ms'] = repr(dec.plan.solve_time_s * 1e3)
+def _float(v: Any) -> float:
+    return float('nan') if v is None else float(v)
+
+
+def parse_array(labels: list[str], data: Any, fields: tuple[str, ...]) -> dict[str, float]:
+    """A record's fields by label; NaN (not available) left out. ValueError if malformed."""
+    data = [float(x) for x in data]
+    if len(labels) != len(data) or labels[:len(fields)] != list(fields):
+        raise ValueError(f'record layout {labels} does not match {list(fields)} '
+                         f'({len(data)} values)')
+    return {k: v for k, v in zip(labels, data) if not math.isnan(v)}
+
+
+def step_array(t_min: float, true_bv_ml: float, measured_bv_ml: float,
+               delivered_ml_min: float, hemorrhage_ml_min: float) -> tuple[Layout, list[float]]:
+    """The patient's ``patient/step`` record."""
+    return record_array(STEP_FIELDS, locals())
+
+
+def end_array(t_min: float, true_bv_ml: float, infused_ml: float, session_wall_s: float,
+              exit_code: int = 0) -> tuple[Layout, list[float]]:
+    """The patient's ``patient/session_end`` record."""
+    return record_array(END_FIELDS, locals())
+
+
+def decision_array(dec: Decision, fidelity_ml: float | None) -> tuple[Layout, list[float]]:
+    """A controller's ``controller/decision`` record."""
+    return record_array(DECISION_FIELDS, {
+        't_min': dec.t_min, 'command_ml_min': dec.rate_ml_min,
+        'status': STATUS_CODE.get(dec.status, 2.0), 'compute_time_ms': dec.compute_time_s * 1e3,
+        'measurement_ml': dec.measurement_ml, 'accepted': float(dec.measurement_accepted),
+        'estimate_bv_ml': dec.estimate_bv_ml, 'estimate_loss_ml_min': dec.estimate_loss_ml_min,
+        'urgent': float(dec.urgent), 'plan_fidelity_ml': fidelity_ml,
+        'solve_time_ms': dec.plan.solve_time_s * 1e3 if dec.plan is not None else None})
+
+
+def decision_event(dec: Decision) -> tuple[int, str] | None:
+    """(level, message) of the health event a decision raises: None if it gives no reason."""
+    if not dec.reasons:
+        return None
     level = {DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}.get(dec.status, LEVEL_OK)
-    message = 'decision' + (': ' + '; '.join(dec.reasons) if dec.reasons else '')
-    return level, message, values
+    return level, f'{dec.status} at t={dec.t_min:g} min: ' + '; '.join(dec.reasons)
 
 
-def estimate_array(dec: Decision) -> tuple[list[tuple[str, int, int]], list[float]] | None:
-    """``controller/estimate`` layout: [t_min, estimate_bv_ml, estimate_loss_ml_min].
+def estimate_array(dec: Decision) -> tuple[Layout, list[float]] | None:
+    """``controller/estimate``: [t_min, estimate_bv_ml, estimate_loss_ml_min].
 
     None for a decision without an estimate (the PID on measured BV).
     """
     if dec.estimate_bv_ml is None:
         return None
-    loss = dec.estimate_loss_ml_min
-    return ([('t_min', 1, 3), ('estimate_bv_ml', 1, 2), ('estimate_loss_ml_min', 1, 1)],
-            [float(dec.t_min), float(dec.estimate_bv_ml),
-             float('nan') if loss is None else float(loss)])
+    return record_array(ESTIMATE_FIELDS, {'t_min': dec.t_min, 'estimate_bv_ml': dec.estimate_bv_ml,
+                                          'estimate_loss_ml_min': dec.estimate_loss_ml_min})
 
 
 def plan_array(plan: Any, samples_per_min: int = 1) -> tuple[list[tuple[str, int, int]],
@@ -90,6 +123,7 @@ class Record:
     steps: list[dict[str, float]] = field(default_factory=list)
     decisions: list[dict[str, Any]] = field(default_factory=list)
     end: dict[str, float] = field(default_factory=dict)
+    faults: list[tuple[float, str]] = field(default_factory=list)   # pump ERRORs: (t_min, why)
 
     @property
     def complete(self) -> bool:
@@ -125,38 +159,78 @@ class Record:
                 'infused_ml': infused,
                 'hemorrhage_ml_min': np.array([s['hemorrhage_ml_min'] for s in st]),
                 'estimate_bv_ml': per_step('estimate_bv_ml'),
-                'estimate_loss_ml_min': per_step('estimate_loss_ml_min')}
+                'estimate_loss_ml_min': per_step('estimate_loss_ml_min'),
+                'status_code': np.array([STATUS_CODE.get(dec.get(round(s['t_min'], 9), {})
+                                                         .get('status'), 2.0) for s in st]),
+                'fault_t_min': np.array(sorted(t for t, _ in self.faults))}
 
     def compute_times_s(self, key: str = 'compute_time_ms') -> list[float]:
         """Per-decision times [s]: the whole step, or ``solve_time_ms`` (the solver call)."""
         return [d[key] / 1e3 for d in self.decisions if isinstance(d.get(key), float)]
 
 
-def _num(v: str) -> Any:
-    try:
-        return float(v)
-    except ValueError:
-        return v
+RECORD_TOPICS = {graph.STEP: STEP_FIELDS, graph.SESSION_END: END_FIELDS,
+                 graph.DECISION: DECISION_FIELDS}
 
 
 def from_bag(path: str | Path) -> dict[str, Record]:
-    """Records per loop namespace found in the bag's /diagnostics."""
+    """Records per loop namespace, from its typed record topics.
+
+    ``patient/step``, ``patient/session_end`` and ``controller/decision``
+    (msg_docs/topics.md).
+    """
     out: dict[str, Record] = {}
-    for m in bag.read(path, topics={'/diagnostics'}):
-        for st in m.msg.status:
-            ns, _, node = st.name.rpartition('/')
-            values = {kv.key: _num(kv.value) for kv in st.values}
-            rec = out.setdefault(ns, Record(ns))
-            if node == 'patient' and st.message == 'step':
-                rec.steps.append(values)
-            elif node == 'patient' and st.message == 'session end':
-                rec.end = values
-            elif node in graph.CONTROLLER_NODES and st.message.startswith('decision'):
-                values['status'] = values.get('status', '')
-                rec.decisions.append(values)
+    faults: list[tuple[str, float, str]] = []
+    for m in bag.read(path):
+        if m.topic == graph.DIAGNOSTICS:
+            faults += _pump_faults(m.msg)
+            continue
+        ns, rel = _split(m.topic)
+        fields = RECORD_TOPICS.get(rel)
+        if fields is None or m.type != graph.F64A:
+            continue
+        try:
+            values = parse_array([d.label for d in m.msg.layout.dim], m.msg.data, fields)
+        except ValueError as exc:
+            raise bag.BagError(f'{path}: {m.topic}: {exc}') from None
+        rec = out.setdefault(ns, Record(ns))
+        if rel == graph.STEP:
+            rec.steps.append(values)
+        elif rel == graph.SESSION_END:
+            rec.end = values
+        else:
+            values['status'] = STATUS_NAME.get(values.get('status', 2.0), FALLBACK)
+            rec.decisions.append(values)
     if not out:
-        raise bag.BagError(f'{path}: no fluid_ros step records (/diagnostics) in this bag')
+        raise bag.BagError(f'{path}: no fluid_ros step records ({graph.STEP}) in this bag')
+    for ns, t, why in faults:
+        if ns in out:
+            out[ns].faults.append((t, why))
     return out
+
+
+def _pump_faults(msg: Any) -> list[tuple[str, float, str]]:
+    """(loop, sim t [min], message) of the pump's ERROR events (its sim-clock stamp).
+
+    Events only: a heartbeat (its ``events`` value) repeats the standing state.
+    """
+    t = (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9) / 60.0
+    out = []
+    for st in msg.status:
+        loop, _, rest = st.name.partition('/')
+        level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+        heartbeat = any(kv.key == 'events' for kv in st.values)
+        if rest.startswith(f'{graph.PUMP}:') and level == LEVEL_ERROR and not heartbeat:
+            out.append((loop, round(t, 6), st.message))
+    return out
+
+
+def _split(topic: str) -> tuple[str, str]:
+    """'/rhc/patient/step' → ('rhc', 'patient/step')."""
+    for rel in RECORD_TOPICS:
+        if topic.endswith('/' + rel):
+            return topic[:-len(rel) - 1].strip('/'), rel
+    return '', ''
 
 
 def summary(rec: Record, params: Mapping[str, Any]) -> dict[str, Any]:
@@ -204,21 +278,15 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_KILTED)
     T = ts.types
-    f64, diag_t = 'std_msgs/msg/Float64', 'diagnostic_msgs/msg/DiagnosticArray'
-    mlt = 'std_msgs/msg/Float64MultiArray'
+    f64, mlt = graph.F64, graph.F64A
     ns = '/' + namespace.strip('/')
-    topics = {k: f'{ns}/{k}' for k in ('patient/blood_volume', 'patient/blood_volume_true',
-                                       'patient/hemorrhage_rate', 'infusion_rate/command',
-                                       'pump/infusion_rate', 'pump/infused_volume',
-                                       'controller/plan', 'controller/estimate')}
+    topics = {t.name: f'{ns}/{t.name}' for t in graph.TOPICS
+              if t.name not in (graph.TARGET, graph.DIAGNOSTICS)}
     w = bag.BagWriter(Path(path))
     for k, name in topics.items():
-        w.add_topic(name, mlt if k.startswith('controller/') else f64, bag.QOS_DATA)
-    w.add_topic('/diagnostics', diag_t, bag.QOS_DIAG)
+        tname = graph.TOPIC_BY_NAME[k].type_name
+        w.add_topic(name, tname, bag.QOS_DATA)
     w.add_record('fluid_ros', params_record(params))
-
-    def stamp(t_ns: int) -> Any:
-        return T['builtin_interfaces/msg/Time'](sec=t_ns // 10**9, nanosec=t_ns % 10**9)
 
     def put(key: str, value: float, t_ns: int) -> None:
         w.write(topics[key], ts.serialize_cdr(T[f64](data=float(value)), f64), t_ns)
@@ -232,16 +300,6 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
         w.write(topics[key], ts.serialize_cdr(T[mlt](layout=layout, data=np.array(data)), mlt),
                 t_ns)
 
-    def diag(node: str, level: int, message: str, values: dict[str, str], t_ns: int) -> None:
-        st = T['diagnostic_msgs/msg/DiagnosticStatus'](
-            level=level, name=f'{ns.strip("/")}/{node}', message=message[:500],
-            hardware_id=f'{ns}/{node}',
-            values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=v) for k, v in values.items()])
-        hdr = T['std_msgs/msg/Header'](stamp=stamp(t_ns), frame_id='')
-        w.write('/diagnostics', ts.serialize_cdr(T[diag_t](header=hdr, status=[st]), diag_t),
-                t_ns)
-
-    node = CONTROLLER_NODE.get(run.controller, run.controller)
     for st, dec in zip(run.steps, run.decisions):
         t_ns = int(round(st.t_min * 60e9))
         put('patient/blood_volume_true', st.true_bv_ml, t_ns)
@@ -255,17 +313,15 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
         est = estimate_array(dec)
         if est is not None:
             put_array('controller/estimate', est, t_ns)
-        level, message, values = decision_record(dec, fidelity)
-        diag(node, level, message, values, t_ns)
+        put_array(graph.DECISION, decision_array(dec, fidelity), t_ns)
         put('pump/infused_volume', st.infused_ml, t_ns)
         put('pump/infusion_rate', st.delivered_ml_min, t_ns)
-        diag('patient', LEVEL_OK, 'step', step_values(st.t_min, st.true_bv_ml, st.measured_bv_ml,
-                                                      st.delivered_ml_min,
-                                                      st.hemorrhage_ml_min), t_ns)
+        put_array(graph.STEP, step_array(st.t_min, st.true_bv_ml, st.measured_bv_ml,
+                                         st.delivered_ml_min, st.hemorrhage_ml_min), t_ns)
     t_end = int(round(run.final_t_min * 60e9))
     put('patient/blood_volume_true', run.final_true_bv_ml, t_end)
-    diag('patient', LEVEL_OK, 'session end',
-         end_values(run.final_t_min, run.final_true_bv_ml,
-                    run.steps[-1].infused_ml if run.steps else 0.0, 0.0), t_end)
+    put_array(graph.SESSION_END, end_array(run.final_t_min, run.final_true_bv_ml,
+                                           run.steps[-1].infused_ml if run.steps else 0.0,
+                                           0.0), t_end)
     w.close()
     return Path(path)

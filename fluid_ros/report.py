@@ -1,9 +1,11 @@
 """Figures in the style of the paper's Fig. 1 / Fig. 2, and the trajectory CSV.
 
 Top panel: blood volume (true, the controller's estimate dashed, and measured when
-noisy) with the target, RHC vs PID; middle: delivered infusion rate [mL/min];
-bottom: the true bleed against each controller's estimated loss rate v̂ [mL/min]
-(bleed + model error, observer.py). Rendered with matplotlib's Agg backend.
+noisy) with the target and its ±2 % band, RHC vs PID; then the delivered infusion rate
+[mL/min] with markers where a decision was degraded (▽) or a fallback (✕) and where the
+pump faulted (a bag's pump ERROR events, vertical lines); the cumulative infused volume [mL]
+with the volume cap when one is set; the true bleed against each controller's estimated
+loss rate v̂ [mL/min] (bleed + model error, observer.py). matplotlib's Agg backend.
 """
 
 from __future__ import annotations
@@ -18,19 +20,24 @@ STYLE = {'rhc': ('tab:blue', 'RBF-Galerkin RHC'), 'pid': ('tab:red', 'PID'),
          'pid_estimate': ('tab:orange', 'PID on the Kalman estimate')}
 
 
-def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: float,
-           title: str, path: str | Path, show_measured: bool = False) -> Path:
-    """Write the two-panel PNG.
+BAND = 0.02       # the ±2 % target band (metrics' settling band)
 
-    ``series[name]`` has t_min, true_bv_ml, measured_bv_ml and delivered_ml_min
-    (one rate per period, drawn as steps).
+
+def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: float,
+           title: str, path: str | Path, show_measured: bool = False,
+           volume_cap_ml: float | None = None) -> Path:
+    """Write the four-panel PNG.
+
+    ``series[name]`` has t_min, true_bv_ml, measured_bv_ml, delivered_ml_min (one rate per
+    period, drawn as steps) and infused_ml; optionally the estimates, status_code and
+    fault_t_min.
     """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True,
-                                        gridspec_kw={'height_ratios': [3, 2, 1.5]})
+    fig, (ax1, ax2, ax4, ax3) = plt.subplots(4, 1, figsize=(7.5, 10.5), sharex=True,
+                                             gridspec_kw={'height_ratios': [3, 2, 1.5, 1.5]})
     bleed_drawn = False
     for name, s in series.items():
         color, label = STYLE.get(name, ('tab:gray', name))
@@ -42,6 +49,11 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
         u = np.asarray(s['delivered_ml_min'], dtype=float)
         ax2.step(t[:u.size + 1], np.append(u, u[-1]) if u.size else u, where='post', color=color,
                  lw=2, label=label)
+        _markers(ax2, t, u, np.asarray(s.get('status_code', []), dtype=float), color)
+        for i, tf in enumerate(np.asarray(s.get('fault_t_min', []), dtype=float)):
+            ax2.axvline(tf, color=color, ls=':', lw=1, label=f'{label}: pump fault' if i == 0
+                        else None)
+        ax4.plot(t[:len(s['infused_ml'])], s['infused_ml'], color=color, lw=2, label=label)
         est = np.asarray(s.get('estimate_bv_ml', []), dtype=float)
         if est.size and np.isfinite(est).any():
             ax1.plot(t[:est.size], est, color=color, lw=1, ls='--', label=f'{label} (estimate)')
@@ -53,6 +65,13 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
             ax3.step(t[:v.size], v, where='post', color='k', lw=1, label='true bleed')
             bleed_drawn = True
     ax1.axhline(target_bv_ml, color='k', ls='--', lw=1, label='target')
+    ax1.axhspan(target_bv_ml * (1 - BAND), target_bv_ml * (1 + BAND), color='k', alpha=0.08,
+                label='±2 % band')
+    if volume_cap_ml is not None:
+        ax4.axhline(volume_cap_ml, color='k', ls='--', lw=1, label='volume cap')
+    ax4.set_ylabel('infused [mL]')
+    ax4.grid(alpha=0.3)
+    ax4.legend(loc='upper left', fontsize=8)
     ax1.set_ylabel('blood volume [mL]')
     ax1.set_title(title)
     ax1.legend(loc='lower right', fontsize=8)
@@ -69,6 +88,15 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _markers(ax, t: np.ndarray, u: np.ndarray, code: np.ndarray, color: str) -> None:
+    """Degraded (▽) and fallback (✕) decisions on the rate panel, at the rate they gave."""
+    n = min(code.size, u.size)
+    for value, marker, what in ((1.0, 'v', 'degraded'), (2.0, 'x', 'fallback')):
+        k = np.nonzero(code[:n] == value)[0]
+        if k.size:
+            ax.plot(t[k], u[k], ls='none', marker=marker, color=color, ms=6, label=what)
 
 
 TRAJECTORY_FIELDS = ('true_bv_ml', 'measured_bv_ml', 'command_ml_min', 'delivered_ml_min',

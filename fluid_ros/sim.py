@@ -69,7 +69,10 @@ class Run:
                 'infused_ml': np.append(0.0, self.column('infused_ml')),
                 'hemorrhage_ml_min': self.column('hemorrhage_ml_min'),
                 'estimate_bv_ml': est('estimate_bv_ml'),
-                'estimate_loss_ml_min': est('estimate_loss_ml_min')}
+                'estimate_loss_ml_min': est('estimate_loss_ml_min'),
+                # 0 ok, 1 degraded, 2 fallback (records.STATUS_CODE): the figure marks 1 and 2
+                'status_code': np.array([{'ok': 0.0, 'degraded': 1.0}.get(s.status, 2.0)
+                                         for s in self.steps])}
 
 
 class Patient:

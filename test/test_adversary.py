@@ -109,7 +109,7 @@ def _only_a_native_recorder_crash(log: str) -> bool:
 
 def authority_alarms(bag_dir: Path) -> list[str]:
     return [st.message for m in bag.read(bag_dir, topics={'/diagnostics'})
-            for st in m.msg.status if st.name == 'rhc/pump'
+            for st in m.msg.status if st.name == 'rhc/pump: safety'
             and st.level in (c.ERROR, c.ERROR[0]) and 'command authority' in st.message]
 
 
@@ -173,7 +173,7 @@ def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_m
 
 def watchdog_trips(bag_dir: Path, ctrl: str) -> int:
     return sum(1 for m in bag.read(bag_dir, topics={'/diagnostics'}) for st in m.msg.status
-               if st.name == f'{ctrl}/pump' and 'safe state' in st.message)
+               if st.name == f'{ctrl}/pump: safety' and 'safe state' in st.message)
 
 
 @pytest.mark.parametrize('ctrl,rate,duration_min,period_min',
@@ -284,7 +284,7 @@ def test_pre_session_burst_leaves_the_cap_intact(tmp_path):
         nodes.stop_all()
     assert max(volume) <= U_MAX + 1e-9       # never more than one period's worth
     alarms = [st.message for a in diags for st in a.status
-              if st.name == 't/pump' and 'command authority' in st.message]
+              if st.name == 't/pump: safety' and 'command authority' in st.message]
     assert any('/t/rogue' in m for m in alarms), alarms
 
 

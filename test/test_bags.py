@@ -25,6 +25,43 @@ DATA_TOPICS = ['patient/blood_volume', 'patient/blood_volume_true', 'patient/hem
                'infusion_rate/command', 'pump/infusion_rate', 'pump/infused_volume']
 
 
+# The record layouts as msg_docs/topics.md documents them (written out here, not imported:
+# the bag must match the contract, not whatever records.py says).
+RECORD_LAYOUT = {
+    'patient/step': ['t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min',
+                     'hemorrhage_ml_min'],
+    'patient/session_end': ['t_min', 'true_bv_ml', 'infused_ml', 'session_wall_s', 'exit_code'],
+    'controller/decision': ['t_min', 'command_ml_min', 'status', 'compute_time_ms',
+                            'measurement_ml', 'accepted', 'estimate_bv_ml',
+                            'estimate_loss_ml_min', 'urgent', 'plan_fidelity_ml',
+                            'solve_time_ms'],
+}
+
+
+def typed_records(path: Path) -> dict[str, list[dict[str, float]]]:
+    """The record topics of a bag, decoded by rosbags, as {relative topic: [fields]}."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    out: dict[str, list[dict[str, float]]] = {}
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as rd:
+        for con, _, raw in rd.messages():
+            rel = next((r for r in RECORD_LAYOUT if con.topic.endswith('/' + r)), None)
+            if rel is None:
+                continue
+            assert con.msgtype == 'std_msgs/msg/Float64MultiArray'
+            msg = rd.deserialize(raw, con.msgtype)
+            assert [d.label for d in msg.layout.dim] == RECORD_LAYOUT[rel]
+            assert msg.data.dtype == np.float64 and msg.data.size == len(RECORD_LAYOUT[rel])
+            out.setdefault(rel, []).append(dict(zip(RECORD_LAYOUT[rel], msg.data.tolist())))
+    return out
+
+
+def no_yaml_aliases(text: str) -> bool:
+    """True if a YAML document uses no anchors and no aliases (yaml's own event stream)."""
+    return not any(isinstance(e, yaml.AliasEvent) or getattr(e, 'anchor', None)
+                   for e in yaml.parse(text))
+
+
 def same(a, b, what):
     """Equal to float precision (None, e.g. never settled, must match None)."""
     if a is None or b is None:
@@ -63,7 +100,7 @@ def test_graph_bag_reads_with_rosbags_and_mcap(graph_bags, ctrl):
         qos = {con.topic: con.ext.offered_qos_profiles[0] for con in rd.connections}
         hashes = {con.topic: con.digest for con in rd.connections}
     ns = f'/{ctrl}/'
-    expected = {ns + t for t in DATA_TOPICS} | {'/diagnostics'}
+    expected = {ns + t for t in DATA_TOPICS + list(RECORD_LAYOUT)} | {'/diagnostics'}
     if ctrl == 'rhc':
         expected |= {ns + 'controller/plan', ns + 'controller/estimate'}
     assert set(counts) == expected
@@ -71,7 +108,9 @@ def test_graph_bag_reads_with_rosbags_and_mcap(graph_bags, ctrl):
     assert counts[ns + 'patient/blood_volume_true'] == 61
     assert counts[ns + 'infusion_rate/command'] == 60
     assert counts[ns + 'pump/infusion_rate'] == 60
-    assert counts['/diagnostics'] >= 121
+    assert counts[ns + 'patient/step'] == counts[ns + 'controller/decision'] == 60
+    assert counts[ns + 'patient/session_end'] == 1
+    assert counts['/diagnostics'] >= 5          # node health: at least one per node
     for t in expected - {'/diagnostics'}:
         # (depth is not part of DDS discovery: offered profiles report 0, as ros2 bag's do)
         assert qos[t].reliability.name == 'RELIABLE' and qos[t].durability.name == 'VOLATILE'
@@ -119,7 +158,70 @@ def test_in_process_bag_equals_graph_bag(graph_bags, inproc_bags, ctrl):
     for t in DATA_TOPICS:
         assert rep[t]['count_a'] == rep[t]['count_b'], t
         assert rep[t]['max_abs_diff'] <= 1e-6, t
-    assert rep['/diagnostics']['count_a'] >= rep['/diagnostics']['count_b']
+    assert rep['/diagnostics']['count_a'] >= 5 and rep['/diagnostics']['count_b'] == 0
+    # the typed records agree field by field (times measured on the machine excepted)
+    a = typed_records(graph_bags / ctrl / 'bag')
+    b = typed_records(inproc_bags / ctrl / 'bag')
+    assert {k: len(v) for k, v in a.items()} == {k: len(v) for k, v in b.items()}
+    for rel in ('patient/step', 'controller/decision'):
+        for ra, rb in zip(a[rel], b[rel]):
+            for k in ('t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min',
+                      'command_ml_min', 'status', 'estimate_bv_ml', 'plan_fidelity_ml'):
+                if k in ra:
+                    assert ra[k] == pytest.approx(rb[k], abs=1e-6, nan_ok=True), (rel, k)
+
+
+@pytest.mark.ros
+def test_report_on_a_graph_bag_gives_the_in_process_summary(graph_bags, inproc_bags, tmp_path):
+    """``fluid-ros report`` on the typed records of a graph bag = the in-process run."""
+    r = fluid_ros_cli(['report', str(graph_bags / 'rhc' / 'bag'), str(graph_bags / 'pid' / 'bag'),
+                       '--out', str(tmp_path)])
+    assert r.returncode == 0, r.stderr
+    got = json.loads((tmp_path / 'summary.json').read_text())['controllers']
+    want = json.loads((inproc_bags.parent / 'summary.json').read_text())['controllers']
+    for ctrl in ('rhc', 'pid'):
+        for k in ('final_bv_ml', 'overshoot_pct', 'settling_time_min', 'iae_ml_min',
+                  'mdape_pct', 'total_volume_ml', 'first_dose_ml_min', 'bound_violations',
+                  'status_counts'):
+            if k == 'status_counts':
+                assert got[ctrl][k] == want[ctrl][k]
+            else:
+                same(got[ctrl][k], want[ctrl][k], (ctrl, k))
+
+
+def _check_rosbag2_like(path: Path) -> None:
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_KILTED)
+    text = (path / 'metadata.yaml').read_text()
+    assert no_yaml_aliases(text), path
+    meta = yaml.safe_load(text)['rosbag2_bagfile_information']
+    for t in meta['topics_with_message_count']:
+        tm = t['topic_metadata']
+        assert tm['type_description_hash'] == ts.hash_rihs01(tm['type']), (path, tm['name'])
+    with open(bag.mcap_file(path), 'rb') as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        for ch in summary.channels.values():
+            assert no_yaml_aliases(ch.metadata['offered_qos_profiles']), (path, ch.topic)
+            schema = summary.schemas[ch.schema_id]
+            assert ch.metadata['topic_type_hash'] == ts.hash_rihs01(schema.name), ch.topic
+        embedded = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
+        assert no_yaml_aliases(embedded[0].metadata['serialized_metadata'])
+
+
+def test_in_process_and_example_bags_are_rosbag2_like(inproc_bags):
+    """No YAML anchors/aliases (rosbag2 writes none); every type hash = rosbags' RIHS01."""
+    for d in [inproc_bags / c / 'bag' for c in ('rhc', 'pid')] + [
+            ROOT / 'bags' / s / c / 'bag' for s in ('paper', 'paper-noise') for c in ('rhc', 'pid')]:
+        _check_rosbag2_like(d)
+
+
+@pytest.mark.ros
+def test_graph_bags_are_rosbag2_like(graph_bags):
+    """As above for the recorder's bags: the hashes rclpy reported equal rosbags' own."""
+    for c in ('rhc', 'pid'):
+        _check_rosbag2_like(graph_bags / c / 'bag')
 
 
 def test_redrive_reproduces_the_recorded_commands(inproc_bags, tmp_path):
@@ -235,7 +337,11 @@ def _kill_the_recorder(tmp: Path, flush_s: float, rate: float, phase: float) -> 
     # ... which keeps every sample up to the lost tail, in order (the probe may have joined
     # after the first samples, the recorder did not)
     values = [v for _, v in seen]
-    start = got.index(values[0])
+    # where the probe's first sample sits in the bag: the first place the two sequences agree
+    # on (a value can repeat, e.g. the BV before the first dose arrives)
+    start = next((i for i in range(len(got)) if got[i:i + 3] == values[:len(got[i:i + 3])]),
+                 None)
+    assert start is not None, (got[:5], values[:5])
     kept = got[start:]
     assert kept == values[:len(kept)]
     before_kill = [t for t, _ in seen if t <= t_kill]

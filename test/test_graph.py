@@ -19,7 +19,7 @@ from rosutil import (
     ros_context,
     spin_until,
 )
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from fluid_ros import records, scenarios, sim
 from fluid_ros.nodes import common as c
@@ -112,7 +112,7 @@ def test_bad_commands_never_leave_pump_limits(tmp_path):
     assert np.all(np.isfinite(rates))
     assert rates.min() >= 0.0 and rates.max() <= lim['pump.u_max_ml_min']
     assert max(m.data for m in volume) <= 50.0 + 1e-9
-    texts = [s.message for a in diags for s in a.status if s.name == 't/pump']
+    texts = [s.message for a in diags for s in a.status if s.name == 't/pump: safety']
     assert any('rejected non-finite' in t for t in texts)
     assert any('rejected negative' in t for t in texts)
     assert any('clamped' in t for t in texts)
@@ -125,11 +125,12 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
     p = params_file(tmp_path)
     nodes = Nodes(tmp_path, d)
     nodes.start(exe, p)
-    commands, diags = [], []
+    commands, diags, decisions = [], [], []
     try:
         with ros_context(d, 'pump', '/t') as (node, ex):        # the probe plays the pump
             _collect(node, Float64, '/t/infusion_rate/command', commands)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
+            _collect(node, Float64MultiArray, '/t/controller/decision', decisions)
             meas = node.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
             vol = node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)
             assert spin_until(ex, lambda: meas.get_subscription_count() > 0
@@ -145,18 +146,23 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
         nodes.stop_all()
     rates = [m.data for m in commands]
     assert all(math.isfinite(r) and 0.0 <= r <= 58.34 for r in rates)
-    name = 't/controller' if exe == 'controller' else 't/pid_controller'
-    dec = [s for a in diags for s in a.status if s.name == name and
-           s.message.startswith('decision')]
-    assert len(dec) == len(values)
+    # the typed record: one per step, its layout labelled, status 0 ok / 1 degraded / 2 fallback
+    assert len(decisions) == len(values)
+    assert [d.layout.dim[2].label for d in decisions] == ['status'] * len(values)
+    status = [d.data[2] for d in decisions]
+    assert status == [0.0, 1.0, 1.0, 1.0, 2.0, 0.0], status
+    assert [d.data[0] for d in decisions] == [float(i) for i in range(len(values))]  # t [min]
+    # the reasons: health events on /diagnostics, WARN for degraded, ERROR for the fallback
+    name = 't/controller: control' if exe == 'controller' else 't/pid_controller: control'
+    dec = [s for a in diags for s in a.status if s.name == name and ' at t=' in s.message]
     text = [s.message for s in dec]
-    assert 'non-finite measurement nan' in text[1]
-    assert 'below plausible minimum' in text[2]
-    assert 'above plausible maximum' in text[3]
-    assert 'non-finite measurement inf' in text[4]
-    assert 'measurements lost' in text[4]       # 4th reject in a row > max (3): fallback
-    assert dec[4].level == c.ERROR and dec[1].level == c.WARN and dec[0].level == c.OK
-    assert dec[5].level == c.OK                 # recovers on a good sample
+    assert len(dec) == 4, text
+    assert 'non-finite measurement nan' in text[0]
+    assert 'below plausible minimum' in text[1]
+    assert 'above plausible maximum' in text[2]
+    assert 'non-finite measurement inf' in text[3]
+    assert 'measurements lost' in text[3]       # 4th reject in a row > max (3): fallback
+    assert dec[3].level == c.ERROR and dec[0].level == c.WARN
 
 
 def test_missing_measurements_reported_in_paced_mode(tmp_path):
@@ -189,7 +195,7 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
                 ex.spin_once(timeout_sec=0.01)
     finally:
         nodes.stop_all()
-    msgs = [s.message for a in diags for s in a.status if s.name == 't/controller']
+    msgs = [s.message for a in diags for s in a.status if s.name == 't/controller: control']
     assert sum('no measurement this period' in m for m in msgs) >= 4
     assert any('measurements lost' in m for m in msgs)
     # no sample at all is sensor loss: the fallback rate from the first missing period on
@@ -263,7 +269,7 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
         nodes.stop_all()
     for r in results.values():
         assert not r.successful and 'read-only' in r.reason.lower()
-    texts = [st.message for a in diags for st in a.status if st.name == 't/controller'
+    texts = [st.message for a in diags for st in a.status if st.name == 't/controller: control'
              and 'target' in st.message]
     assert any('refused' in t and 'other than /t/clinician' in t for t in texts), texts
     assert any('12000.0 mL refused: outside the clinical range' in t for t in texts), texts
@@ -316,7 +322,7 @@ def test_supervisor_settles_an_unanswered_transition_by_the_pumps_state(tmp_path
         node.create_subscription(
             DiagnosticArray, '/diagnostics',
             lambda m: diags.extend((time.monotonic(), s.message) for s in m.status
-                                   if s.name == 't/supervisor'), c.QOS_DIAG)
+                                   if s.name == 't/supervisor: pump lifecycle'), c.QOS_DIAG)
         ex = MultiThreadedExecutor(num_threads=3, context=node.context)
         ex.add_node(node)
         spinner = threading.Thread(target=ex.spin, daemon=True)

@@ -149,14 +149,14 @@ def test_injected_fault_is_detected_and_made_safe(tmp_path, kind):
             FAULTS[kind](s)
 
             def pump_error():
-                return [t for t, a in diags for st in a.status if st.name == 't/pump'
+                return [t for t, a in diags for st in a.status if st.name == 't/pump: safety'
                         and st.level == c.ERROR and 'pump fault' in st.message and t > t_fault]
             assert spin_until(ex, lambda: bool(pump_error()), 30), nodes.log('pump')
             t_err = pump_error()[0]
             spin_until(ex, lambda: False, 3.0 if kind != 'disconnect' else 5.0)
 
             def ctrl_knows():
-                return any(st.name == 't/controller' and 'not delivering' in st.message
+                return any(st.name == 't/controller: control' and 'not delivering' in st.message
                            for t, a in diags if t > t_fault for st in a.status)
             assert spin_until(ex, ctrl_knows, 20), nodes.log('controller')
     finally:
@@ -233,7 +233,7 @@ def test_measured_rate_above_u_max_is_a_fault(tmp_path, accuracy, drift):
                 nodes.log('pump')
             def overrate():
                 return [st.message for _, a in diags for st in a.status
-                        if st.name == 't/pump' and 'overrate' in st.message]
+                        if st.name == 't/pump: safety' and 'overrate' in st.message]
             for _ in range(100):                  # once per period, as a controller would
                 pub.publish(Float64(data=U_MAX))
                 if spin_until(ex, lambda: bool(overrate()), 0.2):

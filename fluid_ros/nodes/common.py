@@ -39,6 +39,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from fluid_ros import graph, scenarios
 from fluid_ros.authority import Writer
@@ -55,6 +56,15 @@ from fluid_ros.physiology import ParameterError
 MEASURED_BV, TRUE_BV, HEMORRHAGE = graph.MEASURED_BV, graph.TRUE_BV, graph.HEMORRHAGE
 COMMAND, TARGET, DELIVERED, INFUSED = graph.COMMAND, graph.TARGET, graph.DELIVERED, graph.INFUSED
 PLAN, ESTIMATE, DIAGNOSTICS, CLOCK = graph.PLAN, graph.ESTIMATE, graph.DIAGNOSTICS, graph.CLOCK
+STEP, SESSION_END, DECISION = graph.STEP, graph.SESSION_END, graph.DECISION
+HEALTH_PERIOD_S = 1.0      # /diagnostics heartbeat (diagnostic_updater's default period)
+
+
+def multi_array(dims: list[tuple[str, int, int]], data: list[float]) -> Float64MultiArray:
+    """A Float64MultiArray with labelled dimensions (records.py's layouts)."""
+    msg = Float64MultiArray(data=[float(x) for x in data])
+    msg.layout.dim = [MultiArrayDimension(label=lb, size=n, stride=st) for lb, n, st in dims]
+    return msg
 
 
 def qos_profile(q: graph.Qos) -> QoSProfile:
@@ -134,7 +144,15 @@ def writers(node: Node, topic: str) -> list[Writer]:
 
 
 class FluidNode(Node):
-    """Base node: schema parameters, validation on set, diagnostics."""
+    """Base node: schema parameters, validation on set, diagnostics.
+
+    /diagnostics in the diagnostic_updater style: one status per node task, named
+    ``"<loop>/<node>: <task>"``, published at ``HEALTH_PERIOD_S`` with the worst event of
+    the period (or the node's :meth:`health`), and at once when something goes wrong
+    (its ``force_update``). Run data (records) never travel here: see records.py.
+    """
+
+    task = 'node'
 
     def __init__(self, name: str, groups: Iterable[str],
                  extra_names: Iterable[str] = ()) -> None:
@@ -160,7 +178,13 @@ class FluidNode(Node):
         self.params = scenarios.validate(values)     # cross-field rules, clear errors
         self.add_on_set_parameters_callback(self._on_set)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS_DIAG)
-        self._diag_name = f'{self.get_namespace().rstrip("/")}/{name}'.lstrip('/')
+        self._diag_name = f'{self.get_namespace().rstrip("/")}/{name}'.lstrip('/') + \
+            f': {self.task}'
+        self.hardware_id = self.get_fully_qualified_name()
+        self._worst: tuple[bytes, str] | None = None        # worst event since the heartbeat
+        self._events = 0
+        self._standing: tuple[bytes, str] | None = None
+        self.steady_timer(HEALTH_PERIOD_S, self._heartbeat)
 
     def _check_overrides(self, extra_names: Iterable[str]) -> None:
         """Every value the parameter file gives must be known and valid, even for other nodes.
@@ -196,14 +220,35 @@ class FluidNode(Node):
         """A timer on the steady clock: runs whatever sim time does (watchdogs, start-up)."""
         return self.create_timer(period_s, callback, clock=STEADY)
 
-    def diagnose(self, level: bytes, message: str, **values: Any) -> None:
-        """Publish one DiagnosticStatus on /diagnostics and mirror WARN/ERROR to the log."""
+    def health(self) -> tuple[bytes, str, dict[str, Any]]:
+        """The node's standing status for the heartbeat (override: e.g. the pump's state)."""
+        return OK, 'running', {}
+
+    def _heartbeat(self) -> None:
+        level, message, values = self.health()
+        if self._worst is not None and self._worst[0] > level:
+            level, message = self._worst
+        self._publish_status(level, message, {**values, 'events': self._events})
+        self._worst, self._events = None, 0
+        standing = (level, message.split(':')[0])
+        if standing != self._standing:     # stdout: the launcher's progress line (launcher.py)
+            self._standing = standing
+            print(f'health {int(level[0])} {message}', flush=True)
+
+    def _publish_status(self, level: bytes, message: str, values: dict[str, Any]) -> None:
         st = DiagnosticStatus(level=level, name=self._diag_name, message=message[:500],
-                              hardware_id=self.get_fully_qualified_name())
+                              hardware_id=self.hardware_id)
         st.values = [KeyValue(key=k, value=f'{v}') for k, v in values.items()]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
+
+    def diagnose(self, level: bytes, message: str, **values: Any) -> None:
+        """A health event: published at once, kept for the heartbeat, mirrored to the log."""
+        self._publish_status(level, message, values)
+        self._events += 1
+        if self._worst is None or level > self._worst[0]:
+            self._worst = (level, message)
         if level == DiagnosticStatus.ERROR:
             self.get_logger().error(message)
         elif level == DiagnosticStatus.WARN:

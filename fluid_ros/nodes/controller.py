@@ -3,7 +3,8 @@
 Subscribes the measured BV and the pump's infused volume; once per control
 period publishes ``infusion_rate/command`` [mL/min] (and, for the RHC, its plan on
 ``controller/plan``), its state estimate on ``controller/estimate`` (when it has one)
-plus a ``decision`` diagnostic. All logic — measurement gate,
+plus its ``controller/decision`` record (records.py; a decision with reasons is also a
+health event on /diagnostics). All logic — measurement gate,
 observer, OCP, fallbacks, output limits — is in the core controller.
 
 lockstep: each measurement is the next control instant t_k = kΔ (the patient
@@ -22,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray
 
 from fluid_ros import assembly, graph, records
 from fluid_ros.authority import CommandAuthority
@@ -34,15 +35,10 @@ GROUPS = ('scenario', 'model', 'pump', 'measurement', 'observer', 'rhc', 'pid', 
           'graph')
 
 
-def multi_array(dims: list[tuple[str, int, int]], data: list[float]) -> Float64MultiArray:
-    """A Float64MultiArray with labelled dimensions (records.plan_array / estimate_array)."""
-    msg = Float64MultiArray(data=data)
-    msg.layout.dim = [MultiArrayDimension(label=lb, size=n, stride=st) for lb, n, st in dims]
-    return msg
-
-
 class ControllerNode(c.FluidNode):
     """Adapter from topics to a core ``Controller`` (``rhc`` or ``pid``)."""
+
+    task = 'control'
 
     def __init__(self, kind: str) -> None:
         super().__init__(graph.CONTROLLER_NODE[kind], GROUPS)
@@ -67,6 +63,8 @@ class ControllerNode(c.FluidNode):
         self.create_subscription(Float64, c.TARGET, self.on_target, c.QOS_DATA)
         self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
         self.pub_est = self.create_publisher(Float64MultiArray, c.ESTIMATE, c.QOS_DATA)
+        self.pub_dec = self.create_publisher(Float64MultiArray, c.DECISION, c.QOS_DATA)
+        self.last_status = 'none yet'
         self.vol_sub = self.create_subscription(Float64, c.INFUSED, self.on_infused,
                                                 c.QOS_DATA)
         self.delivered: float | None = None
@@ -152,13 +150,20 @@ class ControllerNode(c.FluidNode):
         self.k, self.last_step_k, self.last_step_wall = k + 1, k, time.monotonic()
         fidelity = None
         if dec.plan is not None:
-            self.pub_plan.publish(multi_array(*records.plan_array(dec.plan)))
+            self.pub_plan.publish(c.multi_array(*records.plan_array(dec.plan)))
             fidelity = dec.plan.fidelity_ml()
         est = records.estimate_array(dec)
         if est is not None:
-            self.pub_est.publish(multi_array(*est))
-        level, message, values = records.decision_record(dec, fidelity)
-        self.diagnose(bytes([level]), message, **values)
+            self.pub_est.publish(c.multi_array(*est))
+        self.pub_dec.publish(c.multi_array(*records.decision_array(dec, fidelity)))
+        self.last_status = dec.status
+        event = records.decision_event(dec)
+        if event is not None:
+            self.diagnose(bytes([event[0]]), event[1])
+
+    def health(self) -> tuple[bytes, str, dict]:
+        level = {'degraded': c.WARN, 'fallback': c.ERROR}.get(self.last_status, c.OK)
+        return level, f'step {self.k} of {self.n_steps}; last decision {self.last_status}', {}
 
     def tick(self) -> None:
         now = time.monotonic()

@@ -16,8 +16,9 @@ report's difference from what it has integrated goes in as a bolus, and the sess
 ends with the pump's volume at t_end (interpolated between the reports around it), so
 patient, pump and summary agree on the volume (HIL: the device's measured volume).
 
-Per control period it publishes a ``step`` diagnostic (t, true/measured BV, the
-rate it integrated over the period): the run's ground-truth record for metrics.
+Per control period it publishes its ``patient/step`` record (t, true/measured BV, the
+rate it integrated over the period, the bleed), and ``patient/session_end`` once: the
+run's ground-truth records for metrics (records.py).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import time
 
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from fluid_ros import assembly, graph, records
 from fluid_ros.nodes import common as c
@@ -36,6 +37,8 @@ from fluid_ros.sim import Patient
 
 class PatientNode(c.FluidNode):
     """Simulated patient + sensor; publisher of /clock."""
+
+    task = 'simulation'
 
     def __init__(self) -> None:
         super().__init__(graph.PATIENT, ('scenario', 'patient', 'hemorrhage', 'sensor', 'graph',
@@ -60,6 +63,8 @@ class PatientNode(c.FluidNode):
         self.pub_true = self.create_publisher(Float64, c.TRUE_BV, c.QOS_DATA)
         self.pub_bleed = self.create_publisher(Float64, c.HEMORRHAGE, c.QOS_DATA)
         self.pub_clock = self.create_publisher(Clock, '/clock', c.QOS_CLOCK)
+        self.pub_step = self.create_publisher(Float64MultiArray, c.STEP, c.QOS_DATA)
+        self.pub_end = self.create_publisher(Float64MultiArray, c.SESSION_END, c.QOS_DATA)
         self.sub_delivered = self.create_subscription(Float64, c.DELIVERED, self.on_delivered,
                                                       c.QOS_DATA)
         self.create_subscription(Float64, c.INFUSED, self.on_infused, c.QOS_DATA)
@@ -99,8 +104,11 @@ class PatientNode(c.FluidNode):
         rate = self.rate if self.mode == 'lockstep' else \
             (self.given_ml - self._given_at_k) / self.h_min
         self._given_at_k = self.given_ml
-        self.diagnose(c.OK, 'step', **records.step_values(
-            t, self._true_k, self._z, rate, self.body.bleed.rate_ml_min(t)))
+        self.pub_step.publish(c.multi_array(*records.step_array(
+            t, self._true_k, self._z, rate, self.body.bleed.rate_ml_min(t))))
+        # one line per period on stdout (the launcher's live progress, launcher.Progress)
+        print(f'progress t_min={t:.6g} true_bv_ml={self._true_k:.6g} '
+              f'measured_bv_ml={self._z:.6g} dose_ml_min={rate:.6g}', flush=True)
 
     def advance(self, rate: float, dt_min: float) -> None:
         self.body.advance(rate, dt_min)
@@ -112,12 +120,19 @@ class PatientNode(c.FluidNode):
         self.publish_clock(t)
         self.pub_true.publish(Float64(data=self.body.bv_ml))
         wall = time.monotonic() - self._started_at if self._started_at is not None else 0.0
-        self.diagnose(c.OK if code == 0 else c.ERROR, 'session end',
-                      **records.end_values(t, self.body.bv_ml, self.infused_ml, wall))
+        self.pub_end.publish(c.multi_array(*records.end_array(t, self.body.bv_ml,
+                                                              self.infused_ml, wall, code)))
+        if code:
+            self.diagnose(c.ERROR, f'session ended early at t={t:g} min (exit {code})')
         self.exit_code = code
         self.timer.cancel()
         # let the last messages leave before the process ends
         self.steady_timer(0.5, lambda: self.done.done() or self.done.set_result(code))
+
+    def health(self) -> tuple[bytes, str, dict]:
+        state = ('waiting for peers' if self._started_at is None
+                 else f'step {self.k} of {self.n_steps}')
+        return c.OK, state, {'t_min': f'{self.k * self.h_min:g}'}
 
     def peers_ready(self) -> bool:
         """Matched (not merely discovered) readers and writers: see common.py."""

@@ -53,9 +53,13 @@ OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 class PumpNode(c.FluidNode, LifecycleNode):
     """Pump driver over a simulated or NE-1000 serial backend."""
 
+    task = 'safety'
+
     def __init__(self) -> None:
         super().__init__('pump', ('scenario', 'pump', 'graph'))
         p = self.params
+        if p['pump.backend'] == 'serial':
+            self.hardware_id = p['pump.port']       # diagnostic_updater: the device
         self.limits = assembly.pump_limits(p)
         self.safety = PumpSafety(self.limits)
         self.authority = CommandAuthority(p['pump.command_source'], self.get_namespace())
@@ -80,6 +84,12 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.steady_timer(0.05, self.tick)
         if self.serial:
             self.steady_timer(p['pump.poll_period_s'], self.poll)
+
+    def health(self) -> tuple[bytes, str, dict]:
+        values = {'rate_ml_min': f'{self.rate:g}', 'faults': self.faults}
+        if self.safe_reason is not None:
+            return c.ERROR, f'safe state: {self.safe_reason}', values
+        return c.OK, 'active' if self.active else 'inactive', values
 
     # ----- lifecycle -----
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -8,7 +8,7 @@ it discovers. Chunks are closed and flushed every ``recorder.flush_period_s``
 progress; SIGINT/SIGTERM finish the file properly (``last_words``).
 
 With ``recorder.wait_for_loop`` (a loop's recorder) it ends on its own once its patient's
-``session end`` record is in and nothing has arrived for ``DRAIN_S`` (at most
+``patient/session_end`` record is in and nothing has arrived for ``DRAIN_S`` (at most
 ``DRAIN_MAX_S`` after it, should something keep publishing): a recorder that is behind (a
 loaded machine) drains its queue instead of being cut off by the launcher.
 """
@@ -23,7 +23,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
-from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -79,7 +78,7 @@ class RecorderNode(Node):
             self.writer.add_record('fluid_ros',
                                    records.params_record(scenarios.load_file(params_file)))
         self.done, self.exit_code = Future(), 0
-        self._session_end = f"{self.get_namespace().strip('/')}/{graph.PATIENT}"
+        self._session_end = self.resolve_topic_name(graph.SESSION_END)
         self.session_ended, self.session_ended_at = False, 0.0
         self.last_message = time.monotonic()
         self._types: dict[str, str] = {}
@@ -128,11 +127,8 @@ class RecorderNode(Node):
             self.done.set_result(False)
             return
         self.last_message = time.monotonic()
-        if self.wait_for_loop and not self.session_ended and topic == graph.DIAGNOSTICS:
-            arr = deserialize_message(data, DiagnosticArray)
-            if any(st.name == self._session_end and st.message == 'session end'
-                   for st in arr.status):
-                self.session_ended, self.session_ended_at = True, time.monotonic()
+        if self.wait_for_loop and not self.session_ended and topic == self._session_end:
+            self.session_ended, self.session_ended_at = True, time.monotonic()
 
     def tick(self) -> None:
         """Arm when ready; keep the crash-loss bound even when no messages arrive."""

@@ -33,6 +33,8 @@ RESPONSE_TIMEOUT_S = 2.0
 class SupervisorNode(c.FluidNode):
     """Drives the pump's lifecycle transitions."""
 
+    task = 'pump lifecycle'
+
     def __init__(self) -> None:
         super().__init__(graph.SUPERVISOR, ('supervisor',))
         self.client = self.create_client(ChangeState, f'{graph.PUMP}/change_state')

@@ -16,14 +16,18 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id001
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id001
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id001
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
     message_count: 60
   - topic_metadata:
       name: /rhc/patient/blood_volume_true
@@ -34,14 +38,18 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id002
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id002
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id002
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
     message_count: 61
   - topic_metadata:
       name: /rhc/patient/hemorrhage_rate
@@ -52,14 +60,18 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id003
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id003
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id003
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
     message_count: 60
   - topic_metadata:
       name: /rhc/infusion_rate/command
@@ -70,14 +82,18 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id004
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id004
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id004
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
     message_count: 60
   - topic_metadata:
       name: /rhc/pump/infusion_rate
@@ -88,14 +104,18 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id005
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id005
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id005
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
     message_count: 60
   - topic_metadata:
       name: /rhc/pump/infused_volume
@@ -106,14 +126,18 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id006
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id006
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id006
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
     message_count: 60
   - topic_metadata:
       name: /rhc/controller/plan
@@ -124,14 +148,18 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id007
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id007
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id007
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
     message_count: 60
   - topic_metadata:
       name: /rhc/controller/estimate
@@ -142,33 +170,85 @@ rosbag2_bagfile_information:
         depth: 100
         reliability: reliable
         durability: volatile
-        deadline: &id008
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id008
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id008
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
+      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
     message_count: 60
   - topic_metadata:
-      name: /diagnostics
-      type: diagnostic_msgs/msg/DiagnosticArray
+      name: /rhc/patient/step
+      type: std_msgs/msg/Float64MultiArray
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
         depth: 100
         reliability: reliable
-        durability: transient_local
-        deadline: &id009
+        durability: volatile
+        deadline:
           sec: 9223372036
           nsec: 854775807
-        lifespan: *id009
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
         liveliness: automatic
-        liveliness_lease_duration: *id009
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: ''
-    message_count: 121
+      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+    message_count: 60
+  - topic_metadata:
+      name: /rhc/patient/session_end
+      type: std_msgs/msg/Float64MultiArray
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 100
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+    message_count: 1
+  - topic_metadata:
+      name: /rhc/controller/decision
+      type: std_msgs/msg/Float64MultiArray
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 100
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+    message_count: 60
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
