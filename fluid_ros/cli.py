@@ -143,7 +143,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     names = _controllers(args.controllers)
     seed = params['sensor.seed'] if args.seed is None else args.seed
     out = _out_dir(args.out)
-    runs = {c: sim.run(params, c, seed=seed) for c in names}
+    from tqdm import tqdm
+    runs = {}
+    # a bar on a terminal only (disable=None): one tick per controller's whole session
+    for c in tqdm(names, desc='simulate', unit='controller', disable=None, file=sys.stderr):
+        runs[c] = sim.run(params, c, seed=seed)
     if args.bag:
         from fluid_ros import records
         for c, r in runs.items():
@@ -360,10 +364,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(_jsonable(rep)))
         return 0
-    print(f"{'topic':<28}{'n_a':>6}{'n_b':>6}{'max |diff|':>14}{'rms':>12}{'diverges at min':>17}")
+    w = max([len(t) for t in rep] + [26]) + 2
+    print(f"{'topic':<{w}}{'n_a':>6}{'n_b':>6}{'max |diff|':>14}{'rms':>12}"
+          f"{'diverges at min':>17}")
     for topic, r in rep.items():
         mx, rms, first = r.get('max_abs_diff'), r.get('rms_diff'), r.get('first_divergence_min')
-        print(f"{topic:<28}{r['count_a']:>6}{r['count_b']:>6}"
+        print(f"{topic:<{w}}{r['count_a']:>6}{r['count_b']:>6}"
               f"{'' if mx is None else f'{mx:.3e}':>14}{'' if rms is None else f'{rms:.3e}':>12}"
               f"{'' if first is None else f'{first:g}':>17}")
     return 0

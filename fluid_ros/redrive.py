@@ -7,7 +7,9 @@ rate that was *actually delivered* over the previous period, exactly as in the l
 (its observer predicts with what the patient received, not with what it asked for).
 
 ``compare``: per-topic differences between two bags (topics matched by their name
-below the loop namespace): counts, max and RMS difference, first divergence time.
+below the loop namespace): counts, max and RMS difference, first divergence time; the
+typed records (``patient/step``, ``controller/decision``, …) field by field
+(``controller/decision.command_ml_min``).
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def _key(topic: str) -> str:
 
 
 def compare(a: str | Path, b: str | Path, tol: float = 1e-9) -> dict[str, Any]:
-    """Per-topic comparison of two bags (Float64 topics by value, in order)."""
+    """Per-topic comparison of two bags (Float64 topics by value, records per field, in order)."""
     def load(path: str | Path) -> dict[str, list[tuple[int, Any]]]:
         out: dict[str, list[tuple[int, Any]]] = {}
         for m in bag.read(path):
@@ -81,10 +83,22 @@ def compare(a: str | Path, b: str | Path, tol: float = 1e-9) -> dict[str, Any]:
     for key in sorted(set(ta) | set(tb)):
         ma, mb = ta.get(key, []), tb.get(key, [])
         row: dict[str, Any] = {'count_a': len(ma), 'count_b': len(mb)}
+        t = np.array([lt for lt, _ in ma]) / 60e9
         if ma and mb and ma[0][1].type == 'std_msgs/msg/Float64':
             va = np.array([m.msg.data for _, m in ma])
             vb = np.array([m.msg.data for _, m in mb])
-            t = np.array([lt for lt, _ in ma]) / 60e9
             row.update(difference(t, va, vb, tol))
         report[key] = row
+        fields = records.RECORD_TOPICS.get(key)
+        if fields and ma and mb:
+            for i, name in enumerate(fields):
+                va = np.array([_field(m.msg, i) for _, m in ma])
+                vb = np.array([_field(m.msg, i) for _, m in mb])
+                report[f'{key}.{name}'] = {'count_a': len(ma), 'count_b': len(mb),
+                                           **difference(t, va, vb, tol)}
     return report
+
+
+def _field(msg: Any, i: int) -> float:
+    """Field i of a record (NaN where the record is shorter, e.g. a malformed one)."""
+    return float(msg.data[i]) if i < len(msg.data) else float('nan')

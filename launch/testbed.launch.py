@@ -1,4 +1,6 @@
-"""ros2 launch fluid_ros testbed.launch.py [scenario:=paper] [rhc:=true] [pid:=true] [out:=DIR].
+"""ros2 launch fluid_ros testbed.launch.py [scenario:=paper] [rhc:=true] [pid:=true] [live:=false].
+
+Further arguments: ``out:=DIR`` (the bags), ``live_port:=8765``.
 
 The same graph as ``fluid-ros launch`` (the node table is ``fluid_ros.graph``): per
 controller one loop (recorder, pump, supervisor, controller, patient) in its own
@@ -6,7 +8,8 @@ namespace with its own sim clock, all nodes reading
 ``share/fluid_ros/config/<scenario>.yaml``. DDS stays on this machine unless the user
 set ROS_AUTOMATIC_DISCOVERY_RANGE (and UDP on 127.0.0.1 only unless they named a Fast DDS
 profile: fluid_ros/loopback.fastdds.xml). The launch ends when every patient has ended its
-session.
+session. ``live:=true`` adds the Foxglove live view of every loop on 127.0.0.1:live_port
+(msg_docs/live.md).
 """
 
 from launch import LaunchDescription
@@ -47,6 +50,12 @@ def _loops(context, *args, **kwargs):
             actions.append(node)
             if exe == graph.PATIENT:
                 patients.append(node)
+    loops = [ns for ns in graph.CONTROLLER_NODE
+             if LaunchConfiguration(ns).perform(context).lower() in ('true', '1')]
+    if LaunchConfiguration('live').perform(context).lower() in ('true', '1') and loops:
+        actions.append(Node(package='fluid_ros', executable=graph.LIVE, parameters=[
+            params, {'live.loops': loops,
+                     'live.port': int(LaunchConfiguration('live_port').perform(context))}]))
     finished = set()
 
     def on_exit(event, _context):
@@ -68,6 +77,10 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('pid', default_value='true', description='run the PID loop'),
         DeclareLaunchArgument('out', default_value='fluid_ros_run',
                               description='directory for the bags'),
+        DeclareLaunchArgument('live', default_value='false',
+                              description='serve the loops to Foxglove (msg_docs/live.md)'),
+        DeclareLaunchArgument('live_port', default_value='8765',
+                              description='live: WebSocket port on 127.0.0.1'),
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                    default_value='LOCALHOST')),

@@ -171,22 +171,28 @@ def test_in_process_bag_equals_graph_bag(graph_bags, inproc_bags, ctrl):
                     assert ra[k] == pytest.approx(rb[k], abs=1e-6, nan_ok=True), (rel, k)
 
 
+REPORT_KEYS = ('final_bv_ml', 'overshoot_pct', 'settling_time_min', 'iae_ml_min', 'mdpe_pct',
+               'mdape_pct', 'wobble_pct', 'divergence_pct_per_h', 'total_volume_ml',
+               'peak_rate_ml_min', 'first_dose_ml_min', 'bound_violations')
+
+
+def assert_report_matches(bags: list[Path], inproc_bags: Path, out: Path) -> None:
+    """``fluid-ros report`` on ``bags`` gives the in-process run's summary."""
+    r = fluid_ros_cli(['report', *map(str, bags), '--out', str(out)])
+    assert r.returncode == 0, r.stderr
+    got = json.loads((out / 'summary.json').read_text())['controllers']
+    want = json.loads((inproc_bags.parent / 'summary.json').read_text())['controllers']
+    for ctrl in ('rhc', 'pid'):
+        for k in REPORT_KEYS:
+            same(got[ctrl][k], want[ctrl][k], (ctrl, k))
+        assert got[ctrl]['status_counts'] == want[ctrl]['status_counts']
+
+
 @pytest.mark.ros
 def test_report_on_a_graph_bag_gives_the_in_process_summary(graph_bags, inproc_bags, tmp_path):
     """``fluid-ros report`` on the typed records of a graph bag = the in-process run."""
-    r = fluid_ros_cli(['report', str(graph_bags / 'rhc' / 'bag'), str(graph_bags / 'pid' / 'bag'),
-                       '--out', str(tmp_path)])
-    assert r.returncode == 0, r.stderr
-    got = json.loads((tmp_path / 'summary.json').read_text())['controllers']
-    want = json.loads((inproc_bags.parent / 'summary.json').read_text())['controllers']
-    for ctrl in ('rhc', 'pid'):
-        for k in ('final_bv_ml', 'overshoot_pct', 'settling_time_min', 'iae_ml_min',
-                  'mdape_pct', 'total_volume_ml', 'first_dose_ml_min', 'bound_violations',
-                  'status_counts'):
-            if k == 'status_counts':
-                assert got[ctrl][k] == want[ctrl][k]
-            else:
-                same(got[ctrl][k], want[ctrl][k], (ctrl, k))
+    assert_report_matches([graph_bags / 'rhc' / 'bag', graph_bags / 'pid' / 'bag'], inproc_bags,
+                          tmp_path)
 
 
 def _check_rosbag2_like(path: Path) -> None:
@@ -212,8 +218,9 @@ def _check_rosbag2_like(path: Path) -> None:
 
 def test_in_process_and_example_bags_are_rosbag2_like(inproc_bags):
     """No YAML anchors/aliases (rosbag2 writes none); every type hash = rosbags' RIHS01."""
-    for d in [inproc_bags / c / 'bag' for c in ('rhc', 'pid')] + [
-            ROOT / 'bags' / s / c / 'bag' for s in ('paper', 'paper-noise') for c in ('rhc', 'pid')]:
+    examples = [ROOT / 'bags' / s / c / 'bag' for s in ('paper', 'paper-noise')
+                for c in ('rhc', 'pid')]
+    for d in [inproc_bags / c / 'bag' for c in ('rhc', 'pid')] + examples:
         _check_rosbag2_like(d)
 
 
@@ -240,16 +247,7 @@ def test_redrive_reproduces_the_recorded_commands(inproc_bags, tmp_path):
 
 
 def test_report_from_bags_matches_the_simulator(inproc_bags, tmp_path):
-    r = fluid_ros_cli(['report', str(inproc_bags), '--out', str(tmp_path)])
-    assert r.returncode == 0, r.stderr
-    got = json.loads((tmp_path / 'summary.json').read_text())['controllers']
-    want = json.loads((inproc_bags.parent / 'summary.json').read_text())['controllers']
-    for ctrl in ('rhc', 'pid'):
-        for k in ('final_bv_ml', 'overshoot_pct', 'settling_time_min', 'iae_ml_min',
-                  'mdpe_pct', 'mdape_pct', 'wobble_pct', 'divergence_pct_per_h',
-                  'total_volume_ml', 'peak_rate_ml_min', 'first_dose_ml_min',
-                  'bound_violations'):
-            same(got[ctrl][k], want[ctrl][k], (ctrl, k))
+    assert_report_matches([inproc_bags], inproc_bags, tmp_path)
     assert (tmp_path / 'figure.png').stat().st_size > 10000
 
 
@@ -528,3 +526,16 @@ def test_a_recorder_behind_a_burst_loses_nothing(tmp_path, monkeypatch):
         for _, channel, _ in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
     assert counts == {'/diagnostics': n, '/t/patient/blood_volume': n}, (seen, counts)
+
+
+def test_compare_diffs_the_typed_records_field_by_field():
+    a, b = ROOT / 'bags' / 'paper' / 'rhc' / 'bag', ROOT / 'bags' / 'paper-noise' / 'rhc' / 'bag'
+    rep = compare(a, b)
+    ra, rb = typed_records(a), typed_records(b)             # rosbags, independently
+    for rel, field in (('patient/step', 'measured_bv_ml'), ('patient/step', 't_min'),
+                       ('controller/decision', 'command_ml_min')):
+        want = max(abs(x[field] - y[field]) for x, y in zip(ra[rel], rb[rel]))
+        assert rep[f'{rel}.{field}']['max_abs_diff'] == pytest.approx(want, abs=1e-12)
+        assert rep[f'{rel}.{field}']['count_a'] == len(ra[rel]) == 60
+    assert rep['patient/step.t_min']['first_divergence_min'] is None
+    assert rep['patient/step.measured_bv_ml']['first_divergence_min'] == 0.0
