@@ -103,9 +103,15 @@ def dump_yaml(doc: Any) -> str:
 
 @functools.lru_cache(maxsize=None)
 def rihs01_hash(msg_type: str) -> str:
-    """RIHS01 type description hash of a ROS 2 Kilted message type (rosbags computes it)."""
+    """RIHS01 type description hash of a ROS 2 Kilted message type (rosbags computes it).
+
+    '' for a type rosbags does not know (rosbag2 then leaves the field empty too).
+    """
     from rosbags.typesys import Stores, get_typestore
-    return get_typestore(Stores.ROS2_KILTED).hash_rihs01(msg_type)
+    try:
+        return get_typestore(Stores.ROS2_KILTED).hash_rihs01(msg_type)
+    except KeyError:
+        return ''
 
 
 def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth: int = 10,

@@ -34,7 +34,11 @@ def free_port() -> int:
 
 async def foxglove_client(port: int, topics: list[str], want: int,
                           timeout_s: float) -> tuple[dict, dict, dict[str, list[dict]]]:
-    """Connect, subscribe ``topics`` as they are advertised, collect ``want`` messages each."""
+    """Connect, subscribe ``topics`` as they are advertised, collect ``want`` messages each.
+
+    Counted: messages in the session (a sim time stamp); the pump's reports before the
+    first clock have ``t_min: null``.
+    """
     import websockets
     t0 = time.monotonic()
     while True:
@@ -51,7 +55,7 @@ async def foxglove_client(port: int, topics: list[str], want: int,
     got: dict[str, list[dict]] = {t: [] for t in topics}
     async with ws:
         assert ws.subprotocol == SUBPROTOCOL
-        while not all(len(v) >= want for v in got.values()):
+        while not all(sum(m['t_min'] is not None for m in v) >= want for v in got.values()):
             left = timeout_s - (time.monotonic() - t0)
             assert left > 0, {t: len(v) for t, v in got.items()}
             frame = await asyncio.wait_for(ws.recv(), left)
@@ -101,9 +105,8 @@ def test_live_view_serves_the_values_the_bag_records(tmp_path):
     steps = {round(s['t_min'], 6): s for s in rec.steps}
     for topic, field in ((topics[0], 'measured_bv_ml'), (topics[1], 'delivered_ml_min')):
         stamped = [m for m in got[topic] if m['t_min'] is not None]
-        assert len(stamped) >= 10 or len(got[topic]) - len(stamped) <= 2, got[topic][:5]
         matched = [m for m in stamped if round(m['t_min'], 6) in steps]
-        assert len(matched) >= 8, (topic, stamped[:5])
+        assert len(matched) >= 10, (topic, stamped[:5])
         for m in matched:
             assert m['data'] == steps[round(m['t_min'], 6)][field], (topic, m)
 
