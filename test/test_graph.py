@@ -154,7 +154,8 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
     assert [d.data[0] for d in decisions] == [float(i) for i in range(len(values))]  # t [min]
     # the reasons: health events on /diagnostics, WARN for degraded, ERROR for the fallback
     name = 't/controller: control' if exe == 'controller' else 't/pid_controller: control'
-    dec = [s for a in diags for s in a.status if s.name == name and ' at t=' in s.message]
+    dec = [s for a in diags for s in a.status if s.name == name and ' at t=' in s.message
+           and s.level != c.OK]       # (an ok decision may give a reason too: the RHC's urgency)
     text = [s.message for s in dec]
     assert len(dec) == 4, text
     assert 'non-finite measurement nan' in text[0]
