@@ -137,33 +137,45 @@ def main() -> None:
     ap.add_argument('--reps', type=int, default=3)
     ap.add_argument('--paced-rate', type=float, default=60.0, help='real-time factor')
     ap.add_argument('--paced-minutes', type=float, default=20.0, help='sim minutes')
+    ap.add_argument('--paced-only', action='store_true', help='skip the lockstep runs')
     args = ap.parse_args()
-    params = scenarios.load('paper')
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
-        inproc = [in_process_s(params) for _ in range(args.reps)]
-        runs = [lockstep_once(tmp) for _ in range(args.reps)]
-        walls = [w for w, _ in runs]
-        sess = [max(s.values()) for _, s in runs]
-        print('60-minute paper scenario, RHC and PID loops, lockstep')
-        print(f'  in-process (sim.run, both controllers)    median {np.median(inproc):8.3f} s')
-        print(f'  graph, whole launch (spawn to stop)       median {np.median(walls):8.3f} s '
-              f'(target <= 10 s)   ratio {np.median(walls) / np.median(inproc):6.1f}x')
-        print(f'  graph, session only (first sample to end) median {np.median(sess):8.3f} s '
-              f'  ratio {np.median(sess) / np.median(inproc):6.1f}x')
-        print(f'Paced mode (rate {args.paced_rate:g}, {args.paced_minutes:g} sim-min, RHC loop), '
-              'measurement -> command latency; live view off / on (a Foxglove client '
-              'subscribed to every channel), interleaved')
-        lat: dict[bool, list[np.ndarray]] = {False: [], True: []}
-        for _ in range(args.reps):
-            for on in (False, True):
-                lat[on].append(paced_latency(tmp, args.paced_rate, args.paced_minutes, on) * 1e3)
+        if not args.paced_only:
+            lockstep_table(tmp, args.reps)
+        paced_table(tmp, args)
+
+
+def lockstep_table(tmp: Path, reps: int) -> None:
+    params = scenarios.load('paper')
+    inproc = [in_process_s(params) for _ in range(reps)]
+    runs = [lockstep_once(tmp) for _ in range(reps)]
+    walls = [w for w, _ in runs]
+    sess = [max(s.values()) for _, s in runs]
+    print('60-minute paper scenario, RHC and PID loops, lockstep')
+    print(f'  in-process (sim.run, both controllers)    median {np.median(inproc):8.3f} s')
+    print(f'  graph, whole launch (spawn to stop)       median {np.median(walls):8.3f} s '
+          f'(target <= 10 s)   ratio {np.median(walls) / np.median(inproc):6.1f}x')
+    print(f'  graph, session only (first sample to end) median {np.median(sess):8.3f} s '
+          f'  ratio {np.median(sess) / np.median(inproc):6.1f}x')
+
+
+def paced_table(tmp: Path, args: argparse.Namespace) -> None:
+    """Measurement → command latency with the live view off and on, interleaved per rep."""
+    print(f'Paced mode (rate {args.paced_rate:g}, {args.paced_minutes:g} sim-min, RHC loop), '
+          'measurement -> command latency; live view off / on (a Foxglove client subscribed '
+          'to every channel), interleaved')
+    lat: dict[bool, list[np.ndarray]] = {False: [], True: []}
+    for _ in range(args.reps):
         for on in (False, True):
-            a = np.concatenate(lat[on])
-            print(f"  live {'on ' if on else 'off'}  n={a.size}: median {np.median(a):.2f} ms, "
-                  f'p99 {np.percentile(a, 99):.2f} ms, max {a.max():.2f} ms')
-        ratio = np.median(np.concatenate(lat[True])) / np.median(np.concatenate(lat[False]))
-        print(f'  median latency on / off: {ratio:.3f} (target <= 1.10)')
+            lat[on].append(paced_latency(tmp, args.paced_rate, args.paced_minutes, on) * 1e3)
+    for on in (False, True):
+        a = np.concatenate(lat[on])
+        print(f"  live {'on ' if on else 'off'}  n={a.size}: median {np.median(a):.2f} ms, "
+              f'p99 {np.percentile(a, 99):.2f} ms, max {a.max():.2f} ms; per-run medians '
+              + ' '.join(f'{np.median(x):.2f}' for x in lat[on]))
+    ratio = np.median(np.concatenate(lat[True])) / np.median(np.concatenate(lat[False]))
+    print(f'  median latency on / off: {ratio:.3f} (target <= 1.10)')
 
 
 if __name__ == '__main__':

@@ -12,6 +12,7 @@ message it cannot convert is counted and logged once, never raised.
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any, Callable
 
@@ -147,8 +148,26 @@ class LiveNode(Node):
         self.view.stop()
 
 
+def lowest_priority() -> str:
+    """Run this process (and every thread it starts later: DDS's too) only on idle CPU.
+
+    SCHED_IDLE where the OS has it, else nice 19: on a small machine the view competes with
+    the loop's processes for the same cores, and must lose (bench/bench_graph.py measures it).
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return 'SCHED_IDLE'
+    except (AttributeError, OSError):
+        try:
+            os.nice(19)
+            return 'nice 19'
+        except OSError:
+            return 'normal'
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros live``."""
+    lowest_priority()               # before rclpy starts any thread
     return c.run(LiveNode, args)
 
 
