@@ -13,7 +13,6 @@ import json
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -50,14 +49,19 @@ def lockstep_once(tmp: Path) -> tuple[float, dict[str, float]]:
     return wall, session
 
 
-def watch_everything(port: int, stop: threading.Event, counted: list[int]) -> None:
-    """A Foxglove client subscribed to every channel of the live view (so it does work)."""
+def watch_everything(port: int, seconds: float) -> int:
+    """A Foxglove client subscribed to every channel of the live view; messages received.
+
+    Run in its own process (``--watch PORT``): in the probe's process its Python work
+    would delay the probe's own time stamps and be counted as loop latency.
+    """
     import asyncio
 
     import websockets
 
-    async def run() -> None:
-        for _ in range(200):
+    async def run() -> int:
+        count, t_end = 0, time.monotonic() + seconds
+        for _ in range(300):
             try:
                 ws = await websockets.connect(f'ws://127.0.0.1:{port}',
                                               subprotocols=['foxglove.sdk.v1'], max_size=None)
@@ -65,26 +69,28 @@ def watch_everything(port: int, stop: threading.Event, counted: list[int]) -> No
             except OSError:
                 await asyncio.sleep(0.1)
         else:
-            return
+            return 0
         async with ws:
-            while not stop.is_set():
+            while time.monotonic() < t_end:
                 try:
                     frame = await asyncio.wait_for(ws.recv(), 0.5)
-                except (asyncio.TimeoutError, websockets.ConnectionClosed):
-                    if stop.is_set():
-                        return
+                except asyncio.TimeoutError:
                     continue
+                except websockets.ConnectionClosed:
+                    break
                 if isinstance(frame, str):
                     op = json.loads(frame)
                     if op['op'] == 'advertise':
                         await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                             {'id': ch['id'], 'channelId': ch['id']} for ch in op['channels']]}))
                 else:
-                    counted[0] += 1
-    asyncio.run(run())
+                    count += 1
+        return count
+    return asyncio.run(run())
 
 
-def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False) -> np.ndarray:
+def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False,
+                  client: bool = True) -> np.ndarray:
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
@@ -100,23 +106,21 @@ def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False) ->
         port = 20000 + d
         proc = subprocess.Popen([sys.executable, '-m', 'fluid_ros.cli', 'launch',
                                  '--controllers', 'rhc', '--mode', 'paced', '--rate', str(rate),
-                                 '--out', str(tmp / f'paced{d}'), '--domain-id', str(d),
+                                 '--out', str(tmp / f'paced{d}_{time.monotonic_ns()}'),
+                                 '--domain-id', str(d),
                                  '--set', f'scenario.duration_min={minutes}']
                                 + (['--live', '--live-port', str(port)] if live else []),
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)
-        stop, counted = threading.Event(), [0]
-        client = threading.Thread(target=watch_everything, args=(port, stop, counted),
-                                  daemon=True)
-        if live:
-            client.start()
+        watcher = subprocess.Popen([sys.executable, __file__, '--watch', str(port),
+                                    '--watch-s', str(minutes * 60.0 / rate + 60.0)],
+                                   stdout=subprocess.PIPE, text=True) if live and client else None
         while proc.poll() is None:
             ex.spin_once(timeout_sec=0.005)
-        stop.set()
-        if live:
-            client.join(5)
-            if counted[0] == 0:
-                raise SystemExit('--live: the Foxglove client received nothing')
+        if watcher is not None:
+            received = watcher.communicate(timeout=120)[0].strip()
+            if not received.isdigit() or int(received) == 0:
+                raise SystemExit(f'--live: the Foxglove client received nothing ({received!r})')
     if proc.returncode != 0:
         raise SystemExit(f'paced launch failed:\n{proc.stdout.read()}')
     # Pair each command with the latest measurement before it, unless another command came
@@ -138,7 +142,14 @@ def main() -> None:
     ap.add_argument('--paced-rate', type=float, default=60.0, help='real-time factor')
     ap.add_argument('--paced-minutes', type=float, default=20.0, help='sim minutes')
     ap.add_argument('--paced-only', action='store_true', help='skip the lockstep runs')
+    ap.add_argument('--no-client', action='store_true',
+                    help='live view on, but no Foxglove client connected')
+    ap.add_argument('--watch', type=int, default=None, help=argparse.SUPPRESS)   # the client
+    ap.add_argument('--watch-s', type=float, default=60.0, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.watch is not None:
+        print(watch_everything(args.watch, args.watch_s))
+        return
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         if not args.paced_only:
@@ -168,7 +179,8 @@ def paced_table(tmp: Path, args: argparse.Namespace) -> None:
     lat: dict[bool, list[np.ndarray]] = {False: [], True: []}
     for _ in range(args.reps):
         for on in (False, True):
-            lat[on].append(paced_latency(tmp, args.paced_rate, args.paced_minutes, on) * 1e3)
+            lat[on].append(paced_latency(tmp, args.paced_rate, args.paced_minutes, on,
+                                         not args.no_client) * 1e3)
     for on in (False, True):
         a = np.concatenate(lat[on])
         print(f"  live {'on ' if on else 'off'}  n={a.size}: median {np.median(a):.2f} ms, "

@@ -25,9 +25,18 @@ DEFAULT_HOST, DEFAULT_PORT = '127.0.0.1', 8765
 NUMBER = {'type': 'number'}
 NUMBERS = {'type': 'array', 'items': NUMBER}
 
-# Float64 topics of a loop: (relative topic, unit) → {t_min, data}
+# Float64 topics of a loop: (relative topic, unit) → channel {t_min, data}
 SCALAR_TOPICS = {t.name: t.unit for t in graph.TOPICS if t.type_name == graph.F64
                  and t.name != graph.TARGET}
+# ... of which the live node subscribes only the pump's reports; the control path's own
+# topics (the patient's samples, the command) it fills from the records published after
+# the fact (nodes/live.py says why): record → [(channel, field)]
+PUMP_TOPICS = (graph.DELIVERED, graph.INFUSED)
+FROM_RECORDS = {graph.DECISION: [(graph.MEASURED_BV, 'measurement_ml'),
+                                 (graph.COMMAND, 'command_ml_min')],
+                graph.STEP: [(graph.TRUE_BV, 'true_bv_ml'),
+                             (graph.HEMORRHAGE, 'hemorrhage_ml_min')],
+                graph.SESSION_END: [(graph.TRUE_BV, 'true_bv_ml')]}
 # records: relative topic → field names (records.py's layouts) → {field: value}
 RECORD_TOPICS = {graph.STEP: records.STEP_FIELDS, graph.SESSION_END: records.END_FIELDS,
                  graph.DECISION: records.DECISION_FIELDS,

@@ -92,7 +92,7 @@ def test_launch_file_compiles_and_names_real_things():
     assert not any(isinstance(n, ast.keyword) and n.arg == 'executable' and
                    isinstance(n.value, ast.Constant) for n in ast.walk(tree))
     known = set(scenarios.SPEC_BY_NAME) | {'use_sim_time', 'recorder.output_dir',
-                                           'recorder.params_file'}
+                                           'recorder.params_file', 'live.loops', 'live.port'}
     assert params and params <= known, params - known
     assert {'recorder.params_file', 'pump.command_source'} <= params
     assert (ROOT / 'config' / 'paper.yaml').is_file()

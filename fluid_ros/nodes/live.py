@@ -1,11 +1,18 @@
 """``live``: the running loops over the Foxglove WebSocket protocol (``fluid_ros.live``).
 
-Subscribes, for each loop in ``live.loops``, every topic the recorder records (msg_docs/
-topics.md) plus the loop's ``/clock`` and ``pump/transition_event``, and forwards each
-message as JSON on a channel named after the topic; derives the pump state, the session's
-progress and the ±2 % target band. A passive observer: best-effort readers (a reliable
-writer never waits for them), no publisher on any loop topic, nothing sent to DDS; a
-message it cannot convert is counted and logged once, never raised.
+Subscribes, for each loop in ``live.loops``, the records (``patient/step``, ``…/session_end``,
+``controller/decision``, ``…/estimate``, ``…/plan``), the pump's reports, the loop's
+``/clock`` and ``pump/transition_event``, and forwards them as JSON on channels named after
+the ROS topics; derives the pump state, the session's progress and the ±2 % target band.
+
+A passive observer: best-effort readers (a reliable writer never waits for them), no
+publisher on any loop topic, nothing sent to DDS; a message it cannot convert is counted and
+logged once, never raised. It never reads the control path itself (the patient's samples,
+the controller's command): one more reader there cost the paced measurement → command
+latency 1–2 ms on a 2-core machine (bench/bench_graph.py). Those channels are filled from
+the records published after the fact: measured BV and command from ``controller/decision``
+(the same values, at the same t), true BV and bleed from ``patient/step`` (in paced mode a
+period after the sample: the patient records a period once it is over).
 
     ros2 run fluid_ros live --ros-args -p live.loops:=[rhc,pid] -p live.port:=8765
 """
@@ -56,8 +63,9 @@ class LiveNode(Node):
             self.view = live.LiveView(loops, host, port)
         except (OSError, RuntimeError) as exc:      # e.g. the port is taken
             raise c.ParameterError(f'live: cannot serve on {host}:{port} ({exc})') from None
-        self.get_logger().info(f'live view on ws://{host}:{self.view.port} (Foxglove: open '
-                               f'connection → Foxglove WebSocket), loops {loops}')
+        policy = lowest_priority()        # again: the server and DDS started threads
+        self.get_logger().info(f'live view ({policy}) on ws://{host}:{self.view.port} '
+                               f'(Foxglove: open connection → Foxglove WebSocket), loops {loops}')
         self.t_min: dict[str, float] = {}            # the loop's latest clock [min]
         self.timeline = {loop: live.SimTimeline() for loop in loops}
         self.wall0: dict[str, float] = {}
@@ -71,7 +79,7 @@ class LiveNode(Node):
         ns = '/' + loop
         sub = self.create_subscription
         sub(Clock, f'{ns}/clock', lambda m, info, lp=loop: self.on_clock(lp, m, info), QOS_VIEW)
-        for rel in live.SCALAR_TOPICS:
+        for rel in live.PUMP_TOPICS:
             sub(Float64, f'{ns}/{rel}', self.forward(loop, rel, self.scalar), QOS_VIEW)
         for rel in live.RECORD_TOPICS:
             sub(Float64MultiArray, f'{ns}/{rel}', self.forward(loop, rel, self.record), QOS_VIEW)
@@ -89,6 +97,9 @@ class LiveNode(Node):
         payload = live.record_payload(rel, [d.label for d in msg.layout.dim], msg.data)
         if rel == graph.STEP:
             self.on_step(loop, payload)
+        for channel, field in live.FROM_RECORDS.get(rel, ()):
+            self.view.publish(f'/{loop}/{channel}', {'t_min': payload['t_min'],
+                                                     'data': payload.get(field)})
         return payload
 
     def plan(self, loop: str, rel: str, msg: Float64MultiArray, info: dict) -> dict[str, Any]:
@@ -149,13 +160,17 @@ class LiveNode(Node):
 
 
 def lowest_priority() -> str:
-    """Run this process (and every thread it starts later: DDS's too) only on idle CPU.
+    """Run every thread of this process only on otherwise idle CPU (and those started later).
 
     SCHED_IDLE where the OS has it, else nice 19: on a small machine the view competes with
     the loop's processes for the same cores, and must lose (bench/bench_graph.py measures it).
+    Applied to each thread that exists (imports may have started some); new ones inherit it.
     """
+    tids = [int(t) for t in os.listdir('/proc/self/task')] if os.path.isdir('/proc/self/task') \
+        else [0]
     try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
         return 'SCHED_IDLE'
     except (AttributeError, OSError):
         try:
