@@ -21,6 +21,7 @@ from typing import Any, Iterable, Mapping
 from fluid_ros import graph, records
 
 DEFAULT_HOST, DEFAULT_PORT = '127.0.0.1', 8765
+FLUSH_PERIOD_S = 0.1     # the view is sent at 10 Hz (LiveView.flush says why)
 
 NUMBER = {'type': 'number'}
 NUMBERS = {'type': 'array', 'items': NUMBER}
@@ -134,6 +135,7 @@ class LiveView:
                  port: int = DEFAULT_PORT) -> None:
         import foxglove
         self._ctx = foxglove.Context()         # ours alone: nothing else logs to this server
+        self._pending: list[tuple[str, dict[str, Any], int]] = []
         self.channels: dict[str, Any] = {}
         for loop in loops:
             for name, schema in schemas(loop).items():
@@ -147,10 +149,21 @@ class LiveView:
         self.port = self.server.port
 
     def publish(self, channel: str, payload: Mapping[str, Any]) -> None:
-        """Send one message (dropped by the SDK for a client that is too slow)."""
-        ch = self.channels.get(channel)
-        if ch is not None:
-            ch.log(dict(payload), log_time=time.time_ns())
+        """Queue one message (log time: now) for the next :meth:`flush`."""
+        if channel in self.channels:
+            self._pending.append((channel, dict(payload), time.time_ns()))
+
+    def flush(self) -> int:
+        """Send what was queued (the SDK drops it for a client that is too slow).
+
+        Called every ``FLUSH_PERIOD_S`` (nodes/live.py), not per message: the viewer's work
+        then never coincides with the loop's control instant, when patient, controller,
+        pump and recorder all need the CPU.
+        """
+        pending, self._pending = self._pending, []
+        for channel, payload, t_ns in pending:
+            self.channels[channel].log(payload, log_time=t_ns)
+        return len(pending)
 
     def stop(self) -> None:
         self.server.stop()

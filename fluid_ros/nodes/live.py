@@ -74,6 +74,7 @@ class LiveNode(Node):
             self.watch(loop)
         self.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self.on_diagnostics,
                                  QOS_VIEW)
+        self.create_timer(live.FLUSH_PERIOD_S, self.view.flush, clock=c.STEADY)
 
     def watch(self, loop: str) -> None:
         ns = '/' + loop
@@ -156,6 +157,7 @@ class LiveNode(Node):
                     'state': st.message.split(':')[0], 'level': level, 'message': st.message})
 
     def last_words(self) -> None:
+        self.view.flush()
         self.view.stop()
 
 
