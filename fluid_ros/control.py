@@ -19,6 +19,8 @@ from fluid_ros.physiology import ParameterError
 from fluid_ros.rbf_galerkin import OcpBounds
 
 OK, DEGRADED, FALLBACK = 'ok', 'degraded', 'fallback'
+# a status as a number in records (0 ok, 1 degraded, 2 fallback: the DiagnosticStatus levels)
+STATUS_CODE = {OK: 0.0, DEGRADED: 1.0, FALLBACK: 2.0}
 
 
 @dataclass

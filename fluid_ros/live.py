@@ -39,9 +39,7 @@ FROM_RECORDS = {graph.DECISION: [(graph.MEASURED_BV, 'measurement_ml'),
                              (graph.HEMORRHAGE, 'hemorrhage_ml_min')],
                 graph.SESSION_END: [(graph.TRUE_BV, 'true_bv_ml')]}
 # records: relative topic → field names (records.py's layouts) → {field: value}
-RECORD_TOPICS = {graph.STEP: records.STEP_FIELDS, graph.SESSION_END: records.END_FIELDS,
-                 graph.DECISION: records.DECISION_FIELDS,
-                 graph.ESTIMATE: records.ESTIMATE_FIELDS}
+RECORD_TOPICS = {**records.RECORD_TOPICS, graph.ESTIMATE: records.ESTIMATE_FIELDS}
 # derived channels of a loop
 PLAN, PUMP_STATE, PROGRESS, BAND = 'controller/plan', 'pump/state', 'progress', 'target_band'
 
@@ -83,11 +81,8 @@ def finite(x: float) -> float | None:
 
 def record_payload(rel: str, labels: list[str], data: Iterable[float]) -> dict[str, Any]:
     """A record (records.py layout) as {field: value}; ValueError if its layout is wrong."""
-    fields = RECORD_TOPICS[rel]
-    values = [float(x) for x in data]
-    if labels[:len(fields)] != list(fields) or len(values) != len(labels):
-        raise ValueError(f'{rel}: layout {labels} is not {list(fields)}')
-    return {k: finite(v) for k, v in zip(labels, values)}
+    values = records.parse_array(labels, data, RECORD_TOPICS[rel])    # NaN left out
+    return {k: finite(values[k]) if k in values else None for k in labels}
 
 
 def plan_payload(labels: list[str], data: list[float]) -> dict[str, Any]:

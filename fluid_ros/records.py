@@ -18,7 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from fluid_ros import assembly, bag, graph, metrics
-from fluid_ros.control import DEGRADED, FALLBACK, OK, Decision
+from fluid_ros.control import DEGRADED, FALLBACK, STATUS_CODE, Decision
 
 # DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
@@ -36,8 +36,6 @@ DECISION_FIELDS = ('t_min', 'command_ml_min', 'status', 'compute_time_ms', 'meas
                    'accepted', 'estimate_bv_ml', 'estimate_loss_ml_min', 'urgent',
                    'plan_fidelity_ml', 'solve_time_ms')
 ESTIMATE_FIELDS = ('t_min', 'estimate_bv_ml', 'estimate_loss_ml_min')
-# the decision's status as a number (0 ok, 1 degraded, 2 fallback: the DiagnosticStatus levels)
-STATUS_CODE = {OK: 0.0, DEGRADED: 1.0, FALLBACK: 2.0}
 STATUS_NAME = {v: k for k, v in STATUS_CODE.items()}
 
 Layout = list[tuple[str, int, int]]

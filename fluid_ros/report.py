@@ -16,11 +16,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from fluid_ros.metrics import SETTLING_BAND
+
 STYLE = {'rhc': ('tab:blue', 'RBF-Galerkin RHC'), 'pid': ('tab:red', 'PID'),
          'pid_estimate': ('tab:orange', 'PID on the Kalman estimate')}
 
 
-BAND = 0.02       # the ±2 % target band (metrics' settling band)
+BAND = SETTLING_BAND       # the ±2 % target band
 
 
 def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: float,

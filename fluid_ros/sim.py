@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from fluid_ros import assembly, metrics
-from fluid_ros.control import Controller, Decision
+from fluid_ros.control import STATUS_CODE, Controller, Decision
 from fluid_ros.physiology import BighamianModel, HemorrhageProfile
 from fluid_ros.pump import PumpSafety
 from fluid_ros.rbf_galerkin import fine_grid_bound_violation
@@ -70,9 +70,8 @@ class Run:
                 'hemorrhage_ml_min': self.column('hemorrhage_ml_min'),
                 'estimate_bv_ml': est('estimate_bv_ml'),
                 'estimate_loss_ml_min': est('estimate_loss_ml_min'),
-                # 0 ok, 1 degraded, 2 fallback (records.STATUS_CODE): the figure marks 1 and 2
-                'status_code': np.array([{'ok': 0.0, 'degraded': 1.0}.get(s.status, 2.0)
-                                         for s in self.steps])}
+                # control.STATUS_CODE: the figure marks degraded and fallback periods
+                'status_code': np.array([STATUS_CODE.get(s.status, 2.0) for s in self.steps])}
 
 
 class Patient:

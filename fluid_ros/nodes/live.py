@@ -31,14 +31,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fluid_ros import graph, live
+from fluid_ros import graph, live, metrics
 from fluid_ros.nodes import common as c
 
 # best effort, keep last: the view may miss a sample under load, the loop never waits for it
 QOS_VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
-BAND = 0.02     # the ±2 % target band (metrics.py's settling band)
+BAND = metrics.SETTLING_BAND     # the ±2 % target band
 
 
 class LiveNode(Node):
