@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -35,18 +36,22 @@ def in_process_s(params) -> float:
     return time.perf_counter() - t0
 
 
-def lockstep_once(tmp: Path) -> tuple[float, dict[str, float]]:
+def lockstep_once(tmp: Path, spawn: str) -> tuple[float, float, dict[str, float]]:
+    """One ``fluid-ros launch`` of both loops: (process wall [s], spawn-to-stop [s], sessions)."""
     d = graph.random_domain_id()
-    out = tmp / f'lock{d}'
+    out = tmp / f'lock{d}-{spawn}'
+    t0 = time.perf_counter()
     r = fluid_ros(['launch', '--scenario', 'paper', '--controllers', 'rhc,pid',
-                   '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d)],
+                   '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d),
+                   '--spawn', spawn],
                   dict(launcher.ros_env(d), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
+    whole = time.perf_counter() - t0
     if r.returncode != 0:
         raise SystemExit(f'launch failed:\n{r.stdout}\n{r.stderr}')
     wall = json.loads((out / 'summary.json').read_text())['wall_time_s']
     session = {c: float(records.from_bag(out / c / 'bag')[c].end.get('session_wall_s', 0.0))
                for c in ('rhc', 'pid')}
-    return wall, session
+    return whole, wall, session
 
 
 def watch_everything(port: int, seconds: float) -> int:
@@ -158,17 +163,28 @@ def main() -> None:
 
 
 def lockstep_table(tmp: Path, reps: int) -> None:
+    """Both loops, lockstep: in-process, then the graph with each spawn mode, interleaved."""
     params = scenarios.load('paper')
     inproc = [in_process_s(params) for _ in range(reps)]
-    runs = [lockstep_once(tmp) for _ in range(reps)]
-    walls = [w for w, _ in runs]
-    sess = [max(s.values()) for _, s in runs]
-    print('60-minute paper scenario, RHC and PID loops, lockstep')
-    print(f'  in-process (sim.run, both controllers)    median {np.median(inproc):8.3f} s')
-    print(f'  graph, whole launch (spawn to stop)       median {np.median(walls):8.3f} s '
-          f'(target <= 10 s)   ratio {np.median(walls) / np.median(inproc):6.1f}x')
-    print(f'  graph, session only (first sample to end) median {np.median(sess):8.3f} s '
-          f'  ratio {np.median(sess) / np.median(inproc):6.1f}x')
+    runs: dict[str, list] = {m: [] for m in launcher.SPAWN_MODES}
+    for _ in range(reps):
+        for mode in launcher.SPAWN_MODES:
+            runs[mode].append(lockstep_once(tmp, mode))
+    print(f'60-minute paper scenario, RHC and PID loops, lockstep, {reps} reps interleaved '
+          f'(load average {" ".join(f"{x:.2f}" for x in os.getloadavg())})')
+    print(f'  in-process (sim.run, both controllers)  median {np.median(inproc):7.3f} s')
+    for mode, rs in runs.items():
+        whole, wall, sess = (np.array([r[0] for r in rs]), np.array([r[1] for r in rs]),
+                             np.array([max(r[2].values()) for r in rs]))
+        print(f'  graph, --spawn {mode}:')
+        print(f'    fluid-ros launch, process start to exit  min/median/max '
+              f'{whole.min():6.2f} / {np.median(whole):6.2f} / {whole.max():6.2f} s '
+              '(target <= 5 s)')
+        print(f'    spawn to stop (summary wall_time_s)      median {np.median(wall):6.2f} s')
+        print(f'    session (first sample to end, slower loop) median {np.median(sess):6.2f} s'
+              f'   ratio to in-process {np.median(sess) / np.median(inproc):5.1f}x')
+    ratio = (np.median([r[0] for r in runs['fork']]) / np.median([r[0] for r in runs['exec']]))
+    print(f'  process wall fork / exec: {ratio:.2f}x')
 
 
 def paced_table(tmp: Path, args: argparse.Namespace) -> None:

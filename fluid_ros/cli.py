@@ -18,7 +18,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fluid_ros import assembly, graph, scenarios
+from fluid_ros import assembly, graph, launcher, scenarios
 from fluid_ros.bag import BagError
 from fluid_ros.physiology import ParameterError
 
@@ -237,7 +237,7 @@ def cmd_ocp(args: argparse.Namespace) -> int:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     """Run the node graph (one loop per controller), wait for the session, summarise."""
-    from fluid_ros import launcher, records
+    from fluid_ros import records
     over = list(args.set)
     if args.mode:
         over.append(f'graph.mode={args.mode}')
@@ -254,20 +254,24 @@ def cmd_launch(args: argparse.Namespace) -> int:
                              'estimate)')
     if args.pump == 'serial' and len(names) != 1:
         raise ParameterError('--pump serial drives one physical pump: name one controller')
-    for c in names:      # pre-flight: a controller that cannot be built fails here, not in a node
-        assembly.controller(c, params)
-    out = _out_dir(args.out)
-    env = launcher.ros_env(args.domain_id)
-    print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="
-          f"{env['ROS_DOMAIN_ID']}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     if args.live and not 0 < args.live_port <= 65535:
         raise ParameterError(f'--live-port: {args.live_port} is not a TCP port')
+    out = _out_dir(args.out)
+    env = launcher.ros_env(args.domain_id)
+    # the fork server's imports run in its own process while the pre-flight runs here
+    spawner = launcher.Spawner(args.spawn, launcher.executables(names, live=args.live), env)
+    for c in names:      # pre-flight: a controller that cannot be built fails here, not in a node
+        assembly.controller(c, params)
+    print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="
+          f"{env['ROS_DOMAIN_ID']}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     live = (args.live_host, args.live_port) if args.live else None
-    g = launcher.start(params, names, out, env, live=live)
+    g = launcher.start(params, names, out, env, live=live, spawn=spawner)
     if live is not None:
         print(f'live view: ws://{live[0]}:{live[1]} (Foxglove: Open connection → Foxglove '
               'WebSocket; layout foxglove/fluid_ros.json)')
     t0 = time.monotonic()
+    from fluid_ros import report
+    report.preload_in_background()          # the figure's import, while the graph runs
     try:
         finished = launcher.wait_for_patients(g, launcher.session_timeout_s(params),
                                               launcher.Progress(g, params))
@@ -393,7 +397,6 @@ def cmd_redrive(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Republish a bag with its timing and /clock (loopback, like ros2 bag play)."""
-    from fluid_ros import launcher
     from fluid_ros.nodes import replay
     bag = _bag_dirs([args.bag])[0]
     env = launcher.ros_env(args.domain_id)
@@ -545,6 +548,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--pump', choices=('simulated', 'serial'), default=None,
                    help="pump backend (default: the scenario's pump.backend)")
     p.add_argument('--port', default=None, help='serial device for --pump serial')
+    p.add_argument('--spawn', choices=launcher.SPAWN_MODES, default=launcher.DEFAULT_SPAWN,
+                   help='node start-up: fork them from one fork server that imported the '
+                   'node modules once, or exec a fresh interpreter each (default '
+                   f'{launcher.DEFAULT_SPAWN})')
     p.add_argument('--live', action='store_true',
                    help='serve the running graph to Foxglove (WebSocket; msg_docs/live.md)')
     p.add_argument('--live-port', type=int, default=8765, help='--live: TCP port (8765)')

@@ -10,10 +10,18 @@ SIGTERM, then SIGKILL) — a loop that finished early must not run on, unfed,
 while another is still going — and it exits non-zero if any node failed. DDS stays on this machine:
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set, a fresh ``ROS_DOMAIN_ID``
 unless given.
+
+Start-up (``spawn``): each node is its own OS process either way. With ``exec`` each one
+is a fresh interpreter running the ``ros2 run`` command line (:func:`node_command`); with
+``fork`` (the default where the platform has it) one stdlib fork server imports the node
+modules once and forks every node from it, before any of them initialises rclpy or DDS.
+Why: ten interpreters each importing numpy, CasADi and rclpy were most of a lockstep
+run's wall time on two cores (bench/bench_graph.py measures both).
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -25,13 +33,106 @@ from typing import Any, Mapping, Sequence
 
 from fluid_ros import graph, scenarios
 
+SPAWN_MODES = ('fork', 'exec')
+DEFAULT_SPAWN = 'fork' if 'forkserver' in multiprocessing.get_all_start_methods() else 'exec'
+
+
+class Forked:
+    """A node forked by the fork server: the part of ``subprocess.Popen`` the launcher uses."""
+
+    def __init__(self, process: multiprocessing.process.BaseProcess) -> None:
+        self._process = process
+        self.pid = process.pid
+
+    @property
+    def returncode(self) -> int | None:
+        """Exit status; -N if killed by signal N; None while it runs (like Popen)."""
+        return self._process.exitcode
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def wait(self, timeout: float | None = None) -> int | None:
+        self._process.join(timeout)
+        return self._process.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        if self._process.exitcode is None:       # never signal a pid that may be reused
+            os.kill(self.pid, sig)
+
+
+def executables(controllers: Sequence[str], record: bool = True,
+                live: bool = False) -> list[str]:
+    """The executables a launch of these loops starts (the fork server preloads them)."""
+    exes = [e for c in controllers for e in graph.loop_nodes(c, record)]
+    return exes + ([graph.LIVE] if live else [])
+
+
+def _forked_node(exe: str, argv: list[str], env: dict[str, str], log: str) -> None:
+    """Body of a forked node: its own session, log, environment and argv, then its main().
+
+    Runs in a child of the fork server, where the node modules are imported but rclpy is
+    not initialised: the node's own ``rclpy.init`` (nodes/common.py) sees this environment.
+    """
+    os.setsid()                              # like Popen(start_new_session=True)
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    # line-buffered text on the log (PYTHONUNBUFFERED only acts at interpreter start)
+    sys.stdout = open(1, 'w', buffering=1, encoding='utf-8', closefd=False)
+    sys.stderr = open(2, 'w', buffering=1, encoding='utf-8', closefd=False)
+    os.environ.clear()
+    os.environ.update(env)
+    sys.argv = argv
+    from fluid_ros.nodes import executables
+    sys.exit(executables.load(exe)())
+
+
+class Spawner:
+    """Starts node processes: ``exec`` (a fresh interpreter each) or ``fork`` (fork server)."""
+
+    def __init__(self, mode: str, exes: Sequence[str], env: Mapping[str, str]) -> None:
+        if mode not in SPAWN_MODES:
+            raise scenarios.ParameterError(f'spawn: {mode!r} is not one of {SPAWN_MODES}')
+        self.mode = mode
+        if mode == 'fork':
+            self._ctx = multiprocessing.get_context('forkserver')
+            modules = sorted({graph.EXECUTABLES[e].partition(':')[0] for e in exes})
+            self._ctx.set_forkserver_preload(modules)
+            # the server imports numpy & co. under the nodes' environment (BLAS threads)
+            saved = dict(os.environ)
+            os.environ.update(env)
+            try:
+                from multiprocessing import forkserver
+                forkserver.ensure_running()
+            finally:
+                os.environ.clear()
+                os.environ.update(saved)
+
+    def __call__(self, g: Graph, name: str, cmd: list[str], log: Path,
+                 env: Mapping[str, str]) -> None:
+        """Start one node from its ``python -m fluid_ros.nodes EXE --ros-args …`` line."""
+        if self.mode == 'exec':
+            with open(log, 'w') as fh:           # the child keeps its own descriptor
+                popen: subprocess.Popen | Forked = subprocess.Popen(
+                    cmd, env=dict(env), stdout=fh, stderr=subprocess.STDOUT,
+                    start_new_session=True)
+        else:
+            exe, argv = cmd[3], [cmd[0]] + cmd[4:]
+            process = self._ctx.Process(target=_forked_node, name=name,
+                                        args=(exe, argv, dict(env), str(log)))
+            process.start()
+            popen = Forked(process)
+        g.procs.append(Proc(name, popen, log))
+
 
 @dataclass
 class Proc:
     """One node process."""
 
     name: str
-    popen: subprocess.Popen
+    popen: subprocess.Popen | Forked
     log: Path
     stopped_by_us: bool = False
 
@@ -92,11 +193,14 @@ def node_command(exe: str, namespace: str, params_file: Path,
 
 def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
           env: Mapping[str, str], record: bool = True,
-          live: tuple[str, int] | None = None) -> Graph:
+          live: tuple[str, int] | None = None, spawn: str | Spawner = DEFAULT_SPAWN) -> Graph:
     """Write OUT/params.yaml and start every node of every loop (and the live view).
 
     ``live``: (host, port) of the Foxglove WebSocket server of ``nodes/live.py``; it starts
     first, so that a client connecting early sees every loop from its first sample.
+    ``spawn``: ``fork`` or ``exec`` (module docstring), or a :class:`Spawner` made earlier
+    (``fluid-ros launch`` starts its fork server before its pre-flight checks, so that the
+    server's imports overlap them).
     """
     out.mkdir(parents=True, exist_ok=True)
     (out / 'logs').mkdir(exist_ok=True)
@@ -105,12 +209,14 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
         scenarios.validate(dict(params)), header='Effective parameters of this launch.'),
         encoding='utf-8')
     g = Graph(out)
+    spawn_node = spawn if isinstance(spawn, Spawner) else \
+        Spawner(spawn, executables(controllers, record, live is not None), env)
     if live is not None:
         loops = ','.join(controllers)
         cmd = [sys.executable, '-m', 'fluid_ros.nodes', graph.LIVE, '--ros-args',
                '--params-file', str(params_file), '-p', f'live.loops:=[{loops}]',
                '-p', f'live.host:={live[0]}', '-p', f'live.port:={live[1]}']
-        _popen(g, f'{graph.LIVE}/{graph.LIVE}', cmd, out / 'logs' / f'{graph.LIVE}.log', env)
+        spawn_node(g, f'{graph.LIVE}/{graph.LIVE}', cmd, out / 'logs' / f'{graph.LIVE}.log', env)
     for ctrl in controllers:
         ns = f'/{ctrl}'
         extras = {graph.RECORDER: ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
@@ -118,16 +224,9 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
                   graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}'],
                   graph.PATIENT: ['-p', f'graph.expect_recorder:={str(record).lower()}']}
         for exe in graph.loop_nodes(ctrl, record):
-            _popen(g, f'{ctrl}/{exe}', node_command(exe, ns, params_file, extras.get(exe, [])),
-                   out / 'logs' / f'{ctrl}_{exe}.log', env)
+            cmd = node_command(exe, ns, params_file, extras.get(exe, []))
+            spawn_node(g, f'{ctrl}/{exe}', cmd, out / 'logs' / f'{ctrl}_{exe}.log', env)
     return g
-
-
-def _popen(g: Graph, name: str, cmd: list[str], log: Path, env: Mapping[str, str]) -> None:
-    with open(log, 'w') as fh:           # the child keeps its own descriptor
-        popen = subprocess.Popen(cmd, env=dict(env), stdout=fh, stderr=subprocess.STDOUT,
-                                 start_new_session=True)
-    g.procs.append(Proc(name, popen, log))
 
 
 RECORDER_DRAIN_TIMEOUT_S = 15.0

@@ -54,13 +54,21 @@ def require_range(name: str, value: float, lo: float, hi: float,
 
 @functools.lru_cache(maxsize=1024)
 def _zoh(model: 'BighamianModel', h_min: float) -> tuple[FloatArray, FloatArray]:
-    """Matrix exponential of [[A h, B h], [0, 0]] (a frozen model is hashable)."""
-    from scipy.linalg import expm  # here: most node processes never need scipy
-    M = np.zeros((3, 3))
-    M[:2, :2] = model.A * h_min
-    M[:2, 2] = model.B * h_min
-    E = expm(M)
-    Phi, Gam = E[:2, :2].copy(), E[:2, 2].copy()
+    """Φ = e^{Ah} and Γ = ∫₀ʰ e^{As} B ds of eq. (7), in closed form (a frozen model hashes).
+
+    With A = [[0, 1], [0, −K]], B = [1, −Kβ], β = α/(1 + α) and f = (1 − e^{−Kh})/K
+    (by expm1: exact to rounding as Kh → 0)::
+
+        Φ = [[1, f], [0, e^{−Kh}]],   Γ = [h − β(h − f), −βK f]
+
+    No scipy: ``scipy.linalg.expm`` of a 2 × 2 matrix cost every process a 0.6 s import
+    (test_physiology checks this against it).
+    """
+    K, h = model.K_per_min, h_min
+    beta = model.alpha / (1.0 + model.alpha)
+    f = -math.expm1(-K * h) / K
+    Phi = np.array([[1.0, f], [0.0, math.exp(-K * h)]])
+    Gam = np.array([h - beta * (h - f), -beta * K * f])
     Phi.flags.writeable = Gam.flags.writeable = False
     return Phi, Gam
 
@@ -110,8 +118,8 @@ class BighamianModel:
     def zoh(self, h_min: float) -> tuple[FloatArray, FloatArray]:
         """Exact discretisation over h [min]: x⁺ = Φ x + Γ w for constant w.
 
-        Cached per (K, α, h) — a run asks for the same few steps hundreds of times, and
-        ``expm`` is the costly part; the arrays returned are read-only.
+        Closed form (``_zoh``), cached per (K, α, h): a run asks for the same few steps
+        hundreds of times; the arrays returned are read-only.
         """
         if not (math.isfinite(h_min) and h_min >= 0.0):
             raise ParameterError(f'step length must be finite and ≥ 0 min, got {h_min!r}')
@@ -136,34 +144,65 @@ class BighamianModel:
         if t.ndim != 1 or t.size < 2 or not np.allclose(h, h[0], rtol=1e-9, atol=1e-12):
             raise ValueError('response() needs a uniform time grid with ≥ 2 points')
         h0 = float(h[0])
-        s, wq = np.polynomial.legendre.leggauss(gauss_points)
-        s = 0.5 * h0 * (s + 1.0)
-        wq = 0.5 * h0 * wq
-        w = np.asarray(w_of_t((t[:-1, None] + s[None, :]).ravel()), dtype=float)
-        w = w.reshape(t.size - 1, gauss_points) * wq                      # (n-1, G)
+        s, _ = gauss_legendre(gauss_points)
+        w = np.asarray(w_of_t((t[:-1, None] + 0.5 * h0 * (s[None, :] + 1.0)).ravel()),
+                       dtype=float)
+        return self.response_sampled(x0, w.reshape(t.size - 1, gauss_points), h0)
+
+    def response_sampled(self, x0: ArrayLike, w_q: FloatArray, h_min: float) -> FloatArray:
+        """:meth:`response` from the input's values at the Gauss points of each interval.
+
+        ``w_q[i, q]`` = w(t_i + h(s_q + 1)/2) [mL/min] for the G-point Gauss–Legendre nodes
+        s_q (``gauss_legendre(G)``) of each of the n − 1 intervals of length h [min];
+        returns the (n, 2) states at t_0 … t_{n−1}. A caller that evaluates w from fixed
+        basis functions (the RHC's plan check) keeps their values instead of recomputing
+        them.
+        """
+        n_int, g_pts = w_q.shape
+        s, wq = gauss_legendre(g_pts)
+        s = 0.5 * h_min * (s + 1.0)
+        w = w_q * (0.5 * h_min * wq)                                       # (n-1, G)
         x0 = np.asarray(x0, dtype=float)
-        from scipy.linalg import expm
-        from scipy.signal import lfilter  # 0.6 s to import: only where it is used
         if self.K_per_min > 1e-3:      # W is ill-conditioned as K → 0 (error ~ eps/K)
             # A = W diag(μ) W⁻¹ with μ = (0, −K): in the modal coordinates z = W⁻¹x the
-            # recursion z⁺ = e^{μh} z + Σ_q w_q e^{μ(h−s_q)} (W⁻¹B) w(t+s_q) decouples, and
-            # each mode is a first-order recursion (scipy.signal.lfilter, not a Python loop).
+            # recursion z⁺ = e^{μh} z + Σ_q w_q e^{μ(h−s_q)} (W⁻¹B) w(t+s_q) decouples into
+            # z_{i+1} = a z_i + g_i, a = e^{μh} ≤ 1, solved in closed form:
+            # z_i = a^i z_0 + Σ_{j<i} a^{i−1−j} g_j, a causal convolution with the decaying
+            # kernel a^k (cumsum for μ = 0). numpy only: scipy.signal.lfilter would cost a
+            # 2 s import for this one call.
             mu = np.array([0.0, -self.K_per_min])
             W = np.array([[1.0, 1.0], [0.0, -self.K_per_min]])
             Wi_B = np.linalg.solve(W, self.B)
-            g = (w @ np.exp(np.outer(h0 - s, mu))) * Wi_B                  # (n-1, 2)
+            g = (w @ np.exp(np.outer(h_min - s, mu))) * Wi_B               # (n-1, 2)
             z0 = np.linalg.solve(W, x0)
-            z = np.column_stack([lfilter([1.0], [1.0, -np.exp(m * h0)], np.r_[z0[j], g[:, j]])
-                                 for j, m in enumerate(mu)])
+            z = np.empty((n_int + 1, 2))
+            z[0, 0] = z0[0]
+            z[1:, 0] = z0[0] + np.cumsum(g[:, 0])
+            powers = np.exp(mu[1] * h_min) ** np.arange(n_int + 1)
+            z[:, 1] = z0[1] * powers
+            z[1:, 1] += np.convolve(g[:, 1], powers[:-1])[:n_int]
             return z @ W.T
-        Phi = expm(self.A * h0)                 # K → 0: A is not diagonalisable (loop)
-        kern = np.stack([expm(self.A * (h0 - si)) @ self.B for si in s])  # (G, 2)
-        forcing = w @ kern                                                 # (n-1, 2)
-        out = np.empty((t.size, 2))
+        # K → 0: A is not diagonalisable; step by Φ(h) with the kernel e^{A(h−s_q)} B =
+        # [1 − β(1 − e^{−Kτ}), −Kβ e^{−Kτ}] at τ = h − s_q (a loop: only this corner)
+        Phi, _ = self.zoh(h_min)
+        K, beta = self.K_per_min, self.alpha / (1.0 + self.alpha)
+        decay = np.exp(-K * (h_min - s))
+        kern = np.column_stack([1.0 - beta * (1.0 - decay), -K * beta * decay])   # (G, 2)
+        forcing = w @ kern                                                         # (n-1, 2)
+        out = np.empty((n_int + 1, 2))
         out[0] = x0
-        for i in range(t.size - 1):
+        for i in range(n_int):
             out[i + 1] = Phi @ out[i] + forcing[i]
         return out
+
+
+@functools.lru_cache(maxsize=16)
+def gauss_legendre(n: int) -> tuple[FloatArray, FloatArray]:
+    """n-point Gauss–Legendre nodes and weights on [−1, 1] (cached, read-only)."""
+    s, w = np.polynomial.legendre.leggauss(n)
+    s.setflags(write=False)
+    w.setflags(write=False)
+    return s, w
 
 
 @dataclass(frozen=True)

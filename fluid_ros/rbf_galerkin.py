@@ -47,7 +47,7 @@ import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fluid_ros.physiology import BighamianModel, ParameterError, require_range
+from fluid_ros.physiology import BighamianModel, ParameterError, gauss_legendre, require_range
 
 FloatArray = NDArray[np.float64]
 RbfName = Literal['gaussian', 'multiquadric', 'inverse_multiquadric']
@@ -81,6 +81,7 @@ def _quiet_stdout() -> Iterator[None]:
 # Gauss–Legendre rule for a plan's mean rate over one period (computed once: it was 0.17 ms
 # of every RHC step)
 _GL16 = np.polynomial.legendre.leggauss(16)
+FIDELITY_GAUSS_POINTS = 8     # per interval of the plan check's grid (Plan.fidelity_ml)
 
 
 # --------------------------------------------------------------------------- RBFs
@@ -303,17 +304,24 @@ class Plan:
     def fidelity_ml(self, v_ml_min: float | None = None, n_grid: int = 501) -> float:
         """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û − v.
 
-        v defaults to the plan's own v̂. Cached per (v, n_grid): the summary and the bag
-        writer both ask for it.
+        On n_grid uniform points of the horizon, the exact BV by variation of constants
+        with 8-point Gauss quadrature per interval (physiology.response_sampled). v
+        defaults to the plan's own v̂. The basis values at those points are the same for
+        every horizon in τ (``RbfGalerkinOcp.check_bases``), so a check is a few
+        matrix-vector products. Cached per (v, n_grid): the summary and the bag writer
+        both ask for it.
         """
         v_ml_min = self.v_hat_ml_min if v_ml_min is None else v_ml_min
         key = (float(v_ml_min), int(n_grid))
         if key not in self._fidelity:
             model = self._ocp.model
-            t = np.linspace(self.t0_min, self.t0_min + self.horizon_min, n_grid)
+            c_q, s_grid = self._ocp.check_bases(int(n_grid), FIDELITY_GAUSS_POINTS)
             # the raw expansion: the prediction was made under it (transcription fidelity)
-            exact = model.response(self.x0, lambda tt: self.u_raw_ml_min(tt) - v_ml_min, t)
-            self._fidelity[key] = float(np.max(np.abs(self.bv_ml(t)
+            w_q = (c_q @ self.u_nodes_ml_min - v_ml_min).reshape(n_grid - 1, -1)
+            exact = model.response_sampled(self.x0, w_q, self.horizon_min / (n_grid - 1))
+            predicted = model.V_B0_ml + self.x0[0] + model.V_B0_ml * (s_grid @
+                                                                      self.state_coeffs[0])
+            self._fidelity[key] = float(np.max(np.abs(predicted
                                                       - model.blood_volume_ml(exact))))
         return self._fidelity[key]
 
@@ -522,6 +530,27 @@ class RbfGalerkinOcp:
         """Orthonormal state trial functions ψ̃_j(τ) (vanish at τ = −1)."""
         return (self._phi(tau) - self._phi(np.array([-1.0]))) @ self._trial_R
 
+    def check_bases(self, n_grid: int, gauss_points: int) -> tuple[FloatArray, FloatArray]:
+        """Basis values for the plan check (``Plan.fidelity_ml``), the same for every T.
+
+        ℓ_j at the Gauss points of each interval of a uniform n_grid-point τ grid on
+        [−1, 1], row-major ((n_grid − 1)·G, N), and ψ̃_j on that grid (n_grid, N).
+        Cached per (n_grid, G), read-only.
+        """
+        key = (n_grid, gauss_points)
+        hit = self._check_bases.get(key)
+        if hit is None:
+            if n_grid < 2:
+                raise ValueError(f'the plan check needs a grid of ≥ 2 points, got {n_grid}')
+            tau = np.linspace(-1.0, 1.0, n_grid)
+            s, _ = gauss_legendre(gauss_points)
+            tau_q = tau[:-1, None] + 0.5 * (tau[1] - tau[0]) * (s[None, :] + 1.0)
+            hit = (self.control_basis(tau_q.ravel()), self.state_basis(tau))
+            for arr in hit:
+                arr.setflags(write=False)
+            self._check_bases[key] = hit
+        return hit
+
     def state_basis_dtau(self, tau: FloatArray) -> FloatArray:
         """dψ̃_j/dτ."""
         return self._dphi(tau) @ self._trial_R
@@ -594,6 +623,7 @@ class RbfGalerkinOcp:
         self._hi_base = np.concatenate([self._ubx, self._uba_base])
         self._C_all.setflags(write=False)
         self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
+        self._check_bases: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
         self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
             OrderedDict()
         with _quiet_stdout():   # qpOASES prints a licence banner on first use

@@ -19,7 +19,6 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.optimize import linprog
 
 from fluid_ros import assembly
 
@@ -63,17 +62,22 @@ def target_reachable(params: Mapping[str, Any]) -> dict[str, Any]:
     lo_u, hi_u = p['pump.u_min_ml_min'], p['pump.u_max_ml_min']
     h = p['scenario.control_period_min']
     cap = assembly.volume_cap(p)
-    bounds = [(lo_u, hi_u)] * g.size
-    a_ub = None if cap is None else [np.full(g.size, h)]
-    b_ub = None if cap is None else [cap]
-    out = []
-    for sign in (1.0, -1.0):                   # min, then max of g·u
-        res = linprog(sign * g, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method='highs')
-        if not res.success:
-            return {'target_reachable': False, 'reachable_final_bv_ml': None,
-                    'why': f'no admissible dosing ({res.message})'}
-        out.append(c + float(g @ res.x))
-    lo, hi = out
+    if cap is None:                            # a box: min / max of g·u at its corners
+        lo = c + float(np.where(g > 0, lo_u, hi_u) @ g)
+        hi = c + float(np.where(g > 0, hi_u, lo_u) @ g)
+    else:
+        # imported here: ~1 s of start-up, and only a cap needs it
+        from scipy.optimize import linprog
+        bounds = [(lo_u, hi_u)] * g.size
+        out = []
+        for sign in (1.0, -1.0):               # min, then max of g·u
+            res = linprog(sign * g, A_ub=[np.full(g.size, h)], b_ub=[cap], bounds=bounds,
+                          method='highs')
+            if not res.success:
+                return {'target_reachable': False, 'reachable_final_bv_ml': None,
+                        'why': f'no admissible dosing ({res.message})'}
+            out.append(c + float(g @ res.x))
+        lo, hi = out
     target = p['scenario.target_bv_ml']
     tol = TOLERANCE_PCT / 100.0 * target
     ok = lo - tol <= target <= hi + tol

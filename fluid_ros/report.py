@@ -11,6 +11,8 @@ loss rate v̂ [mL/min] (bleed + model error, observer.py). matplotlib's Agg back
 from __future__ import annotations
 
 import csv
+import os
+import threading
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -23,6 +25,27 @@ STYLE = {'rhc': ('tab:blue', 'RBF-Galerkin RHC'), 'pid': ('tab:red', 'PID'),
 
 
 BAND = SETTLING_BAND       # the ±2 % target band
+
+
+def preload_in_background() -> threading.Thread:
+    """Import matplotlib (the Agg backend) in a nice-19 thread while something else runs.
+
+    For ``fluid-ros launch``: its import (about 1.5 s of CPU on a slow 2-core machine) is
+    most of the figure's cost; done while the graph runs, it takes CPU only when the nodes
+    leave some, and :func:`figure` then finds it loaded.
+    """
+    def work() -> None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)  # this thread only
+        except (AttributeError, OSError):
+            pass
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot  # noqa: F401
+
+    thread = threading.Thread(target=work, name='matplotlib-preload', daemon=True)
+    thread.start()
+    return thread
 
 
 def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: float,

@@ -169,6 +169,9 @@ def test_in_process_bag_equals_graph_bag(graph_bags, inproc_bags, ctrl):
                       'command_ml_min', 'status', 'estimate_bv_ml', 'plan_fidelity_ml'):
                 if k in ra:
                     assert ra[k] == pytest.approx(rb[k], abs=1e-6, nan_ok=True), (rel, k)
+    (ea,), (eb,) = a['patient/session_end'], b['patient/session_end']
+    for k in ('t_min', 'true_bv_ml', 'infused_ml'):      # the last period's volume included
+        assert ea[k] == pytest.approx(eb[k], abs=1e-6), k
 
 
 REPORT_KEYS = ('final_bv_ml', 'overshoot_pct', 'settling_time_min', 'iae_ml_min', 'mdpe_pct',

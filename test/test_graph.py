@@ -61,6 +61,21 @@ def test_lockstep_graph_reproduces_in_process_run(lockstep_run, ctrl):
         assert got_sum[k] == pytest.approx(ref_sum[k], rel=1e-9, abs=1e-6), k
 
 
+def test_exec_spawned_nodes_run_the_loop_as_forked_ones(lockstep_run, tmp_path):
+    """``--spawn exec`` (a fresh interpreter per node) records what the fork server's run did."""
+    from conftest import fluid_ros_cli
+    _, forked = lockstep_run
+    d = fresh_domain()
+    r = fluid_ros_cli(['launch', '--scenario', 'paper-noise', '--controllers', 'pid',
+                       '--mode', 'lockstep', '--out', str(tmp_path), '--domain-id', str(d),
+                       '--spawn', 'exec'], env_for(d))
+    assert r.returncode == 0, r.stdout + r.stderr
+    a = records.from_bag(tmp_path / 'pid' / 'bag')['pid'].series()
+    b = records.from_bag(forked / 'pid' / 'bag')['pid'].series()
+    for k in ('t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min', 'command_ml_min'):
+        assert np.array_equal(a[k], b[k]), k
+
+
 def _collect(node, topic_type, topic, into, qos=c.QOS_DATA):
     return node.create_subscription(topic_type, topic, lambda m: into.append(m), qos)
 

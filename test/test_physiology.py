@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.linalg import expm
 
 from fluid_ros.physiology import BighamianModel, HemorrhageProfile, ParameterError
 
@@ -21,6 +22,33 @@ def test_zoh_step_matches_closed_form():
     for t in (0.5, 1.0, 7.3, 60.0):
         assert np.allclose(MODEL.step([0, 0], 40.0, t), closed_form(MODEL, 40.0, np.array(t)),
                            rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize('K', [5.0, 0.5, 0.05, 1e-3, 1e-6, 1e-9])
+@pytest.mark.parametrize('h', [0.01, 1.0, 60.0])
+def test_zoh_matches_scipy_expm(K, h):
+    """The closed-form Φ, Γ against scipy's expm of [[A h, B h], [0, 0]] (the oracle)."""
+    m = BighamianModel(K, 1.5, 3940.0)
+    M = np.zeros((3, 3))
+    M[:2, :2], M[:2, 2] = m.A * h, m.B * h
+    E = expm(M)
+    Phi, Gam = m.zoh(h)
+    assert np.allclose(Phi, E[:2, :2], rtol=1e-12, atol=1e-13 * h)
+    assert np.allclose(Gam, E[:2, 2], rtol=1e-12, atol=1e-13 * h)
+
+
+@pytest.mark.parametrize('K', [1e-4, 0.05, 2.0])
+def test_response_both_branches_match_tight_ode_solve(K):
+    """The modal convolution (K > 1e-3) and the small-K loop against DOP853."""
+    m = BighamianModel(K, 1.5, 3940.0)
+
+    def w(t):
+        return 30 + 20 * np.sin(0.3 * t)
+    t = np.linspace(0, 60, 301)
+    ours = m.response([5.0, -1.0], w, t)
+    ref = solve_ivp(lambda tt, x: m.f(x, w(tt)), (0, 60), [5.0, -1.0], t_eval=t,
+                    method='DOP853', rtol=1e-12, atol=1e-10)
+    assert np.max(np.abs(ours - ref.y.T)) < 1e-7
 
 
 def test_long_run_fraction_kept_is_one_over_one_plus_alpha():

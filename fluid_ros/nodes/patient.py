@@ -53,7 +53,6 @@ class PatientNode(c.FluidNode):
         self.mode = p['graph.mode']
         self.k = 0
         self.rate = 0.0                    # delivered rate being integrated [mL/min]
-        self.infused_ml = 0.0              # as last reported by the pump
         self.given_ml = 0.0                # volume the patient has received [mL]
         self._given_at_k = 0.0
         self._reports: list[tuple[float, float]] = []   # paced: (sim min, pump volume mL)
@@ -120,8 +119,12 @@ class PatientNode(c.FluidNode):
         self.publish_clock(t)
         self.pub_true.publish(Float64(data=self.body.bv_ml))
         wall = time.monotonic() - self._started_at if self._started_at is not None else 0.0
+        # the volume the patient received: lockstep, the pump's reported rate of every
+        # period (its volume report of the last one travels on another topic and may not
+        # be in yet: it was, or was not, counted from run to run); paced, the pump's own
+        # volume at t_end (close_session)
         self.pub_end.publish(c.multi_array(*records.end_array(t, self.body.bv_ml,
-                                                              self.infused_ml, wall, code)))
+                                                              self.given_ml, wall, code)))
         if code:
             self.diagnose(c.ERROR, f'session ended early at t={t:g} min (exit {code})')
         self.exit_code = code
@@ -147,7 +150,6 @@ class PatientNode(c.FluidNode):
         if not (math.isfinite(v) and v >= 0.0):
             self.diagnose(c.ERROR, f'pump reported an impossible volume {v!r} mL; ignored')
             return
-        self.infused_ml = v
         if self.mode == 'paced' and self._started_at is not None:
             # The patient receives what the pump reports as dispensed: the rate it
             # integrates lags the pump's measurement, so the difference goes in as a bolus

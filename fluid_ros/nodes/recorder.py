@@ -8,9 +8,12 @@ it discovers. Chunks are closed and flushed every ``recorder.flush_period_s``
 progress; SIGINT/SIGTERM finish the file properly (``last_words``).
 
 With ``recorder.wait_for_loop`` (a loop's recorder) it ends on its own once its patient's
-``patient/session_end`` record is in and nothing has arrived for ``DRAIN_S`` (at most
-``DRAIN_MAX_S`` after it, should something keep publishing): a recorder that is behind (a
-loaded machine) drains its queue instead of being cut off by the launcher.
+``patient/session_end`` record is in and nothing has arrived on the loop's own topics for
+``DRAIN_S`` (at most ``DRAIN_MAX_S`` after it, should something keep publishing): a
+recorder that is behind (a loaded machine) drains its queue instead of being cut off by the
+launcher. ``/diagnostics`` does not count: it is shared by every loop and each node's 1 Hz
+heartbeat goes on until the launcher stops it, so it was never quiet (every loop waited the
+whole ``DRAIN_MAX_S``).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ _CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray,
 TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
                                              for t in graph.TOPICS)
 
-DRAIN_S = 1.0      # quiet time after the session end before a loop's recorder finishes
+DRAIN_S = 0.5      # quiet time on the loop topics after the session end, then finish
 DRAIN_MAX_S = 3.0  # ... or this long after it, whatever traffic goes on (a rogue's flood)
 _POLICY = {1: 'reliable', 2: 'best_effort'}
 _DURABILITY = {1: 'transient_local', 2: 'volatile'}
@@ -126,7 +129,8 @@ class RecorderNode(Node):
             self.exit_code = c.EXIT_FAULT
             self.done.set_result(False)
             return
-        self.last_message = time.monotonic()
+        if topic != c.DIAGNOSTICS:
+            self.last_message = time.monotonic()
         if self.wait_for_loop and not self.session_ended and topic == self._session_end:
             self.session_ended, self.session_ended_at = True, time.monotonic()
 
