@@ -31,7 +31,8 @@ from typing import Callable
 
 import numpy as np
 
-from fluid_ros import assembly, blas, scenarios, sim
+from fluid_ros import blas
+from fluid_ros.run import factory, scenarios, sim
 
 
 def ours_step_times(params, horizon_mode: str, solver: str = 'daqp') -> np.ndarray:
@@ -39,7 +40,7 @@ def ours_step_times(params, horizon_mode: str, solver: str = 'daqp') -> np.ndarr
     from dataclasses import replace
     p = scenarios.with_overrides(params, [('rhc.horizon_mode', horizon_mode),
                                           ('rhc.horizon_min', 60.0)])
-    ctrl = assembly.controller('rhc', p, replace(assembly.transcription(p), solver=solver))
+    ctrl = factory.controller('rhc', p, replace(factory.transcription(p), solver=solver))
     ctrl.keep_plans = False
     run = sim.run(p, 'rhc', controller=ctrl)
     failed = sum(1 for d in run.decisions if d.plan is None)
@@ -54,8 +55,8 @@ def do_mpc_step_times(params, discrete: bool) -> np.ndarray:
     warnings.filterwarnings('ignore', category=UserWarning)     # do-mpc's optional extras
     warnings.filterwarnings('ignore', category=FutureWarning)   # casadi notice inside do-mpc
     import do_mpc
-    m = assembly.controller_model(params)
-    w = assembly.weights(params)
+    m = factory.controller_model(params)
+    w = factory.weights(params)
     target, vb0 = params['scenario.target_bv_ml'], m.V_B0_ml
     u_max = params['pump.u_max_ml_min']
     dt = params['scenario.control_period_min']
@@ -115,7 +116,7 @@ def whole_runs(params, reps: int) -> None:
     build, loop = [], []
     for _ in range(reps):
         t0 = time.perf_counter()
-        ctrl = assembly.controller('rhc', params)
+        ctrl = factory.controller('rhc', params)
         t1 = time.perf_counter()
         sim.run(params, 'rhc', controller=ctrl)
         t2 = time.perf_counter()
@@ -126,8 +127,8 @@ def whole_runs(params, reps: int) -> None:
     print(f'  controller construction (horizons prepared)  median {b_ms:7.1f} ms')
     print(f'  closed loop (controller + simulation)        median {l_ms:7.1f} ms'
           '   (target <= 20 ms)')
-    from fluid_ros import pid
-    model, h = assembly.controller_model(params), params['scenario.control_period_min']
+    from fluid_ros.control import pid
+    model, h = factory.controller_model(params), params['scenario.control_period_min']
     tune = []
     for _ in range(reps):
         pid._margin_grid.cache_clear()          # cold: nothing of a previous design reused

@@ -19,7 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fluid_ros import blas, graph, launcher, records, scenarios, sim
+from fluid_ros import blas, graph
+from fluid_ros.graph import launcher
+from fluid_ros.io import records
+from fluid_ros.run import scenarios, sim
 
 HERE = Path(__file__).resolve().parent
 

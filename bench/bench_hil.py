@@ -2,7 +2,7 @@
 
     python bench/bench_hil.py [--steps N]
 
-Real time (time scale 1): the serial driver (fluid_ros.pump_serial) talks to the
+Real time (time scale 1): the serial driver (fluid_ros.pump.serial_backend) talks to the
 NE-1000 stand-in on a pty. For each rate step: acknowledged = ``set_rate`` returns
 (RAT, RAT read-back, RUN all answered); measured = first poll (every 50 ms, slope over
 0.3 s) whose measured rate is within 5 % of the new rate (the stand-in delivers +2 %
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from fluid_ros import blas
-from fluid_ros.pump_serial import SerialPumpBackend
-from fluid_ros.pump_standin import Ne1000Emulator, PtyStandin
+from fluid_ros.pump.serial_backend import SerialPumpBackend
+from fluid_ros.pump.standin import Ne1000Emulator, PtyStandin
 
 
 def main() -> None:

@@ -18,7 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from fluid_ros import bag, blas, graph, launcher, records, scenarios, sim
+from fluid_ros import blas, graph
+from fluid_ros.graph import launcher
+from fluid_ros.io import bag, records
+from fluid_ros.run import scenarios, sim
 
 
 def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:

@@ -22,7 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from fluid_ros import blas, graph, launcher, scenarios
+from fluid_ros import blas, graph
+from fluid_ros.graph import launcher
+from fluid_ros.run import scenarios
 
 
 def _params(tmp: Path, rate: float) -> Path:

@@ -7,7 +7,7 @@ controller one loop (recorder, pump, supervisor, controller, patient) in its own
 namespace with its own sim clock, all nodes reading
 ``share/fluid_ros/config/<scenario>.yaml``. DDS stays on this machine unless the user
 set ROS_AUTOMATIC_DISCOVERY_RANGE (and UDP on 127.0.0.1 only unless they named a Fast DDS
-profile: fluid_ros/loopback.fastdds.xml). The launch ends when every patient has ended its
+profile: fluid_ros/graph/loopback.fastdds.xml). The launch ends when every patient has ended its
 session. ``live:=true`` adds the Foxglove live view of every loop on 127.0.0.1:live_port
 (msg_docs/live.md).
 """

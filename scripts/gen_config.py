@@ -1,8 +1,8 @@
-"""Regenerate config/*.yaml from fluid_ros.scenarios.SCHEMA (python scripts/gen_config.py)."""
+"""Regenerate config/*.yaml from fluid_ros.run.scenarios.SCHEMA (python scripts/gen_config.py)."""
 
 from pathlib import Path
 
-from fluid_ros import scenarios as sc
+from fluid_ros.run import scenarios as sc
 
 ROOT = Path(__file__).resolve().parents[1] / 'config'
 VARIANTS = {

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from fluid_ros import scenarios
+from fluid_ros.run import scenarios
 
 DOC = Path(__file__).resolve().parents[1] / 'msg_docs' / 'parameters.md'
 BEGIN, END = '<!-- BEGIN GENERATED TABLE -->', '<!-- END GENERATED TABLE -->'

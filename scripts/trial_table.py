@@ -16,7 +16,7 @@ blas.set_env()
 
 import numpy as np  # noqa: E402
 
-from fluid_ros import reachability, scenarios, sim  # noqa: E402
+from fluid_ros.run import reachability, scenarios, sim  # noqa: E402
 
 TRIALS = ('paper', 'bleed-constant', 'bleed-onset', 'bleed-multi', 'bleed-overwhelming',
           'mismatch-fast-leak', 'mismatch-slow-leak')

@@ -7,7 +7,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from fluid_ros import assembly, blas, scenarios  # noqa: E402
+from fluid_ros import blas  # noqa: E402
+from fluid_ros.run import factory, scenarios
 
 blas.single_thread()        # tests run single-threaded BLAS like everything else
 
@@ -23,7 +24,7 @@ def paper_noise() -> dict:
 
 @pytest.fixture(scope='session')
 def model(paper):
-    return assembly.controller_model(paper)
+    return factory.controller_model(paper)
 
 
 def fluid_ros_cli(args, env=None, timeout=300):

@@ -1,4 +1,4 @@
-"""An NE-1000 wire parser written from the manual, independent of fluid_ros.ne1000.
+"""An NE-1000 wire parser written from the manual, independent of fluid_ros.pump.ne1000.
 
 Commands (manual, "RS-232 protocol"): ``[addr]CMD [data]`` + CR, addr 0–99 optional;
 ``RAT`` takes a number of at most 4 digits (one decimal point, counted apart) and an

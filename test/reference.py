@@ -12,7 +12,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import lsq_linear
 
-from fluid_ros.physiology import BighamianModel
+from fluid_ros.patient.physiology import BighamianModel
 
 
 def foh(model: BighamianModel, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -12,8 +12,10 @@ from typing import Any, Callable
 
 from rclpy.executors import SingleThreadedExecutor
 
-from fluid_ros import graph, launcher, scenarios
+from fluid_ros import graph
+from fluid_ros.graph import launcher
 from fluid_ros.nodes.common import probe
+from fluid_ros.run import scenarios
 
 _used: set[int] = set()
 

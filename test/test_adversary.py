@@ -30,8 +30,9 @@ from rosutil import (
 )
 from std_msgs.msg import Float64
 
-from fluid_ros import bag, records, scenarios, sim
+from fluid_ros.io import bag, records
 from fluid_ros.nodes import common as c
+from fluid_ros.run import scenarios, sim
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 U_MAX = 25.0 * 70.0 / 30.0

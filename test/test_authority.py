@@ -1,6 +1,6 @@
 """Command authority (core, no ROS): one locked writer, in-order messages."""
 
-from fluid_ros.authority import UNKNOWN_NODE, CommandAuthority, Writer
+from fluid_ros.pump.authority import UNKNOWN_NODE, CommandAuthority, Writer
 
 CTRL = Writer('controller', '/rhc', b'\x01' * 16)
 ROGUE = Writer('rogue', '/rhc', b'\x02' * 16)

@@ -17,8 +17,9 @@ import yaml
 from conftest import fluid_ros_cli
 from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until, timed
 
-from fluid_ros import bag, records, scenarios
-from fluid_ros.redrive import compare
+from fluid_ros.io import bag, records
+from fluid_ros.io.redrive import compare
+from fluid_ros.run import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA_TOPICS = ['patient/blood_volume', 'patient/blood_volume_true', 'patient/hemorrhage_rate',

@@ -21,8 +21,9 @@ from rosutil import (
 )
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fluid_ros import records, scenarios, sim
+from fluid_ros.io import records
 from fluid_ros.nodes import common as c
+from fluid_ros.run import scenarios, sim
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -234,7 +235,7 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
 def test_invalid_parameter_files_give_a_clear_error(tmp_path, body, match, exe):
     f = tmp_path / 'bad.yaml'
     f.write_text(body)
-    from fluid_ros import launcher
+    from fluid_ros.graph import launcher
     r = subprocess.run(launcher.node_command(exe, '/t', f), env=env_for(fresh_domain()),
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2

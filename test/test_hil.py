@@ -23,9 +23,9 @@ from rosutil import (
 )
 from std_msgs.msg import Float64
 
-from fluid_ros import ne1000 as ne
 from fluid_ros.nodes import common as c
-from fluid_ros.pump_standin import Ne1000Emulator, PtyStandin
+from fluid_ros.pump import ne1000 as ne
+from fluid_ros.pump.standin import Ne1000Emulator, PtyStandin
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 U_MAX = 25.0 * 70.0 / 30.0
@@ -99,7 +99,7 @@ def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
     # Finding: the patient integrated 21.0 mL while the pump delivered 23.9 mL. Now the
     # summary (Σ the patient's per-period volumes) equals the pump's reported volume at
     # t_end, read independently from the bag (the recorder's clock) and interpolated
-    from fluid_ros import bag
+    from fluid_ros.io import bag
     reports = [(m.log_time_ns / 60e9, m.msg.data) for m in bag.read(
         tmp_path / 'run' / 'rhc' / 'bag', topics={'/rhc/pump/infused_volume'})]
     # (the recorder's clock is the patient's, which stops at t_end: extrapolate the last two

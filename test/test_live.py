@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from rosutil import env_for, fresh_domain
 
-from fluid_ros import live, records
+from fluid_ros.io import live, records
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOL = 'foxglove.sdk.v1'

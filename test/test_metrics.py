@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from fluid_ros import metrics
+from fluid_ros.run import metrics
 
 
 def test_settling_time():

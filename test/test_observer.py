@@ -1,8 +1,8 @@
 import numpy as np
 
-from fluid_ros.observer import BloodVolumeObserver
-from fluid_ros.physiology import BighamianModel
-from fluid_ros.sensor import BloodVolumeSensor
+from fluid_ros.control.observer import BloodVolumeObserver
+from fluid_ros.patient.physiology import BighamianModel
+from fluid_ros.patient.sensor import BloodVolumeSensor
 
 MODEL = BighamianModel(0.05, 1.5, 3940.0)
 

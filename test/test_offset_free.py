@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fluid_ros import reachability, scenarios, sim
-from fluid_ros.observer import BloodVolumeObserver
-from fluid_ros.physiology import BighamianModel
+from fluid_ros.control.observer import BloodVolumeObserver
+from fluid_ros.patient.physiology import BighamianModel
+from fluid_ros.run import reachability, scenarios, sim
 
 TRIALS = ('bleed-constant', 'bleed-onset', 'bleed-multi', 'bleed-overwhelming',
           'mismatch-fast-leak', 'mismatch-slow-leak')
@@ -78,7 +78,7 @@ def test_reachability_oracle_matches_brute_force(name):
     for u, expect in ((p['pump.u_min_ml_min'], lo), (p['pump.u_max_ml_min'], hi)):
         pat = sim.Patient(BighamianModel(p['patient.K_per_min'], p['patient.alpha'],
                                          p['patient.V_B0_ml']),
-                          sim.assembly.hemorrhage(p), p['scenario.initial_bv_ml'])
+                          sim.factory.hemorrhage(p), p['scenario.initial_bv_ml'])
         for _ in range(n):
             pat.advance(u, h)
         assert pat.bv_ml == pytest.approx(expect, abs=1e-6)
@@ -113,7 +113,7 @@ def test_pid_feedback_variant_uses_the_estimate():
 
 def test_a_bag_carries_the_estimates(tmp_path):
     """records.from_bag (what `fluid-ros report` reads) gives back the run's estimates."""
-    from fluid_ros import bag, records
+    from fluid_ros.io import bag, records
     p = scenarios.load('bleed-onset')
     run = sim.run(p, 'rhc')
     records.write_run_bag(run, p, tmp_path / 'bag', 'rhc')

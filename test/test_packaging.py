@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from rosutil import env_for, fresh_domain, ros_context, spin_until
 
-from fluid_ros import scenarios
-from fluid_ros.nodes.executables import ENTRY
+from fluid_ros.graph import EXECUTABLES as ENTRY
+from fluid_ros.run import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -5,7 +5,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from fluid_ros.physiology import BighamianModel, HemorrhageProfile, ParameterError
+from fluid_ros.errors import ParameterError
+from fluid_ros.patient.physiology import BighamianModel, HemorrhageProfile
 
 MODEL = BighamianModel(0.05, 1.5, 3940.0)
 

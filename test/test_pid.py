@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from fluid_ros import assembly, sim
-from fluid_ros.physiology import ParameterError
-from fluid_ros.pid import PidGains, margins, tune
+from fluid_ros.control.pid import PidGains, margins, tune
+from fluid_ros.errors import ParameterError
+from fluid_ros.run import factory, sim
 
 
 def test_auto_tuning_meets_its_margins(model):
@@ -34,7 +34,7 @@ def test_pid_closed_loop_behaves_like_a_tuned_pid(paper):
 
 
 def test_anti_windup_keeps_integrator_bounded(paper):
-    ctrl = assembly.controller('pid', paper)
+    ctrl = factory.controller('pid', paper)
     for k in range(40):                        # unreachable error: saturated for 40 min
         ctrl.step(float(k), 3000.0, 0.0)
     assert ctrl.integral <= paper['pump.u_max_ml_min'] + 1e-6
@@ -50,7 +50,7 @@ def test_bad_gains_rejected(kw):
 
 
 def test_pid_holds_on_bad_measurement(paper):
-    ctrl = assembly.controller('pid', paper)
+    ctrl = factory.controller('pid', paper)
     first = ctrl.step(0.0, 4000.0, 0.0).rate_ml_min
     d = ctrl.step(1.0, float('nan'), 60.0)
     assert d.status == 'degraded' and not d.measurement_accepted

@@ -2,8 +2,8 @@ import math
 
 import pytest
 
-from fluid_ros.physiology import ParameterError
-from fluid_ros.pump import CommandWatchdog, PumpLimits, PumpSafety, wall_ceiling_s
+from fluid_ros.errors import ParameterError
+from fluid_ros.pump.safety import CommandWatchdog, PumpLimits, PumpSafety, wall_ceiling_s
 
 LIM = PumpLimits(u_max_ml_min=58.3, volume_cap_ml=100.0, resolution_ml_min=0.1,
                  safe_rate_ml_min=1.0, command_timeout_s=5.0)

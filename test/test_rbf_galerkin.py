@@ -4,33 +4,27 @@ import numpy as np
 import pytest
 from reference import fine_grid_ocp
 
-from fluid_ros import assembly
-from fluid_ros.physiology import ParameterError
-from fluid_ros.rbf_galerkin import (
-    NODE_FAMILIES,
-    RBF_NAMES,
-    OcpBounds,
-    RbfGalerkinOcp,
-    SolverFailure,
-    TranscriptionSettings,
-    choose_epsilon,
-    fine_grid_bound_violation,
-    interpolation_condition,
-    nodes,
-)
+from fluid_ros.errors import ParameterError
+from fluid_ros.ocp.problem import OcpBounds, SolverFailure
+from fluid_ros.ocp.rbf_galerkin import RbfGalerkinOcp, TranscriptionSettings
+from fluid_ros.ocp.rbf_galerkin.basis import RBF_NAMES
+from fluid_ros.ocp.rbf_galerkin.guard import choose_epsilon, interpolation_condition
+from fluid_ros.ocp.rbf_galerkin.node_sets import NODE_FAMILIES, nodes
+from fluid_ros.ocp.rbf_galerkin.plan import fine_grid_bound_violation
+from fluid_ros.run import factory
 
 
 def solve(paper, **settings):
     p = paper
-    ocp = RbfGalerkinOcp(assembly.controller_model(p), assembly.bounds(p),
-                         TranscriptionSettings(**settings), assembly.weights(p))
+    ocp = RbfGalerkinOcp(factory.controller_model(p), factory.bounds(p),
+                         TranscriptionSettings(**settings), factory.weights(p))
     return ocp, ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)
 
 
 @pytest.fixture(scope='module')
 def reference(paper):
-    w, b = assembly.weights(paper), assembly.bounds(paper)
-    ref = fine_grid_ocp(assembly.controller_model(paper), np.zeros(2), 5000.0, 60.0,
+    w, b = factory.weights(paper), factory.bounds(paper)
+    ref = fine_grid_ocp(factory.controller_model(paper), np.zeros(2), 5000.0, 60.0,
                         b.u_max_ml_min, w.q_track, w.r_rate, w.r_rate_change)
     assert ref['status'] > 0
     return ref
@@ -84,7 +78,7 @@ def test_rate_bounds_hold_on_a_fine_grid(paper, family):
     # below the pump's rate resolution (0.1 mL/min), which the pump floors away anyway.
     for n in (8, 16, 24, 32):
         _, plan = solve(paper, node_family=family, n_nodes=n)
-        assert fine_grid_bound_violation(plan, assembly.bounds(paper), 4001) < 0.1
+        assert fine_grid_bound_violation(plan, factory.bounds(paper), 4001) < 0.1
 
 
 def test_convergence_is_fast_in_n(paper):
@@ -96,8 +90,8 @@ def test_convergence_is_fast_in_n(paper):
 def test_volume_cap_respected(paper):
     p = dict(paper)
     b = OcpBounds(0.0, p['pump.u_max_ml_min'], 1200.0)
-    ocp = RbfGalerkinOcp(assembly.controller_model(p), b, TranscriptionSettings(),
-                         assembly.weights(p))
+    ocp = RbfGalerkinOcp(factory.controller_model(p), b, TranscriptionSettings(),
+                         factory.weights(p))
     plan = ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0, volume_left_ml=1200.0)
     t = np.linspace(0, 60, 6001)
     assert np.trapezoid(plan.u_ml_min(t), t) <= 1200.0 + 0.5
@@ -113,7 +107,7 @@ def test_ipopt_agrees_with_qp_solver(paper, qp_solver):
 
 def test_infeasible_problem_is_reported_not_returned(paper):
     b = OcpBounds(0.0, paper['pump.u_max_ml_min'], 100.0)
-    ocp = RbfGalerkinOcp(assembly.controller_model(paper), b)
+    ocp = RbfGalerkinOcp(factory.controller_model(paper), b)
     # must start at u_max (continuity) but may infuse nothing: infeasible
     with pytest.raises(SolverFailure):
         ocp.solve(0.0, np.zeros(2), paper['pump.u_max_ml_min'], 5000.0, 60.0,
@@ -144,11 +138,11 @@ def test_silent_solver_failures_are_caught(paper, x, success, match):
     ocp, good = solve(paper)
     n = ocp.settings.n_nodes
     vec = {None: np.zeros(n), 'nan': np.full(n, np.nan), 'big': np.full(n, 3.0)}[x]
-    ocp._solver = _FakeSolver(vec, success)
+    ocp.qp._fn = _FakeSolver(vec, success)
     plan = ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)     # qpOASES "failed" twice
     assert plan.solver.startswith('ipopt (after') and match in plan.solver
     assert plan.u_nodes_ml_min == pytest.approx(good.u_nodes_ml_min, abs=1e-4)
-    ocp._backup = _FakeSolver(vec, success)                    # and the backup too
+    ocp.qp._backup = _FakeSolver(vec, success)                 # and the backup too
     with pytest.raises(SolverFailure, match=match):
         ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)
 

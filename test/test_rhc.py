@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from fluid_ros import assembly, sim
-from fluid_ros.rbf_galerkin import SolverFailure
+from fluid_ros.ocp.problem import SolverFailure
+from fluid_ros.run import factory, sim
 
 
 @pytest.fixture(scope='module')
@@ -50,7 +50,7 @@ def test_daqp_hot_path_gives_the_doses_of_casadi_qpoases(scenario):
     Fast: horizon terms precomputed, DAQP's own API, one factorisation per horizon, warm
     active set. The same closed loop within 1e-3 mL/min per dose, every step by DAQP.
     """
-    from fluid_ros import scenarios
+    from fluid_ros.run import scenarios
     p = scenarios.load(scenario)
     fast = sim.run(p, 'rhc', seed=1)
     slow = sim.run(scenarios.with_overrides(p, {'rhc.solver': 'qpoases'}), 'rhc', seed=1)
@@ -68,7 +68,7 @@ def test_runs_are_deterministic(paper_noise):
 
 
 def test_volume_cap_scenario_never_exceeds_cap():
-    from fluid_ros import scenarios
+    from fluid_ros.run import scenarios
     p = scenarios.load('paper-capped')
     for c in ('rhc', 'pid'):
         s = sim.summary(sim.run(p, c), p)
@@ -89,7 +89,7 @@ def _fail_on(ctrl, steps):
 
 
 def test_solver_failure_uses_shifted_plan(paper):
-    ctrl = assembly.controller('rhc', paper)
+    ctrl = factory.controller('rhc', paper)
     _fail_on(ctrl, {4})
     decs = [ctrl.step(float(k), 3940.0 + 20 * k, 30.0 * k) for k in range(6)]
     d = decs[3]
@@ -99,7 +99,7 @@ def test_solver_failure_uses_shifted_plan(paper):
 
 
 def test_solver_failure_without_plan_falls_back(paper):
-    ctrl = assembly.controller('rhc', paper)
+    ctrl = factory.controller('rhc', paper)
     _fail_on(ctrl, {1})
     d = ctrl.step(0.0, 3940.0, 0.0)
     assert d.status == 'fallback'
@@ -108,7 +108,7 @@ def test_solver_failure_without_plan_falls_back(paper):
 
 @pytest.mark.parametrize('bad', [float('nan'), float('inf'), -float('inf'), -5.0, 0.0, 1e9])
 def test_bad_measurements_rejected_and_reported(paper, bad):
-    ctrl = assembly.controller('rhc', paper)
+    ctrl = factory.controller('rhc', paper)
     ctrl.step(0.0, 3940.0, 0.0)
     d = ctrl.step(1.0, bad, 10.0)
     assert not d.measurement_accepted
@@ -119,7 +119,7 @@ def test_bad_measurements_rejected_and_reported(paper, bad):
 
 def test_missing_measurement_is_sensor_loss_and_falls_back_at_once(paper):
     """Finding: with the patient gone the controller dosed open loop for 3 more periods."""
-    ctrl = assembly.controller('rhc', paper)
+    ctrl = factory.controller('rhc', paper)
     assert ctrl.step(0.0, 3940.0, 0.0).rate_ml_min > 0.0
     d = ctrl.step(1.0, None, 10.0)
     assert d.status == 'fallback' and not d.measurement_accepted
@@ -128,14 +128,14 @@ def test_missing_measurement_is_sensor_loss_and_falls_back_at_once(paper):
 
 
 def test_stale_measurement_rejected(paper):
-    ctrl = assembly.controller('rhc', paper)
+    ctrl = factory.controller('rhc', paper)
     ctrl.step(0.0, 3940.0, 0.0)
     d = ctrl.step(1.0, 3940.0, 10.0, stale=True)
     assert not d.measurement_accepted and 'stale' in d.reasons[0]
 
 
 def test_lost_measurements_trigger_fallback(paper):
-    ctrl = assembly.controller('rhc', paper)
+    ctrl = factory.controller('rhc', paper)
     limit = paper['measurement.max_consecutive_rejects']
     ctrl.step(0.0, 3940.0, 0.0)
     decs = [ctrl.step(float(k + 1), float('nan'), 0.0) for k in range(limit + 1)]
@@ -147,7 +147,7 @@ def test_lost_measurements_trigger_fallback(paper):
 
 
 def test_output_limited_even_if_law_misbehaves(paper):
-    ctrl = assembly.controller('rhc', paper)
+    ctrl = factory.controller('rhc', paper)
     reasons = []
     assert ctrl.limit(float('nan'), 0.0, reasons) == paper['rhc.fallback_rate_ml_min']
     assert ctrl.limit(1e9, 0.0, reasons) == paper['pump.u_max_ml_min']
@@ -156,7 +156,7 @@ def test_output_limited_even_if_law_misbehaves(paper):
 
 
 def test_moving_horizon_option(paper):
-    from fluid_ros import scenarios
+    from fluid_ros.run import scenarios
     p = scenarios.with_overrides(paper, [('rhc.horizon_mode', 'moving'),
                                          ('rhc.horizon_min', 30.0)])
     s = sim.summary(sim.run(p, 'rhc'), p)

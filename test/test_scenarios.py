@@ -3,8 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from fluid_ros import scenarios
-from fluid_ros.physiology import ParameterError
+from fluid_ros.errors import ParameterError
+from fluid_ros.run import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fluid_ros import cohort, scenarios, trial
-from fluid_ros.physiology import ParameterError
+from fluid_ros.errors import ParameterError
+from fluid_ros.run import cohort, scenarios, trial
 
 EXE = [sys.executable, '-m', 'fluid_ros.cli']
 

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from conftest import fluid_ros_cli
 
-from fluid_ros import assembly, scenarios, sim
 from fluid_ros.nodes import controller as controller_node
+from fluid_ros.run import factory, scenarios, sim
 
 
 def _decisions(params, name, z):
-    ctrl = assembly.controller(name, params)
+    ctrl = factory.controller(name, params)
     return [ctrl.step(float(k), zk, 20.0 * k).rate_ml_min for k, zk in enumerate(z)]
 
 

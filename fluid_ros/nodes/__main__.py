@@ -2,12 +2,12 @@
 
 import sys
 
-from fluid_ros.nodes import executables
+from fluid_ros import graph
 
 if __name__ == '__main__':
-    if len(sys.argv) < 2 or sys.argv[1] not in executables.ENTRY:
-        names = ','.join(executables.ENTRY)
+    if len(sys.argv) < 2 or sys.argv[1] not in graph.EXECUTABLES:
+        names = ','.join(graph.EXECUTABLES)
         print(f'usage: python -m fluid_ros.nodes {{{names}}} [--ros-args ...]', file=sys.stderr)
         raise SystemExit(2)
     exe = sys.argv.pop(1)
-    raise SystemExit(executables.load(exe)())
+    raise SystemExit(graph.entry_point(exe)())

@@ -1,6 +1,6 @@
 """What every fluid_ros node shares: QoS, topic names, parameters, diagnostics, main().
 
-Parameters are declared from ``fluid_ros.scenarios.SCHEMA`` (one schema for the
+Parameters are declared from ``fluid_ros.run.scenarios.SCHEMA`` (one schema for the
 simulator and the graph) with descriptors carrying unit, range and provenance.
 All of them are read-only once the node runs (``ParamSpec.read_only``): the core
 objects are built from them at start-up. The target BV changes at run time only
@@ -41,9 +41,10 @@ from rclpy.qos import (
 )
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from fluid_ros import graph, scenarios
-from fluid_ros.authority import Writer
-from fluid_ros.physiology import ParameterError
+from fluid_ros import graph
+from fluid_ros.errors import ParameterError
+from fluid_ros.pump.authority import Writer
+from fluid_ros.run import scenarios
 
 # Start-up is a readiness chain, so no sample is published before the reader that must act
 # on it is matched (see ``FluidNode.peer_matched``): the patient subscribes

@@ -25,9 +25,11 @@ import time
 
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fluid_ros import assembly, graph, records
-from fluid_ros.authority import CommandAuthority
+from fluid_ros import graph
+from fluid_ros.io import records
 from fluid_ros.nodes import common as c
+from fluid_ros.pump.authority import CommandAuthority
+from fluid_ros.run import factory
 
 # Everything a controller may know; never ``patient.*`` (the virtual patient's truth) nor
 # ``hemorrhage.*`` (a bleed the controller is not told about).
@@ -44,7 +46,7 @@ class ControllerNode(c.FluidNode):
         super().__init__(graph.CONTROLLER_NODE[kind], GROUPS)
         p = self.params
         self.kind = kind
-        self.ctrl = assembly.controller(kind, p)
+        self.ctrl = factory.controller(kind, p)
         if hasattr(self.ctrl, 'keep_plans'):
             self.ctrl.keep_plans = False
         self.h_min = p['scenario.control_period_min']

@@ -1,4 +1,4 @@
-"""``live``: the running loops over the Foxglove WebSocket protocol (``fluid_ros.live``).
+"""``live``: the running loops over the Foxglove WebSocket protocol (``fluid_ros.io.live``).
 
 Subscribes, for each loop in ``live.loops``, the records (``patient/step``, ``…/session_end``,
 ``controller/decision``, ``…/estimate``, ``…/plan``), the pump's reports, the loop's
@@ -31,8 +31,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fluid_ros import graph, live, metrics
+from fluid_ros import graph
+from fluid_ros.io import live
 from fluid_ros.nodes import common as c
+from fluid_ros.run import metrics
 
 # best effort, keep last: the view may miss a sample under load, the loop never waits for it
 QOS_VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,

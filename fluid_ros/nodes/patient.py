@@ -30,9 +30,11 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fluid_ros import assembly, graph, records
+from fluid_ros import graph
+from fluid_ros.io import records
 from fluid_ros.nodes import common as c
-from fluid_ros.sim import Patient
+from fluid_ros.run import factory
+from fluid_ros.run.sim import Patient
 
 
 class PatientNode(c.FluidNode):
@@ -44,9 +46,9 @@ class PatientNode(c.FluidNode):
         super().__init__(graph.PATIENT, ('scenario', 'patient', 'hemorrhage', 'sensor', 'graph',
                                      'pump'))
         p = self.params
-        self.body = Patient(assembly.patient_model(p), assembly.hemorrhage(p),
+        self.body = Patient(factory.patient_model(p), factory.hemorrhage(p),
                             p['scenario.initial_bv_ml'])
-        self.sensor = assembly.sensor(p)
+        self.sensor = factory.sensor(p)
         self.h_min = p['scenario.control_period_min']
         self.n_steps = int(round(p['scenario.duration_min'] / self.h_min))
         self.u_max = p['pump.u_max_ml_min']

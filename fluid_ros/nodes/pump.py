@@ -16,7 +16,7 @@ with a rising DDS sequence number; anything else is ignored with an ERROR diagno
 It then passes ``pump.PumpSafety`` (NaN/inf/negative → safe rate; clamped to
 [u_min, u_max]; floored to the resolution; volume cap). The safe state
 (``pump.safe_rate_ml_min``) is entered when the command watchdog trips
-(``assembly.command_watchdog``: control periods of sim time, a wall ceiling) or the
+(``factory.command_watchdog``: control periods of sim time, a wall ceiling) or the
 controller's liveliness lease (graph.COMMAND_LEASE_S) runs out; the next valid command
 from the locked controller resumes.
 
@@ -35,12 +35,12 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.task import Future
 from std_msgs.msg import Float64
 
-from fluid_ros import assembly
-from fluid_ros import ne1000 as ne
-from fluid_ros.authority import UNKNOWN_NODE, CommandAuthority
 from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.nodes import common as c
-from fluid_ros.pump import PumpBackend, PumpSafety, SimulatedPumpBackend
+from fluid_ros.pump import ne1000 as ne
+from fluid_ros.pump.authority import UNKNOWN_NODE, CommandAuthority
+from fluid_ros.pump.safety import PumpBackend, PumpSafety, SimulatedPumpBackend
+from fluid_ros.run import factory
 
 LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
 # A loss must persist this long [s, steady clock] before the pump acts on it: a starved but
@@ -60,10 +60,10 @@ class PumpNode(c.FluidNode, LifecycleNode):
         p = self.params
         if p['pump.backend'] == 'serial':
             self.hardware_id = p['pump.port']       # diagnostic_updater: the device
-        self.limits = assembly.pump_limits(p)
+        self.limits = factory.pump_limits(p)
         self.safety = PumpSafety(self.limits)
         self.authority = CommandAuthority(p['pump.command_source'], self.get_namespace())
-        self.watchdog = assembly.command_watchdog(p)
+        self.watchdog = factory.command_watchdog(p)
         self.h_min = p['scenario.control_period_min']
         self.lockstep = p['graph.mode'] == 'lockstep'
         self.serial = p['pump.backend'] == 'serial'
@@ -97,7 +97,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         if not self.serial:
             self.backend = SimulatedPumpBackend(p['pump.response_lag_s'])
             return OK_
-        from fluid_ros.pump_serial import SerialPumpBackend
+        from fluid_ros.pump.serial_backend import SerialPumpBackend
         self.backend = SerialPumpBackend(
             p['pump.port'], p['pump.baud'], p['pump.reply_timeout_s'],
             p['pump.syringe_diameter_mm'], p['pump.device_safe_mode_s'],
@@ -127,7 +127,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
                 self.diagnose(c.WARN, f'activate refused: pump not healthy ({exc})')
                 return FAIL
         self.authority.release()
-        self.watchdog = assembly.command_watchdog(self.params)
+        self.watchdog = factory.command_watchdog(self.params)
         self.commanded_once, self.safe_reason, self.active = False, None, True
         self.liveliness_lost_at = None
         self.diagnose(c.OK, f'active: obeying {self.authority.who} only')

@@ -29,7 +29,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.task import Future
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fluid_ros import bag, graph
+from fluid_ros import graph
+from fluid_ros.io import bag
 from fluid_ros.nodes import common as c
 
 _CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray,
@@ -77,7 +78,8 @@ class RecorderNode(Node):
         except bag.BagError as exc:
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
         if params_file:                     # make the bag self-describing
-            from fluid_ros import records, scenarios
+            from fluid_ros.io import records
+            from fluid_ros.run import scenarios
             self.writer.add_record('fluid_ros',
                                    records.params_record(scenarios.load_file(params_file)))
         self.done, self.exit_code = Future(), 0

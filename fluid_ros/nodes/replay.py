@@ -24,7 +24,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from fluid_ros import bag, graph
+from fluid_ros import graph
+from fluid_ros.io import bag
 from fluid_ros.nodes import common as c
 
 

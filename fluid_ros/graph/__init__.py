@@ -1,0 +1,146 @@
+"""The node graph in one table: nodes, executables, topics, QoS, controller → node (no rclpy).
+
+Every place that needs a name of the graph — the nodes (``fluid_ros.nodes``), the bag
+records, the launcher and ``launch/testbed.launch.py`` — reads it from here, so they
+cannot drift apart. msg_docs/topics.md documents the same table for people.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+# ----- nodes -----
+CONTROLLER_NODE: dict[str, str] = {'rhc': 'controller', 'pid': 'pid_controller'}
+CONTROLLER_NODES: tuple[str, ...] = tuple(CONTROLLER_NODE.values())
+PATIENT, PUMP, RECORDER, SUPERVISOR, REPLAY = 'patient', 'pump', 'recorder', 'supervisor', 'replay'
+LIVE = 'live'         # the Foxglove live view of every loop (nodes/live.py), outside the loops
+
+# Node name → executable (``ros2 run fluid_ros EXE``); the node name equals the executable.
+EXECUTABLES: dict[str, str] = {
+    PATIENT: 'fluid_ros.nodes.patient:main',
+    CONTROLLER_NODE['rhc']: 'fluid_ros.nodes.controller:main_rhc',
+    CONTROLLER_NODE['pid']: 'fluid_ros.nodes.controller:main_pid',
+    PUMP: 'fluid_ros.nodes.pump:main',
+    SUPERVISOR: 'fluid_ros.nodes.supervisor:main',
+    RECORDER: 'fluid_ros.nodes.recorder:main',
+    REPLAY: 'fluid_ros.nodes.replay:main',
+    LIVE: 'fluid_ros.nodes.live:main',
+    'pump_standin': 'fluid_ros.pump.standin:main',
+}
+
+
+def entry_point(exe: str) -> Callable[[], int]:
+    """Import the ``main()`` of one executable (``EXECUTABLES``), e.g. for a forked node."""
+    module, _, func = EXECUTABLES[exe].partition(':')
+    return getattr(importlib.import_module(module), func)
+
+
+def loop_nodes(controller: str, record: bool = True) -> tuple[str, ...]:
+    """The nodes of one loop in start order (the readiness chain's order, common.py)."""
+    nodes = (PUMP, SUPERVISOR, CONTROLLER_NODE[controller], PATIENT)
+    return ((RECORDER,) + nodes) if record else nodes
+
+
+# ----- QoS (plain data; nodes/common.py builds rclpy profiles from it) -----
+@dataclass(frozen=True)
+class Qos:
+    """One QoS profile, in rosbag2's vocabulary."""
+
+    reliability: str = 'reliable'
+    durability: str = 'volatile'
+    depth: int = 100
+    # Liveliness lease [s] the writer promises (None: infinite). The pump's command reader
+    # asks for it, so a dead controller process is noticed within the lease.
+    lease_s: float | None = None
+
+
+# data: a lost sample is a fault (the recorder reads keep-all: nodes/recorder.py),
+# a late joiner must not act on old values.
+QOS_DATA = Qos()
+# the pump command: as data, plus a liveliness lease (ros-safety/software_watchdogs style).
+COMMAND_LEASE_S = 0.5
+QOS_COMMAND = Qos(lease_s=COMMAND_LEASE_S)
+QOS_CLOCK = Qos(depth=1)
+# /diagnostics: a late monitor or recorder still gets the last 100 statuses of every node.
+QOS_DIAG = Qos(durability='transient_local')
+
+
+# ----- topics (relative names: a loop lives in a namespace) -----
+@dataclass(frozen=True)
+class Topic:
+    """One topic of a loop."""
+
+    name: str
+    type_name: str              # ROS type, e.g. std_msgs/msg/Float64
+    unit: str
+    publishers: tuple[str, ...]
+    qos: Qos = QOS_DATA
+
+
+MEASURED_BV = 'patient/blood_volume'
+TRUE_BV = 'patient/blood_volume_true'
+HEMORRHAGE = 'patient/hemorrhage_rate'
+COMMAND = 'infusion_rate/command'
+TARGET = 'controller/target_request'
+DELIVERED = 'pump/infusion_rate'
+INFUSED = 'pump/infused_volume'
+PLAN = 'controller/plan'
+ESTIMATE = 'controller/estimate'
+STEP = 'patient/step'                 # the run's records (records.py: one field per dimension)
+SESSION_END = 'patient/session_end'
+DECISION = 'controller/decision'
+DIAGNOSTICS = '/diagnostics'
+CLOCK = '/clock'
+
+F64, F64A = 'std_msgs/msg/Float64', 'std_msgs/msg/Float64MultiArray'
+TOPICS: tuple[Topic, ...] = (
+    Topic(MEASURED_BV, F64, 'mL (measured)', (PATIENT,)),
+    Topic(TRUE_BV, F64, 'mL (true)', (PATIENT,)),
+    Topic(HEMORRHAGE, F64, 'mL/min', (PATIENT,)),
+    Topic(COMMAND, F64, 'mL/min (requested)', CONTROLLER_NODES, QOS_COMMAND),
+    Topic(TARGET, F64, 'mL (requested target BV)', ('clinician',)),
+    Topic(DELIVERED, F64, 'mL/min (delivered)', (PUMP,)),
+    Topic(INFUSED, F64, 'mL (cumulative delivered)', (PUMP,)),
+    Topic(PLAN, F64A, 'see msg_docs/topics.md', (CONTROLLER_NODE['rhc'],)),
+    Topic(ESTIMATE, F64A, 'min, mL, mL/min (msg_docs/topics.md)', CONTROLLER_NODES),
+    Topic(STEP, F64A, 'min, mL, mL/min (msg_docs/topics.md)', (PATIENT,)),
+    Topic(SESSION_END, F64A, 'min, mL, s (msg_docs/topics.md)', (PATIENT,)),
+    Topic(DECISION, F64A, 'min, mL/min, ms, mL (msg_docs/topics.md)', CONTROLLER_NODES),
+    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', '-', (), QOS_DIAG),
+)
+TOPIC_BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}
+RECORDED: tuple[str, ...] = tuple(t.name for t in TOPICS)
+
+# Run-time target changes (controller/target_request) are accepted only from this node of
+# the loop's namespace and only within this range: 50–90 mL/kg at the assumed 70 kg
+# (normal adult blood volume is about 70 mL/kg), i.e. never a dangerous over-resuscitation.
+TARGET_SOURCE = 'clinician'
+TARGET_RANGE_ML = (3500.0, 6300.0)
+
+# Fast DDS profile used unless the user names one (FASTDDS_DEFAULT_PROFILES_FILE): UDPv4 on
+# 127.0.0.1 only, no shared memory (see the file for why).
+FASTDDS_PROFILE = Path(__file__).with_name('loopback.fastdds.xml')
+
+# ROS domain ids usable with Fast DDS's default port mapping on one host.
+DOMAIN_ID_RANGE = (0, 101)
+
+
+def random_domain_id(lo: int = 10) -> int:
+    """A random ROS domain id in [lo, 101] (per-run isolation; scripts pick the same range)."""
+    import random
+    return random.SystemRandom().randint(lo, DOMAIN_ID_RANGE[1])
+
+
+def check_domain_id(value: int | str) -> int:
+    """A valid ROS_DOMAIN_ID, or ValueError naming the range."""
+    try:
+        d = int(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'ROS domain id {value!r} is not an integer') from None
+    lo, hi = DOMAIN_ID_RANGE
+    if not lo <= d <= hi:
+        raise ValueError(f'ROS domain id {d} is outside [{lo}, {hi}]')
+    return d

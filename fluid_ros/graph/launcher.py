@@ -1,0 +1,419 @@
+"""``fluid-ros launch``: the node graph as separate OS processes (no rclpy here).
+
+For each controller a complete loop — patient, controller, pump (managed; its
+``supervisor`` configures and activates it), recorder — runs
+in its own namespace (``/rhc``, ``/pid``) with its own sim clock
+(``/clock`` remapped to ``/<ns>/clock``), all from one effective parameter file
+written to ``OUT/params.yaml``. When a loop's patient ends its session the
+launcher stops the rest of that loop at once (its pump first; SIGINT, then
+SIGTERM, then SIGKILL) — a loop that finished early must not run on, unfed,
+while another is still going — and it exits non-zero if any node failed. DDS stays on this machine:
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set, a fresh ``ROS_DOMAIN_ID``
+unless given.
+
+Start-up (``spawn``): each node is its own OS process either way. With ``exec`` each one
+is a fresh interpreter running the ``ros2 run`` command line (:func:`node_command`); with
+``fork`` (the default where the platform has it) one stdlib fork server imports the node
+modules once and forks every node from it, before any of them initialises rclpy or DDS.
+Why: ten interpreters each importing numpy, CasADi and rclpy were most of a lockstep
+run's wall time on two cores (bench/bench_graph.py measures both).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from fluid_ros import graph
+from fluid_ros.run import scenarios
+
+SPAWN_MODES = ('fork', 'exec')
+DEFAULT_SPAWN = 'fork' if 'forkserver' in multiprocessing.get_all_start_methods() else 'exec'
+
+
+class Forked:
+    """A node forked by the fork server: the part of ``subprocess.Popen`` the launcher uses."""
+
+    def __init__(self, process: multiprocessing.process.BaseProcess) -> None:
+        self._process = process
+        self.pid = process.pid
+
+    @property
+    def returncode(self) -> int | None:
+        """Exit status; -N if killed by signal N; None while it runs (like Popen)."""
+        return self._process.exitcode
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def wait(self, timeout: float | None = None) -> int | None:
+        self._process.join(timeout)
+        return self._process.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        if self._process.exitcode is None:       # never signal a pid that may be reused
+            os.kill(self.pid, sig)
+
+
+def executables(controllers: Sequence[str], record: bool = True,
+                live: bool = False) -> list[str]:
+    """The executables a launch of these loops starts (the fork server preloads them)."""
+    exes = [e for c in controllers for e in graph.loop_nodes(c, record)]
+    return exes + ([graph.LIVE] if live else [])
+
+
+def _forked_node(exe: str, argv: list[str], env: dict[str, str], log: str) -> None:
+    """Body of a forked node: its own session, log, environment and argv, then its main().
+
+    Runs in a child of the fork server, where the node modules are imported but rclpy is
+    not initialised: the node's own ``rclpy.init`` (nodes/common.py) sees this environment.
+    """
+    os.setsid()                              # like Popen(start_new_session=True)
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    # line-buffered text on the log (PYTHONUNBUFFERED only acts at interpreter start)
+    sys.stdout = open(1, 'w', buffering=1, encoding='utf-8', closefd=False)
+    sys.stderr = open(2, 'w', buffering=1, encoding='utf-8', closefd=False)
+    os.environ.clear()
+    os.environ.update(env)
+    sys.argv = argv
+    sys.exit(graph.entry_point(exe)())
+
+
+class Spawner:
+    """Starts node processes: ``exec`` (a fresh interpreter each) or ``fork`` (fork server)."""
+
+    def __init__(self, mode: str, exes: Sequence[str], env: Mapping[str, str]) -> None:
+        if mode not in SPAWN_MODES:
+            raise scenarios.ParameterError(f'spawn: {mode!r} is not one of {SPAWN_MODES}')
+        self.mode = mode
+        if mode == 'fork':
+            self._ctx = multiprocessing.get_context('forkserver')
+            modules = sorted({graph.EXECUTABLES[e].partition(':')[0] for e in exes})
+            self._ctx.set_forkserver_preload(modules)
+            # the server imports numpy & co. under the nodes' environment (BLAS threads)
+            saved = dict(os.environ)
+            os.environ.update(env)
+            try:
+                from multiprocessing import forkserver
+                forkserver.ensure_running()
+            finally:
+                os.environ.clear()
+                os.environ.update(saved)
+
+    def __call__(self, g: Graph, name: str, cmd: list[str], log: Path,
+                 env: Mapping[str, str]) -> None:
+        """Start one node from its ``python -m fluid_ros.nodes EXE --ros-args …`` line."""
+        if self.mode == 'exec':
+            with open(log, 'w') as fh:           # the child keeps its own descriptor
+                popen: subprocess.Popen | Forked = subprocess.Popen(
+                    cmd, env=dict(env), stdout=fh, stderr=subprocess.STDOUT,
+                    start_new_session=True)
+        else:
+            exe, argv = cmd[3], [cmd[0]] + cmd[4:]
+            process = self._ctx.Process(target=_forked_node, name=name,
+                                        args=(exe, argv, dict(env), str(log)))
+            process.start()
+            popen = Forked(process)
+        g.procs.append(Proc(name, popen, log))
+
+
+@dataclass
+class Proc:
+    """One node process."""
+
+    name: str
+    popen: subprocess.Popen | Forked
+    log: Path
+    stopped_by_us: bool = False
+
+    @property
+    def loop(self) -> str:
+        """The loop (controller name) this node belongs to."""
+        return self.name.split('/', 1)[0]
+
+
+@dataclass
+class Graph:
+    """A running graph."""
+
+    out: Path
+    procs: list[Proc] = field(default_factory=list)
+
+    def alive(self, names: Sequence[str] | None = None) -> list[Proc]:
+        return [p for p in self.procs if p.popen.poll() is None
+                and (names is None or p.name in names)]
+
+    def loops(self) -> list[str]:
+        """The control loops (a live view is not one: it ends with the last loop)."""
+        return list(dict.fromkeys(p.loop for p in self.procs
+                                  if p.name == f'{p.loop}/{graph.PATIENT}'))
+
+
+def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment for the nodes: loopback-only discovery and an isolated domain."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(graph.check_domain_id(domain_id))
+    elif 'ROS_DOMAIN_ID' not in env:
+        env['ROS_DOMAIN_ID'] = str(graph.random_domain_id())
+    else:
+        try:
+            graph.check_domain_id(env['ROS_DOMAIN_ID'])
+        except ValueError as exc:
+            raise scenarios.ParameterError(f'ROS_DOMAIN_ID: {exc}') from None
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(graph.FASTDDS_PROFILE))
+    from fluid_ros import blas
+    blas.set_env(env)                      # one BLAS thread per node (fluid_ros/blas.py)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def node_command(exe: str, namespace: str, params_file: Path,
+                 extra: Sequence[str] = ()) -> list[str]:
+    """Command line of one node, the way ``ros2 run`` would pass --ros-args."""
+    cmd = [sys.executable, '-m', 'fluid_ros.nodes', exe, '--ros-args',
+           '-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock',
+           '--params-file', str(params_file)]
+    if exe != graph.PATIENT:           # the patient owns time; everyone else follows it
+        cmd += ['-p', 'use_sim_time:=true']
+    return cmd + list(extra)
+
+
+def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
+          env: Mapping[str, str], record: bool = True,
+          live: tuple[str, int] | None = None, spawn: str | Spawner = DEFAULT_SPAWN) -> Graph:
+    """Write OUT/params.yaml and start every node of every loop (and the live view).
+
+    ``live``: (host, port) of the Foxglove WebSocket server of ``nodes/live.py``; it starts
+    first, so that a client connecting early sees every loop from its first sample.
+    ``spawn``: ``fork`` or ``exec`` (module docstring), or a :class:`Spawner` made earlier
+    (``fluid-ros launch`` starts its fork server before its pre-flight checks, so that the
+    server's imports overlap them).
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'logs').mkdir(exist_ok=True)
+    params_file = out / 'params.yaml'
+    params_file.write_text(scenarios.render_yaml(
+        scenarios.validate(dict(params)), header='Effective parameters of this launch.'),
+        encoding='utf-8')
+    g = Graph(out)
+    spawn_node = spawn if isinstance(spawn, Spawner) else \
+        Spawner(spawn, executables(controllers, record, live is not None), env)
+    if live is not None:
+        loops = ','.join(controllers)
+        cmd = [sys.executable, '-m', 'fluid_ros.nodes', graph.LIVE, '--ros-args',
+               '--params-file', str(params_file), '-p', f'live.loops:=[{loops}]',
+               '-p', f'live.host:={live[0]}', '-p', f'live.port:={live[1]}']
+        spawn_node(g, f'{graph.LIVE}/{graph.LIVE}', cmd, out / 'logs' / f'{graph.LIVE}.log', env)
+    for ctrl in controllers:
+        ns = f'/{ctrl}'
+        extras = {graph.RECORDER: ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
+                                   '-p', f'recorder.params_file:={params_file}'],
+                  graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}'],
+                  graph.PATIENT: ['-p', f'graph.expect_recorder:={str(record).lower()}']}
+        for exe in graph.loop_nodes(ctrl, record):
+            cmd = node_command(exe, ns, params_file, extras.get(exe, []))
+            spawn_node(g, f'{ctrl}/{exe}', cmd, out / 'logs' / f'{ctrl}_{exe}.log', env)
+    return g
+
+
+RECORDER_DRAIN_TIMEOUT_S = 15.0
+
+
+def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None,
+         drain: bool = False) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL whatever still runs (of ``loop``); the pumps first.
+
+    The actuator stops first (its last words are STP), so nothing after the session —
+    e.g. the pump's safe state when its controller exits — is dosed or recorded. The
+    recorders go last; with ``drain`` (the session ended) each is first given time to
+    finish on its own, once its queue is drained.
+    """
+    mine = [p for p in g.procs if loop is None or p.loop == loop]
+    pumps = [p.name for p in mine if p.name.endswith('/' + graph.PUMP)]
+    recorders = [p.name for p in mine if p.name.endswith('/' + graph.RECORDER)]
+    others = [p.name for p in mine if p.name not in pumps and p.name not in recorders]
+    _stop(g, pumps, grace_s)
+    _stop(g, others, grace_s)
+    # a recorder ends itself once the session end is in and its queue is drained
+    # (nodes/recorder.py); only one that does not is stopped
+    deadline = time.monotonic() + (RECORDER_DRAIN_TIMEOUT_S if drain else 0.0)
+    while g.alive(recorders) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    _stop(g, recorders, grace_s)
+
+
+def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
+    for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0)):
+        live = g.alive(names)
+        if not live:
+            return
+        for p in live:
+            p.stopped_by_us = True
+            try:
+                p.popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        while g.alive(names) and time.monotonic() < deadline:
+            time.sleep(0.05)
+
+
+class Progress:
+    """A live line per loop while the graph runs, read from the nodes' own output.
+
+    The patient prints ``progress t_min=… true_bv_ml=… measured_bv_ml=… dose_ml_min=…`` per
+    control period and every node ``health <level> <message>`` when its health changes
+    (nodes/common.py); this reads the new lines of the patient's and the pump's logs. On a
+    terminal: one tqdm bar per loop; otherwise a plain line per loop every ``every_s``.
+    """
+
+    def __init__(self, g: Graph, params: Mapping[str, Any], every_s: float = 10.0,
+                 stream: Any = None) -> None:
+        self.g, self.every_s = g, every_s
+        self.stream = stream if stream is not None else sys.stderr
+        self.n = round(params['scenario.duration_min'] / params['scenario.control_period_min'])
+        self.h_min = params['scenario.control_period_min']
+        self.paced = params['graph.mode'] == 'paced'
+        self.rate = params['graph.real_time_factor']
+        self.state: dict[str, dict[str, Any]] = {loop: {'pump': 'starting'} for loop in g.loops()}
+        self._pos: dict[Path, int] = {}
+        self._last_print = 0.0
+        self._t0: dict[str, float] = {}
+        self._bars: dict[str, Any] = {}
+        if getattr(self.stream, 'isatty', lambda: False)():
+            from tqdm import tqdm
+            self._bars = {loop: tqdm(total=self.n, desc=loop, unit='step', position=i,
+                                     file=self.stream, leave=True, dynamic_ncols=True)
+                          for i, loop in enumerate(self.state)}
+
+    def _new_lines(self, path: Path) -> list[str]:
+        try:
+            with open(path, 'rb') as fh:
+                fh.seek(self._pos.get(path, 0))
+                data = fh.read()
+        except OSError:
+            return []
+        cut = data.rfind(b'\n') + 1            # whole lines only
+        self._pos[path] = self._pos.get(path, 0) + cut
+        return data[:cut].decode('utf-8', 'replace').splitlines()
+
+    def _read(self, loop: str) -> None:
+        st = self.state[loop]
+        logs = self.g.out / 'logs'
+        for line in self._new_lines(logs / f'{loop}_{graph.PATIENT}.log'):
+            if line.startswith('progress '):
+                try:
+                    st.update({k: float(v) for k, v in
+                               (kv.split('=', 1) for kv in line.split()[1:])})
+                except ValueError:
+                    continue
+                self._t0.setdefault(loop, time.monotonic())
+        for line in self._new_lines(logs / f'{loop}_{graph.PUMP}.log'):
+            if line.startswith('health '):
+                st['pump'] = line.split(' ', 2)[2] if line.count(' ') >= 2 else line
+
+    def line(self, loop: str) -> str:
+        """``rhc  t 12/60 min  BV 4123 true / 4101 measured mL  dose 58.3 mL/min  pump …``."""
+        st = self.state[loop]
+        if 't_min' not in st:
+            return f'{loop:<4} waiting for the loop to start  pump {st["pump"]}'
+        done = st['t_min'] / self.h_min + 1
+        left = self._left_s(loop, done)
+        return (f"{loop:<4} t {st['t_min']:g}/{self.n * self.h_min:g} min  BV "
+                f"{st['true_bv_ml']:.0f} true / {st['measured_bv_ml']:.0f} measured mL  dose "
+                f"{st['dose_ml_min']:.1f} mL/min  pump {st['pump']}"
+                + ('' if left is None else f'  ~{left:.0f} s left'))
+
+    def _left_s(self, loop: str, done: float) -> float | None:
+        if self.paced:
+            return max(0.0, (self.n - done) * self.h_min * 60.0 / self.rate)
+        elapsed = time.monotonic() - self._t0.get(loop, time.monotonic())
+        return None if done < 2 else elapsed / done * (self.n - done)
+
+    def update(self) -> None:
+        """Read what is new; redraw the bars, or print the lines when due."""
+        for loop in self.state:
+            self._read(loop)
+        if self._bars:
+            for loop, bar in self._bars.items():
+                st = self.state[loop]
+                k = int(st['t_min'] / self.h_min) + 1 if 't_min' in st else 0
+                bar.update(max(0, k - bar.n))
+                bar.set_postfix_str(self.line(loop).split(' ', 1)[1].strip(), refresh=True)
+        elif time.monotonic() - self._last_print >= self.every_s:
+            self._last_print = time.monotonic()
+            for loop in self.state:
+                print(self.line(loop), file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """Close the bars, or print each loop's last line."""
+        for bar in self._bars.values():
+            bar.close()
+        if not self._bars:
+            for loop in self.state:
+                self._read(loop)
+                print(self.line(loop), file=self.stream, flush=True)
+
+
+def wait_for_patients(g: Graph, timeout_s: float, progress: Progress | None = None) -> bool:
+    """True if every patient ended the session before the timeout.
+
+    Each loop is stopped as soon as its own patient has ended: its controller would
+    otherwise miss the samples that no longer come and command its fallback, and
+    the recorder would keep that post-session traffic.
+    """
+    pending = g.loops()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for loop in list(pending):
+            if not g.alive([f'{loop}/{graph.PATIENT}']):
+                stop(g, loop=loop, drain=True)
+                pending.remove(loop)
+        if progress is not None:
+            progress.update()
+        if not pending:
+            if progress is not None:
+                progress.close()
+            return True
+        # a failed node of the loop ends the wait (the loop cannot go on); a failed recorder
+        # does not: the patient is kept safe by its loop, the launch reports the failure
+        others_dead = [p for p in g.procs if p.popen.poll() not in (None, 0)
+                       and p.loop in pending and not p.name.endswith('/' + graph.RECORDER)]
+        if others_dead:
+            break
+        time.sleep(0.05)
+    if progress is not None:
+        progress.close()
+    return False
+
+
+def failures(g: Graph) -> list[str]:
+    """Nodes that failed: non-zero exit, or needed more than SIGINT to stop."""
+    bad = []
+    for p in g.procs:
+        rc = p.popen.returncode
+        if rc is None:
+            bad.append(f'{p.name}: still running')
+        elif rc not in (0, -signal.SIGINT) and not (p.stopped_by_us and rc == 0):
+            bad.append(f'{p.name}: exit status {rc} (log: {p.log})')
+    return bad
+
+
+def session_timeout_s(params: Mapping[str, Any]) -> float:
+    """Wall time a run may take before the launcher gives up on it."""
+    if params['graph.mode'] == 'paced':
+        return params['scenario.duration_min'] * 60.0 / params['graph.real_time_factor'] + 60.0
+    return 600.0

@@ -1,0 +1,166 @@
+"""The live view: the running testbed over the Foxglove WebSocket protocol (no rclpy here).
+
+``LiveView`` owns a foxglove-sdk WebSocket server (127.0.0.1 unless told otherwise) and one
+JSON channel per ROS topic it forwards, named after the topic (``/rhc/patient/blood_volume``),
+each with a JSON schema whose numeric fields Foxglove's Plot panel plots. The ROS side
+(``fluid_ros.nodes.live``) turns messages into the payloads below; msg_docs/live.md lists
+the channels.
+
+Payloads carry the loop's sim time ``t_min`` [min]: a record's own time stamp, or for a plain
+Float64 value the sim time *at which it was published* (``SimTimeline``); the log time is
+wall time (a live view).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import time
+from typing import Any, Iterable, Mapping
+
+from fluid_ros import graph
+from fluid_ros.io import records
+
+DEFAULT_HOST, DEFAULT_PORT = '127.0.0.1', 8765
+FLUSH_PERIOD_S = 0.1     # the view is sent at 10 Hz (LiveView.flush says why)
+
+NUMBER = {'type': 'number'}
+NUMBERS = {'type': 'array', 'items': NUMBER}
+
+# Float64 topics of a loop: (relative topic, unit) → channel {t_min, data}
+SCALAR_TOPICS = {t.name: t.unit for t in graph.TOPICS if t.type_name == graph.F64
+                 and t.name != graph.TARGET}
+# ... of which the live node subscribes only the pump's reports; the control path's own
+# topics (the patient's samples, the command) it fills from the records published after
+# the fact (nodes/live.py says why): record → [(channel, field)]
+PUMP_TOPICS = (graph.DELIVERED, graph.INFUSED)
+FROM_RECORDS = {graph.DECISION: [(graph.MEASURED_BV, 'measurement_ml'),
+                                 (graph.COMMAND, 'command_ml_min')],
+                graph.STEP: [(graph.TRUE_BV, 'true_bv_ml'),
+                             (graph.HEMORRHAGE, 'hemorrhage_ml_min')],
+                graph.SESSION_END: [(graph.TRUE_BV, 'true_bv_ml')]}
+# records: relative topic → field names (records.py's layouts) → {field: value}
+RECORD_TOPICS = {**records.RECORD_TOPICS, graph.ESTIMATE: records.ESTIMATE_FIELDS}
+# derived channels of a loop
+PLAN, PUMP_STATE, PROGRESS, BAND = 'controller/plan', 'pump/state', 'progress', 'target_band'
+
+
+def _object(props: Mapping[str, Any], title: str) -> dict[str, Any]:
+    return {'type': 'object', 'title': title, 'properties': dict(props)}
+
+
+def schemas(loop: str) -> dict[str, dict[str, Any]]:
+    """Channel name → JSON schema, for one loop's namespace."""
+    ns = '/' + loop.strip('/')
+    out = {f'{ns}/{rel}': _object({'t_min': NUMBER, 'data': NUMBER}, f'{rel} [{unit}]')
+           for rel, unit in SCALAR_TOPICS.items()}
+    for rel, fields in RECORD_TOPICS.items():
+        out[f'{ns}/{rel}'] = _object({f: NUMBER for f in fields}, rel)
+    out[f'{ns}/{PLAN}'] = _object({'t0_min': NUMBER, 'dt_min': NUMBER, 't_min': NUMBERS,
+                                   'u_ml_min': NUMBERS, 'bv_pred_ml': NUMBERS}, 'plan')
+    out[f'{ns}/{PUMP_STATE}'] = _object({'t_min': NUMBER, 'state_id': NUMBER,
+                                         'state': {'type': 'string'}, 'level': NUMBER,
+                                         'message': {'type': 'string'}}, 'pump state')
+    out[f'{ns}/{PROGRESS}'] = _object({'t_min': NUMBER, 'step': NUMBER, 'n_steps': NUMBER,
+                                       'percent': NUMBER, 'wall_s': NUMBER}, 'progress')
+    out[f'{ns}/{BAND}'] = _object({'t_min': NUMBER, 'target_bv_ml': NUMBER,
+                                   'lower_ml': NUMBER, 'upper_ml': NUMBER},
+                                  'target ±2 % band [mL]')
+    return out
+
+
+DIAGNOSTICS_SCHEMA = _object({'name': {'type': 'string'}, 'level': NUMBER,
+                              'message': {'type': 'string'}, 'hardware_id': {'type': 'string'}},
+                             'node health')
+
+
+def finite(x: float) -> float | None:
+    """JSON has no NaN: a missing value is null (Foxglove leaves a gap)."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def record_payload(rel: str, labels: list[str], data: Iterable[float]) -> dict[str, Any]:
+    """A record (records.py layout) as {field: value}; ValueError if its layout is wrong."""
+    values = records.parse_array(labels, data, RECORD_TOPICS[rel])    # NaN left out
+    return {k: finite(values[k]) if k in values else None for k in labels}
+
+
+def plan_payload(labels: list[str], data: list[float]) -> dict[str, Any]:
+    """``controller/plan`` ([t0, dt, n, u…, bv…], records.plan_array) as named series."""
+    if labels[:1] != ['header'] or len(data) < 3:
+        raise ValueError(f'controller/plan: layout {labels} is not records.plan_array')
+    t0, dt, n = float(data[0]), float(data[1]), int(data[2])
+    if len(data) != 3 + 2 * n:
+        raise ValueError(f'controller/plan: {len(data)} values for n = {n}')
+    return {'t0_min': t0, 'dt_min': dt, 't_min': [t0 + dt * i for i in range(n)],
+            'u_ml_min': [finite(v) for v in data[3:3 + n]],
+            'bv_pred_ml': [finite(v) for v in data[3 + n:]]}
+
+
+class SimTimeline:
+    """A loop's sim time as a function of the publishers' wall clock (one machine).
+
+    Each ``/clock`` sample is noted with its DDS source time stamp; a value published at
+    source time s belongs to the last clock sample published before s. Arrival order does
+    not matter: the pump's rate for t_k may arrive after the patient's clock for t_k+1 (it
+    caused it), and is still stamped t_k.
+    """
+
+    def __init__(self, keep: int = 64) -> None:
+        self.keep = keep
+        self._src: list[int] = []
+        self._t: list[float] = []
+
+    def note(self, source_ns: int, t_min: float) -> None:
+        i = bisect.bisect_right(self._src, source_ns)
+        self._src.insert(i, source_ns)
+        self._t.insert(i, t_min)
+        del self._src[:-self.keep], self._t[:-self.keep]
+
+    def at(self, source_ns: int) -> float | None:
+        """Sim time [min] of a value published at ``source_ns`` (None: before any clock)."""
+        i = bisect.bisect_right(self._src, source_ns)
+        return self._t[i - 1] if i else None
+
+
+class LiveView:
+    """A foxglove-sdk WebSocket server and the channels of the loops it shows."""
+
+    def __init__(self, loops: Iterable[str], host: str = DEFAULT_HOST,
+                 port: int = DEFAULT_PORT) -> None:
+        import foxglove
+        self._ctx = foxglove.Context()         # ours alone: nothing else logs to this server
+        self._pending: list[tuple[str, dict[str, Any], int]] = []
+        self.channels: dict[str, Any] = {}
+        for loop in loops:
+            for name, schema in schemas(loop).items():
+                self.channels[name] = foxglove.Channel(name, schema=schema, context=self._ctx,
+                                                       message_encoding='json')
+        self.channels[graph.DIAGNOSTICS] = foxglove.Channel(
+            graph.DIAGNOSTICS, schema=DIAGNOSTICS_SCHEMA, context=self._ctx,
+            message_encoding='json')
+        self.server = foxglove.start_server(name='fluid_ros', host=host, port=port,
+                                            context=self._ctx)
+        self.port = self.server.port
+
+    def publish(self, channel: str, payload: Mapping[str, Any]) -> None:
+        """Queue one message (log time: now) for the next :meth:`flush`."""
+        if channel in self.channels:
+            self._pending.append((channel, dict(payload), time.time_ns()))
+
+    def flush(self) -> int:
+        """Send what was queued (the SDK drops it for a client that is too slow).
+
+        Called every ``FLUSH_PERIOD_S`` (nodes/live.py), not per message: the viewer's work
+        then never coincides with the loop's control instant, when patient, controller,
+        pump and recorder all need the CPU.
+        """
+        pending, self._pending = self._pending, []
+        for channel, payload, t_ns in pending:
+            self.channels[channel].log(payload, log_time=t_ns)
+        return len(pending)
+
+    def stop(self) -> None:
+        self.server.stop()
+

@@ -1,0 +1,132 @@
+"""The solved RBF-Galerkin OCP as functions of time: û(t), the predicted state, checks.
+
+May import the RBF-Galerkin transcription's types (for annotations) and ``patient``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fluid_ros.ocp.problem import OcpBounds
+
+if TYPE_CHECKING:
+    from fluid_ros.ocp.rbf_galerkin.transcription import RbfGalerkinOcp
+
+FloatArray = NDArray[np.float64]
+FIDELITY_GAUSS_POINTS = 8     # per interval of the plan check's grid (Plan.fidelity_ml)
+
+
+@dataclass
+class Plan:
+    """One solved OCP: functions of absolute time t [min] on [t0, t0 + T]."""
+
+    t0_min: float
+    horizon_min: float
+    x0: FloatArray
+    u_nodes_ml_min: FloatArray
+    state_coeffs: FloatArray            # (2, N), y-units
+    cost: float
+    solve_time_s: float
+    solver: str
+    _ocp: 'RbfGalerkinOcp' = field(repr=False)
+    v_hat_ml_min: float = 0.0           # the loss rate v̂ the plan assumed [mL/min]
+    relaxed: bool = False               # solved under the urgency rule (rhc.py)
+    _fidelity: dict[tuple[float, int], float] = field(default_factory=dict, repr=False)
+
+    def tau(self, t_min: ArrayLike) -> FloatArray:
+        """Map absolute time to τ (eq. 5)."""
+        return 2.0 * (np.asarray(t_min, dtype=float) - self.t0_min) / self.horizon_min - 1.0
+
+    def u_raw_ml_min(self, t_min: ArrayLike) -> FloatArray:
+        """The RBF expansion û(t) [mL/min] itself (for verification).
+
+        Bounded at the nodes and check points; between them it can stray slightly
+        outside [u_min, u_max].
+        """
+        return self._ocp.control_basis(self.tau(t_min)) @ self.u_nodes_ml_min
+
+    def u_ml_min(self, t_min: ArrayLike) -> FloatArray:
+        """Planned infusion rate [mL/min]: û(t) held within [u_min, u_max].
+
+        Wherever the plan is evaluated, applied or published; the excursion between
+        check points is ≈ 1e-3 mL/min, and ``fine_grid_bound_violation`` measures it on
+        the raw expansion.
+        """
+        return self._clipped(self.u_raw_ml_min(t_min))
+
+    def _clipped(self, u: FloatArray) -> FloatArray:
+        """A fresh array of rates, held within [u_min, u_max] in place.
+
+        np.maximum/np.minimum with ``out``: np.clip's wrapper was 5 µs of every RHC step.
+        """
+        b = self._ocp.bounds
+        np.maximum(u, b.u_min_ml_min, out=u)
+        return np.minimum(u, b.u_max_ml_min, out=u)
+
+    def state(self, t_min: ArrayLike) -> FloatArray:
+        """Planned state (X1 [mL], X2 [mL/min]) at t, shape (n, 2)."""
+        tau = np.atleast_1d(self.tau(t_min))
+        S = self._ocp.state_basis(tau)
+        y = self.x0[None, :] / self._ocp.model.V_B0_ml + (S @ self.state_coeffs.T)
+        return y * self._ocp.model.V_B0_ml
+
+    def bv_ml(self, t_min: ArrayLike) -> FloatArray:
+        """Predicted blood volume V_B(t) [mL]."""
+        return self._ocp.model.V_B0_ml + self.state(t_min)[:, 0]
+
+    def mean_rate_ml_min(self, t_start_min: float, t_end_min: float) -> float:
+        """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min].
+
+        16-point Gauss–Legendre of û held within the bounds, the basis cached per
+        (T, t_start − t0, t_end − t0): every RHC step asks for its first period.
+        """
+        return self._weighted_rate(t_start_min, t_end_min)
+
+    def rate_at_ml_min(self, t_min: float) -> float:
+        """û(t) held within the bounds at one instant [mL/min] (cached basis, as above)."""
+        return self._weighted_rate(t_min, None)
+
+    def _weighted_rate(self, a_min: float, b_min: float | None) -> float:
+        B, w = self._ocp.gauss_basis(self.horizon_min, a_min - self.t0_min,
+                                     None if b_min is None else b_min - self.t0_min)
+        return float(w @ self._clipped(B @ self.u_nodes_ml_min))
+
+    def bound_excursion_ml_min(self, n: int = 2001) -> float:
+        """The raw expansion's largest excursion outside its own rate bounds [mL/min]."""
+        return fine_grid_bound_violation(self, self._ocp.bounds, n)
+
+    def fidelity_ml(self, v_ml_min: float | None = None, n_grid: int = 501) -> float:
+        """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û − v.
+
+        On n_grid uniform points of the horizon, the exact BV by variation of constants
+        with 8-point Gauss quadrature per interval (physiology.response_sampled). v
+        defaults to the plan's own v̂. The basis values at those points are the same for
+        every horizon in τ (``RbfGalerkinOcp.check_bases``), so a check is a few
+        matrix-vector products. Cached per (v, n_grid): the summary and the bag writer
+        both ask for it.
+        """
+        v_ml_min = self.v_hat_ml_min if v_ml_min is None else v_ml_min
+        key = (float(v_ml_min), int(n_grid))
+        if key not in self._fidelity:
+            model = self._ocp.model
+            c_q, s_grid = self._ocp.check_bases(int(n_grid), FIDELITY_GAUSS_POINTS)
+            # the raw expansion: the prediction was made under it (transcription fidelity)
+            w_q = (c_q @ self.u_nodes_ml_min - v_ml_min).reshape(n_grid - 1, -1)
+            exact = model.response_sampled(self.x0, w_q, self.horizon_min / (n_grid - 1))
+            predicted = model.V_B0_ml + self.x0[0] + model.V_B0_ml * (s_grid @
+                                                                      self.state_coeffs[0])
+            self._fidelity[key] = float(np.max(np.abs(predicted
+                                                      - model.blood_volume_ml(exact))))
+        return self._fidelity[key]
+
+
+def fine_grid_bound_violation(plan: Plan, bounds: OcpBounds, n: int = 2001) -> float:
+    """Largest excursion of û outside [u_min, u_max] on a fine grid [mL/min] (0 if none)."""
+    t = np.linspace(plan.t0_min, plan.t0_min + plan.horizon_min, n)
+    u = plan.u_raw_ml_min(t)
+    return float(max(np.max(bounds.u_min_ml_min - u, initial=0.0),
+                     np.max(u - bounds.u_max_ml_min, initial=0.0)))

@@ -1,0 +1,453 @@
+"""RBF-Galerkin transcription of the fluid-dosing OCP: the condensed, parametric QP.
+
+Follows the RBF-Galerkin direct method used by Grant & Mirinejad (after
+Mirinejad et al.): the problem of paper eqs. (1)–(5) on τ ∈ [−1, 1],
+t = (t_f − t_0)/2 · τ + (t_f + t_0)/2, is transcribed by expanding states and
+control in *global* radial basis functions ρ(|τ − c_j|) (eq. 6) centred on an
+arbitrary node set, projecting the dynamics residual
+
+    R(τ) = x̂'(τ) − (t_f − t_0)/2 · f(x̂(τ), û(τ))                  (eq. 2)
+
+onto the RBF test functions, ∫ R(τ) φ_k(τ) dτ = 0 (k = 1..N), by Gauss–Legendre
+quadrature, and solving the resulting NLP — for the linear model of eq. (7) with
+a quadratic cost, a convex QP.
+
+Choices made here (see msg_docs/ocp.md for the reasoning):
+
+* States use the trial space x̂(τ) = x₀ + Σ_j a_j (φ_j(τ) − φ_j(−1)), so the
+  initial condition holds exactly by construction and the Galerkin system is
+  square (N unknowns, N test functions per state).
+* The control is written in cardinal (nodal) form û(τ) = Σ_j u_j ℓ_j(τ), ℓ the
+  RBF cardinal functions, so the rate bounds at the nodes are simple bounds
+  on physical unknowns (mL/min); bounds are also imposed at ``bound_points``
+  points inside every node interval and checked on a fine grid.
+* Trial and test bases are orthonormalised (QR on the quadrature grid): the
+  span — hence the Galerkin solution — is unchanged, but the QP sees
+  well-scaled unknowns even when the RBF matrices are ill-conditioned.
+* The shape parameter ε is the smallest (most accurate, flattest) value whose
+  node interpolation matrix has condition number ≤ κ_max: the conditioning guard.
+* The condensed QP's horizon-only terms are computed once per horizon T; a
+  receding-horizon step only changes the parameters p = (x₀, u_prev, target, v̂, T,
+  V_left) and is solved by DAQP's own API (CasADi's qpOASES and IPOPT optional).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fluid_ros.errors import ParameterError, require_range
+from fluid_ros.ocp.problem import CostWeights, OcpBounds
+from fluid_ros.ocp.qp import SOLVERS, VerifiedQp
+from fluid_ros.ocp.rbf_galerkin.basis import RBF_NAMES, rbf, rbf_dtau
+from fluid_ros.ocp.rbf_galerkin.guard import choose_epsilon, interpolation_condition
+from fluid_ros.ocp.rbf_galerkin.node_sets import NODE_FAMILIES, nodes
+from fluid_ros.ocp.rbf_galerkin.plan import Plan
+from fluid_ros.patient.physiology import BighamianModel, gauss_legendre
+
+FloatArray = NDArray[np.float64]
+# Gauss–Legendre rule for a plan's mean rate over one period (computed once: it was 0.17 ms
+# of every RHC step)
+_GL16 = np.polynomial.legendre.leggauss(16)
+
+
+@dataclass(frozen=True)
+class TranscriptionSettings:
+    """How the OCP is discretised and solved."""
+
+    rbf: str = 'gaussian'
+    node_family: str = 'lgl'
+    n_nodes: int = 24
+    epsilon: float | None = None       # None: conditioning guard chooses
+    kappa_max: float = 1e8
+    bound_points: int | None = None    # bound points inside each node interval; None: ≥ 100 in all
+    quad_points: int | None = None     # None: 3·N (Gauss–Legendre)
+    solver: str = 'daqp'
+    control_continuity: bool = True    # û(t0) = recent control (paper Sec. II)
+
+    def __post_init__(self) -> None:
+        if self.rbf not in RBF_NAMES:
+            raise ParameterError(f'rbf: unknown {self.rbf!r}; choose one of {RBF_NAMES}')
+        if self.node_family not in NODE_FAMILIES:
+            raise ParameterError(
+                f'node_family: unknown {self.node_family!r}; choose one of {NODE_FAMILIES}')
+        if self.solver not in SOLVERS:
+            raise ParameterError(f'solver: unknown {self.solver!r}; choose one of {SOLVERS}')
+        if not (isinstance(self.n_nodes, int) and 3 <= self.n_nodes <= 200):
+            raise ParameterError(f'n_nodes: must be an integer in [3, 200], got {self.n_nodes!r}')
+        if self.epsilon is not None:
+            require_range('epsilon', self.epsilon, 0.0, 1e4, lo_open=True)
+        require_range('kappa_max', self.kappa_max, 1.0, 1e16)
+        if self.bound_points is not None and not (
+                isinstance(self.bound_points, int) and 0 <= self.bound_points <= 50):
+            raise ParameterError('bound_points: must be an integer in [0, 50]')
+        if self.quad_points is not None and not (self.n_nodes <= self.quad_points <= 2000):
+            raise ParameterError('quad_points: must be in [n_nodes, 2000]')
+
+
+@dataclass(frozen=True)
+class _HorizonTerms:
+    """Everything of the condensed QP that depends on the horizon alone (h = T/2).
+
+    The state coefficients are affine in ū and in the two per-step scalars
+    y₂₀ = X2(t0)/V_B0 and v̂: [c₁; c₂] = X [ū; y₂₀; v̂] (see ``_build``), and the relative
+    tracking error at the quadrature points for ū = 0 is e₀ = c₀ + s y₂₀ S_q a₁ + s v̂ S_q b₁
+    (a₁, b₁ the y₂₀ and v̂ columns of c₁'s map).
+    """
+
+    X: FloatArray           # (2N, N+2): [c₁; c₂] from [ū; y₂₀; v̂]
+    X_end: FloatArray       # (N+2,): S(τ=1) c₁ from [ū; y₂₀; v̂] (terminal cost)
+    H_track: FloatArray     # tracking Hessian / s² (s = V_B0/V*)
+    H_reg: FloatArray       # r_rate and dose-change terms
+    H_relaxed: FloatArray   # r_rate term alone (the urgency rule drops the dose change)
+    G4: FloatArray          # (4, N): g = [2hq s c₀, 2hq s² y₂₀, 2hq s² v̂, −2h r u_ss] · G4
+    gram: FloatArray        # (3, 3): Σ_q w_q φφᵀ, φ = (1, S_q a₁, S_q b₁): Σ w e₀² = zᵀ gram z
+
+
+HORIZON_CACHE_SIZE = 256    # distinct horizons kept (a shrinking session has one per step)
+
+
+class RbfGalerkinOcp:
+    """Parametric RBF-Galerkin QP for eq. (7), built once, re-solved per RHC step.
+
+    Parameters per solve: initial state x₀ (mL, mL/min), previous dose u_prev
+    [mL/min], target BV V* [mL], assumed hemorrhage v̂ [mL/min] (constant over the
+    horizon), horizon T = t_f − t_0 [min] and volume still allowed V_left [mL].
+    """
+
+    P_X1, P_X2, P_UPREV, P_TARGET, P_V, P_T, P_VLEFT = range(7)
+
+    def __init__(self, model: BighamianModel, bounds: OcpBounds,
+                 settings: TranscriptionSettings | None = None,
+                 weights: CostWeights | None = None) -> None:
+        settings = settings or TranscriptionSettings()
+        self.model, self.bounds, self.weights = model, bounds, weights or CostWeights()
+        n = settings.n_nodes
+        self.tau_nodes = nodes(settings.node_family, n)
+        if settings.epsilon is None:
+            eps, kappa = choose_epsilon(settings.rbf, self.tau_nodes, settings.kappa_max)
+        else:
+            eps = settings.epsilon
+            kappa = interpolation_condition(settings.rbf, self.tau_nodes, eps)
+            if not math.isfinite(kappa) or kappa > 1e15:
+                raise ParameterError(
+                    f'epsilon={eps}: interpolation matrix is numerically singular '
+                    f'(cond={kappa:.3g}); use a larger ε or let the guard choose')
+        self.epsilon, self.condition_number = float(eps), float(kappa)
+        self.settings = replace(settings, epsilon=self.epsilon)
+        m = settings.quad_points or 3 * n
+        self.tau_q, self.w_q = np.polynomial.legendre.leggauss(m)
+
+        # Orthonormalised bases (same spans as the raw RBF expansions). A user-given ε can
+        # make them rank-deficient on the quadrature grid (e.g. very narrow Gaussians that
+        # no quadrature point sees): refused here, before any solve.
+        try:
+            with np.errstate(over='raise', invalid='raise', divide='raise', under='ignore'):
+                raw_trial = self._phi(self.tau_q) - self._phi(np.array([-1.0]))
+                self._trial_R = self._orthonormaliser(raw_trial)
+                self._test_R = self._orthonormaliser(self._phi(self.tau_q))
+                phi_nodes = self._phi(self.tau_nodes)
+                self._card = np.linalg.solve(phi_nodes, np.eye(n))   # Φ⁻¹: values → coeffs
+                self._build()
+        except (np.linalg.LinAlgError, FloatingPointError) as exc:
+            raise ParameterError(
+                f'rhc.epsilon={eps:g}: the RBF-Galerkin transcription is singular with this '
+                f'shape parameter ({exc}); use a smaller ε or 0 (the guard chooses)') from None
+
+    # ----- basis evaluation (numpy) -----
+    def _phi(self, tau: FloatArray) -> FloatArray:
+        return rbf(self.settings.rbf, tau[:, None] - self.tau_nodes[None, :], self.epsilon)
+
+    def _dphi(self, tau: FloatArray) -> FloatArray:
+        return rbf_dtau(self.settings.rbf, tau[:, None] - self.tau_nodes[None, :], self.epsilon)
+
+    def _orthonormaliser(self, values_q: FloatArray) -> FloatArray:
+        """R⁻¹ with values·R⁻¹ orthonormal in the quadrature inner product."""
+        _, r = np.linalg.qr(np.sqrt(self.w_q)[:, None] * values_q)
+        return np.linalg.solve(r, np.eye(r.shape[0]))
+
+    def gauss_basis(self, horizon_min: float, a_min: float,
+                    b_min: float | None = None) -> tuple[FloatArray, FloatArray]:
+        """ℓ_j at the 16 Gauss–Legendre points of [t0 + a, t0 + b] of a horizon T.
+
+        With the weights of the mean over that interval; without b, ℓ_j at t0 + a alone
+        (weight 1). Cached, LRU-bounded: every RHC step asks for the same few.
+        """
+        key = (horizon_min, a_min, b_min)
+        hit = self._gauss.get(key)
+        if hit is None:
+            if b_min is None:
+                t_rel, w = np.array([a_min]), np.ones(1)
+            else:
+                s, w = _GL16
+                t_rel, w = 0.5 * (b_min - a_min) * (s + 1.0) + a_min, 0.5 * w
+            hit = (self.control_basis(2.0 * t_rel / horizon_min - 1.0), w)
+            for arr in hit:
+                arr.setflags(write=False)
+            self._gauss[key] = hit
+            if len(self._gauss) > HORIZON_CACHE_SIZE:
+                self._gauss.popitem(last=False)
+        return hit
+
+    def state_basis(self, tau: FloatArray) -> FloatArray:
+        """Orthonormal state trial functions ψ̃_j(τ) (vanish at τ = −1)."""
+        return (self._phi(tau) - self._phi(np.array([-1.0]))) @ self._trial_R
+
+    def check_bases(self, n_grid: int, gauss_points: int) -> tuple[FloatArray, FloatArray]:
+        """Basis values for the plan check (``Plan.fidelity_ml``), the same for every T.
+
+        ℓ_j at the Gauss points of each interval of a uniform n_grid-point τ grid on
+        [−1, 1], row-major ((n_grid − 1)·G, N), and ψ̃_j on that grid (n_grid, N).
+        Cached per (n_grid, G), read-only.
+        """
+        key = (n_grid, gauss_points)
+        hit = self._check_bases.get(key)
+        if hit is None:
+            if n_grid < 2:
+                raise ValueError(f'the plan check needs a grid of ≥ 2 points, got {n_grid}')
+            tau = np.linspace(-1.0, 1.0, n_grid)
+            s, _ = gauss_legendre(gauss_points)
+            tau_q = tau[:-1, None] + 0.5 * (tau[1] - tau[0]) * (s[None, :] + 1.0)
+            hit = (self.control_basis(tau_q.ravel()), self.state_basis(tau))
+            for arr in hit:
+                arr.setflags(write=False)
+            self._check_bases[key] = hit
+        return hit
+
+    def state_basis_dtau(self, tau: FloatArray) -> FloatArray:
+        """dψ̃_j/dτ."""
+        return self._dphi(tau) @ self._trial_R
+
+    def control_basis(self, tau: ArrayLike) -> FloatArray:
+        """Cardinal functions ℓ_j(τ): û(τ) = Σ_j u_j ℓ_j(τ)."""
+        return self._phi(np.atleast_1d(np.asarray(tau, dtype=float))) @ self._card
+
+    def control_basis_dtau(self, tau: FloatArray) -> FloatArray:
+        """dℓ_j/dτ."""
+        return self._dphi(tau) @ self._card
+
+    # ----- QP (condensed) -----
+    def _build(self) -> None:
+        """Precompute the T-affine pieces of the condensed QP and build the solver once.
+
+        With h = T/2, β = α/(1+α), ū = u/u_max the nodal control, the Galerkin
+        equations of the two states (test functions ϑ_k, weights w_q) read
+
+            D c₁ − h G c₂ = h (y₂₀ g + (u_max W ū − v̂ g)/V_B0)
+            (D + hK G) c₂ = −hK y₂₀ g − hKβ (u_max W ū − v̂ g)/V_B0
+
+        with D_kj = Σ w_q ϑ_k ψ̃_j', G_kj = Σ w_q ϑ_k ψ̃_j, g_k = Σ w_q ϑ_k and
+        W_kj = Σ w_q ϑ_k ℓ_j. They are square and solved for the state
+        coefficients each step (two N×N solves), which leaves a dense QP in
+        ū alone: N unknowns, box bounds at the nodes, linear bounds at the
+        inner check points, û(−1) = u_prev and the volume integral.
+        """
+        n = self.settings.n_nodes
+        self._u_scale = self.bounds.u_max_ml_min
+        Sq, dSq = self.state_basis(self.tau_q), self.state_basis_dtau(self.tau_q)
+        Uq, dUq = self.control_basis(self.tau_q), self.control_basis_dtau(self.tau_q)
+        test_w = (self._phi(self.tau_q) @ self._test_R) * self.w_q[:, None]   # (M, N)
+        self._D = test_w.T @ dSq
+        self._G = test_w.T @ Sq
+        self._gvec = test_w.sum(axis=0)
+        self._W = test_w.T @ Uq
+        self._Sq, self._Uq = Sq, Uq
+        self._S_end = self.state_basis(np.array([1.0]))[0]
+        wq = self.w_q
+        self._UWU = Uq.T @ (wq[:, None] * Uq)
+        self._dUWdU = dUq.T @ (wq[:, None] * dUq)
+        self._vol_row = wq @ Uq                          # ∫ ℓ_j dτ
+
+        s = self.settings
+        lo, hi = self.bounds.u_min_ml_min / self._u_scale, self.bounds.u_max_ml_min / self._u_scale
+        k = s.bound_points if s.bound_points is not None else max(3, -(-100 // (n - 1)) - 1)
+        frac = np.arange(1, k + 1) / (k + 1)
+        inner = (self.tau_nodes[:-1, None]
+                 + frac[None, :] * np.diff(self.tau_nodes)[:, None]).ravel()
+        rows = [self.control_basis(inner)]
+        lba, uba = [np.full(inner.size, lo)], [np.full(inner.size, hi)]
+        self._row_cont = self._row_vol = None
+        if s.control_continuity:
+            self._row_cont = sum(r.shape[0] for r in rows)
+            rows.append(self.control_basis(np.array([-1.0])))
+            lba.append(np.zeros(1))
+            uba.append(np.zeros(1))
+        if self.bounds.volume_cap_ml is not None:
+            self._row_vol = sum(r.shape[0] for r in rows)
+            rows.append(self._vol_row[None, :])
+            lba.append(np.array([-np.inf]))
+            uba.append(np.zeros(1))
+        self._A_base = np.vstack(rows)
+        self._A_base.setflags(write=False)
+        self._lba_base, self._uba_base = np.concatenate(lba), np.concatenate(uba)
+        self._lbx, self._ubx = np.full(n, lo), np.full(n, hi)
+        self._lo_base = np.concatenate([self._lbx, self._lba_base])
+        self._hi_base = np.concatenate([self._ubx, self._uba_base])
+        self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
+        self._check_bases: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
+        self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
+            OrderedDict()
+        self.qp = VerifiedQp(self._A_base, s.solver)
+
+    def parameters(self, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
+                   horizon_min: float, v_hat_ml_min: float = 0.0,
+                   volume_left_ml: float = math.inf) -> FloatArray:
+        """Pack and validate the per-step parameter vector p."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (2,) or not np.isfinite(x0).all():
+            raise ParameterError(f'x0: expected two finite numbers, got {x0!r}')
+        require_range('u_prev_ml_min', u_prev_ml_min, 0.0, self.bounds.u_max_ml_min)
+        require_range('target_bv_ml', target_bv_ml, 500.0, 15000.0)
+        require_range('horizon_min', horizon_min, 0.0, 1e4, lo_open=True)
+        # v̂: a bleed estimate plus what the observer cannot otherwise explain (offset-free
+        # RHC, observer.py), so it may be negative (the patient keeps more than the model)
+        require_range('v_hat_ml_min', v_hat_ml_min, -2000.0, 2000.0)
+        vleft = 1e9 if not math.isfinite(volume_left_ml) else max(0.0, float(volume_left_ml))
+        return np.array([x0[0], x0[1], u_prev_ml_min, target_bv_ml, v_hat_ml_min,
+                         horizon_min, vleft])
+
+    def _horizon(self, h: float) -> _HorizonTerms:
+        """The horizon-only terms for h = T/2, computed once per distinct h (bounded LRU)."""
+        terms = self._terms.get(h)
+        if terms is not None:
+            self._terms.move_to_end(h)
+            return terms
+        mdl, w, n = self.model, self.weights, self.settings.n_nodes
+        vb0, K, beta = mdl.V_B0_ml, mdl.K_per_min, mdl.alpha / (1.0 + mdl.alpha)
+        Wu = self._W * (self._u_scale / vb0)             # ū → projected w/V_B0
+        gv = self._gvec
+        # right-hand sides of the Galerkin equations per unit ū (columns), y₂₀ and v̂
+        X2 = np.linalg.solve(self._D + h * K * self._G,
+                             -h * K * np.column_stack([beta * Wu, gv, -beta * gv / vb0]))
+        X1 = np.linalg.solve(self._D, h * (self._G @ X2 + np.column_stack([Wu, gv, -gv / vb0])))
+        F1, a1, b1 = X1[:, :n], X1[:, n], X1[:, n + 1]
+        SF1, Sa1, Sb1 = self._Sq @ F1, self._Sq @ a1, self._Sq @ b1
+        WSF1 = self.w_q[:, None] * SF1
+        phi = np.column_stack([np.ones_like(Sa1), Sa1, Sb1])
+        sym = lambda m: 0.5 * (m + m.T)                  # noqa: E731 - exact symmetry for the QP
+        terms = _HorizonTerms(
+            X=np.vstack([X1, X2]), X_end=self._S_end @ X1,
+            H_track=sym(2.0 * h * w.q_track * (SF1.T @ WSF1)),
+            H_relaxed=sym(2.0 * h * w.r_rate * self._UWU),
+            H_reg=sym(2.0 * h * w.r_rate * self._UWU + (2.0 * w.r_rate_change / h) * self._dUWdU),
+            G4=np.vstack([WSF1.sum(axis=0), WSF1.T @ Sa1, WSF1.T @ Sb1, self._vol_row]),
+            gram=phi.T @ (self.w_q[:, None] * phi))
+        for arr in vars(terms).values():
+            arr.setflags(write=False)
+        self._terms[h] = terms
+        if len(self._terms) > HORIZON_CACHE_SIZE:
+            self._terms.popitem(last=False)
+        return terms
+
+    def qp_matrices(self, p: FloatArray, relax: bool = False) -> dict[str, Any]:
+        """Numeric H, g, A and bounds of the condensed QP for parameters p.
+
+        With s = V_B0/V*, c₀ = (X1(t0) − (V* − V_B0))/V* and the horizon terms of
+        :meth:`_horizon`, the relative tracking error at the quadrature points is
+        e(ū) = c₀ + s S_q c₁ = s S_q F₁ ū + e₀, so the per-step work is a few
+        vector operations and two N×N scalings.
+
+        ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
+        with u_prev for this solve; bounds, volume cap and dynamics stay.
+        """
+        w, vb0 = self.weights, self.model.V_B0_ml
+        h, target = p[self.P_T] / 2.0, p[self.P_TARGET]
+        T = self._horizon(float(h))
+        s = vb0 / target
+        c0 = (p[self.P_X1] - (target - vb0)) / target
+        y20, v = p[self.P_X2] / vb0, p[self.P_V]
+        H = s * s * T.H_track + (T.H_relaxed if relax else T.H_reg)
+        # r_rate weighs the dose above the one that holds the target against the loss v̂
+        # (u_ss = v̂, clipped to the bounds): penalising u itself would leave an offset
+        # wherever holding the target needs a dose (offset-free MPC).
+        u_ss = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min) / self._u_scale
+        z = np.array([c0, s * y20, s * v])               # e₀ = z · (1, S_q a₁, S_q b₁)
+        k = 2.0 * h * w.q_track * s
+        g = np.array([k * z[0], k * z[1], k * z[2], -2.0 * h * w.r_rate * u_ss]) @ T.G4
+        const = h * w.q_track * float(z @ T.gram @ z) + 2.0 * h * w.r_rate * u_ss ** 2
+        if w.q_terminal > 0.0:
+            e_end0 = c0 + s * (y20 * T.X_end[-2] + v * T.X_end[-1])
+            e_end = s * T.X_end[:-2]
+            H = H + 2.0 * w.q_terminal * np.outer(e_end, e_end)
+            g = g + 2.0 * w.q_terminal * e_end0 * e_end
+            const += w.q_terminal * e_end0 ** 2
+        # bounds of [ū; Aū] in one array each (DAQP's layout and the check's); the CasADi
+        # names are views into them
+        n = self._lbx.size
+        lo, hi = self._lo_base.copy(), self._hi_base.copy()
+        if self._row_cont is not None:
+            r = n + self._row_cont
+            if relax:                                   # û(t0) free within the rate bounds
+                lo[r], hi[r] = self._lbx[0], self._ubx[0]
+            else:
+                lo[r] = hi[r] = p[self.P_UPREV] / self._u_scale
+        if self._row_vol is not None:       # h·u_max·∫ℓ ū dτ ≤ V_left, A kept constant
+            hi[n + self._row_vol] = p[self.P_VLEFT] / (h * self._u_scale)
+        return {'h': H, 'g': g, 'a': self._A_base, 'lba': lo[n:], 'uba': hi[n:],
+                'lbx': lo[:n], 'ubx': hi[:n], 'lo': lo, 'hi': hi, 'const': const,
+                'key': (float(h), float(target), relax),      # what H depends on (DAQP)
+                'states': (T.X, y20, v)}
+
+    def solve(self, t0_min: float, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
+              horizon_min: float, v_hat_ml_min: float = 0.0,
+              volume_left_ml: float = math.inf, warm_start: bool = True,
+              relax: bool = False) -> Plan:
+        """Solve one OCP; raises SolverFailure unless the solution is verified.
+
+        ``relax``: see :meth:`qp_matrices` (the RHC's urgency rule).
+        """
+        p = self.parameters(x0, u_prev_ml_min, target_bv_ml, horizon_min, v_hat_ml_min,
+                            volume_left_ml)
+        t_start = time.perf_counter()
+        qp = self.qp_matrices(p, relax)
+        ub, cost, solver = self.qp.solve(qp, warm_start)
+        X, y20, v = qp['states']
+        elapsed = time.perf_counter() - t_start
+        return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
+                    x0=np.asarray(x0, dtype=float).copy(),
+                    u_nodes_ml_min=ub * self._u_scale,
+                    state_coeffs=(X @ np.concatenate([ub, (y20, v)])).reshape(2, -1),
+                    cost=cost + qp['const'], solve_time_s=elapsed,
+                    solver=solver, _ocp=self,
+                    v_hat_ml_min=float(v_hat_ml_min), relaxed=relax)
+
+    def prepare_horizons(self, horizons_min: ArrayLike, target_bv_ml: float,
+                         period_min: float | None = None) -> None:
+        """Compute the terms of these horizons T [min] and target V* [mL] now.
+
+        E.g. every step of a shrinking session: the horizon terms, DAQP's factorisation
+        and (given the control period Δ) the bases of the first dose and of û(t0 + Δ), so
+        that no step pays for them; other horizons and targets stay lazy.
+        """
+        for T in np.atleast_1d(np.asarray(horizons_min, dtype=float)):
+            if T > 0.0:
+                self._horizon(float(T) / 2.0)
+                if period_min is not None:
+                    self.gauss_basis(float(T), 0.0, min(period_min, float(T)))
+                    if period_min <= T:
+                        self.gauss_basis(float(T), period_min)
+                p = self.parameters(np.zeros(2), 0.0, target_bv_ml, float(T))
+                self.qp.prepare(self.qp_matrices(p))
+
+    def reset_warm_start(self) -> None:
+        """Forget the previous solution (e.g. after a fault)."""
+        self.qp.reset_warm_start()
+
+    @property
+    def solver(self) -> str:
+        """The QP solver asked for (``Plan.solver`` names the one that answered)."""
+        return self.settings.solver
+
+    def describe(self) -> dict[str, Any]:
+        """Transcription settings actually used (for reports and JSON output)."""
+        s = self.settings
+        return {'rbf': s.rbf, 'node_family': s.node_family, 'n_nodes': s.n_nodes,
+                'epsilon': self.epsilon, 'condition_number': self.condition_number,
+                'kappa_max': s.kappa_max, 'quad_points': int(self.tau_q.size),
+                'solver': s.solver, 'control_continuity': s.control_continuity}

@@ -1,0 +1,164 @@
+"""Core objects built from validated scenario parameters (see scenarios.SCHEMA).
+
+The in-process simulator and every node build their model, sensor, controllers
+and pump limits here, so a graph run and an in-process run use identical objects.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, Mapping
+
+from fluid_ros.control.controller import Controller
+from fluid_ros.control.measurement import MeasurementGate
+from fluid_ros.control.observer import BloodVolumeObserver
+from fluid_ros.control.pid import PidController, PidGains, tune
+from fluid_ros.control.rhc import RecedingHorizonController
+from fluid_ros.errors import ParameterError
+from fluid_ros.ocp.problem import CostWeights, OcpBounds
+from fluid_ros.ocp.rbf_galerkin import RbfGalerkinOcp, TranscriptionSettings
+from fluid_ros.patient.physiology import BighamianModel, HemorrhageProfile
+from fluid_ros.patient.sensor import BloodVolumeSensor
+from fluid_ros.pump.safety import CommandWatchdog, PumpLimits, wall_ceiling_s
+
+# In-process variants: a base controller with some parameters forced (the graph runs them
+# as the base controller with --set, e.g. pid.feedback=estimate).
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    'pid_estimate': ('pid', {'pid.feedback': 'estimate'}),
+}
+CONTROLLERS = ('rhc', 'pid', *VARIANTS)
+P = Mapping[str, Any]
+
+
+def patient_model(p: P) -> BighamianModel:
+    """The virtual patient's eq. (7) (``patient.*``): the truth the simulator integrates.
+
+    Only the simulator and the patient node use it; no controller sees it.
+    """
+    return BighamianModel(p['patient.K_per_min'], p['patient.alpha'], p['patient.V_B0_ml'])
+
+
+def controller_model(p: P) -> BighamianModel:
+    """What the controllers believe (``model.*``): RHC prediction, observer, PID tuning.
+
+    V_B0 only normalises eq. (7) (V_B = V_B0 + X1; it drops out of every trajectory), so
+    the controllers take the baseline they can know, ``scenario.initial_bv_ml``, instead
+    of the patient's.
+    """
+    return BighamianModel(p['model.K_per_min'], p['model.alpha'], p['scenario.initial_bv_ml'])
+
+
+def hemorrhage(p: P) -> HemorrhageProfile:
+    """Bleed profile v(t)."""
+    return HemorrhageProfile(tuple(p['hemorrhage.breakpoints_min']),
+                             tuple(p['hemorrhage.rates_ml_min']))
+
+
+def sensor(p: P, seed: int | None = None) -> BloodVolumeSensor:
+    """BV sensor; ``seed`` overrides sensor.seed."""
+    return BloodVolumeSensor(p['sensor.noise'], p['sensor.noise_amplitude_ml'],
+                             p['sensor.seed'] if seed is None else seed)
+
+
+def volume_cap(p: P) -> float | None:
+    """Total-volume cap [mL] or None."""
+    return p['pump.volume_cap_ml'] if p['pump.volume_cap_enabled'] else None
+
+
+def bounds(p: P) -> OcpBounds:
+    """Rate bounds and volume cap as the controllers see them."""
+    return OcpBounds(p['pump.u_min_ml_min'], p['pump.u_max_ml_min'], volume_cap(p))
+
+
+def pump_limits(p: P) -> PumpLimits:
+    """The pump's own limits."""
+    return PumpLimits(u_max_ml_min=p['pump.u_max_ml_min'], u_min_ml_min=p['pump.u_min_ml_min'],
+                      volume_cap_ml=volume_cap(p), resolution_ml_min=p['pump.resolution_ml_min'],
+                      safe_rate_ml_min=p['pump.safe_rate_ml_min'],
+                      command_timeout_s=p['pump.command_timeout_s'])
+
+
+def command_watchdog(p: P) -> CommandWatchdog:
+    """The pump's command watchdog: control periods of sim time, a wall ceiling."""
+    periods, h = p['pump.command_timeout_periods'], p['scenario.control_period_min']
+    return CommandWatchdog(periods, h, wall_ceiling_s(
+        p['graph.mode'], periods, h, p['graph.real_time_factor'], p['pump.command_timeout_s']))
+
+
+def gate(p: P) -> MeasurementGate:
+    """Measurement gate shared by both controllers."""
+    return MeasurementGate(p['measurement.min_plausible_ml'], p['measurement.max_plausible_ml'],
+                           p['measurement.max_consecutive_rejects'])
+
+
+def transcription(p: P) -> TranscriptionSettings:
+    """RBF-Galerkin settings."""
+    return TranscriptionSettings(rbf=p['rhc.rbf'], node_family=p['rhc.node_family'],
+                                 n_nodes=p['rhc.n_nodes'],
+                                 epsilon=p['rhc.epsilon'] or None, kappa_max=p['rhc.kappa_max'],
+                                 solver=p['rhc.solver'],
+                                 control_continuity=p['rhc.control_continuity'])
+
+
+def weights(p: P) -> CostWeights:
+    """OCP cost weights."""
+    return CostWeights(p['rhc.q_track'], p['rhc.q_terminal'], p['rhc.r_rate'],
+                       p['rhc.r_rate_change'])
+
+
+def observer(p: P) -> BloodVolumeObserver:
+    """Kalman filter started at rest at the model's view of the initial BV."""
+    m = controller_model(p)
+    sigma = p['observer.measurement_sigma_ml'] or sensor(p).sigma_ml
+    return BloodVolumeObserver(m, p['scenario.control_period_min'],
+                               m.state_at_rest(p['scenario.initial_bv_ml']),
+                               p['observer.process_sigma_x1_ml'],
+                               p['observer.process_sigma_x2_ml_min'], sigma,
+                               sigma_d_ml_min=p['observer.disturbance_sigma_ml_min'],
+                               d0_sigma_ml_min=p['observer.disturbance_prior_sigma_ml_min'])
+
+
+@functools.lru_cache(maxsize=64)
+def _tuned(K: float, alpha: float, h: float, pm: float, ratio: float,
+           n_filter: float) -> tuple[PidGains, dict[str, float]]:
+    """PID design for a nominal model, once per process.
+
+    A design takes ~0.2 s and a cohort's patients share the controllers' model. V_B0 does
+    not enter: eq. (7) in mL does not contain it.
+    """
+    gains, report = tune(BighamianModel(K, alpha, 3940.0), h, pm, ratio, n_filter)
+    return gains, dict(report)
+
+
+def controller(name: str, p: P, settings: TranscriptionSettings | None = None) -> Controller:
+    """A fresh controller by name (``rhc`` or ``pid``).
+
+    ``settings`` overrides the RHC's transcription (benchmarks use it for solvers the
+    scenarios do not offer).
+    """
+    if name in VARIANTS:
+        base, forced = VARIANTS[name]
+        return controller(base, {**p, **forced}, settings)
+    if name == 'rhc':
+        ocp = RbfGalerkinOcp(controller_model(p), bounds(p), settings or transcription(p),
+                             weights(p))
+        return RecedingHorizonController(
+            ocp, gate(p), observer(p), p['scenario.target_bv_ml'],
+            p['scenario.duration_min'], p['scenario.control_period_min'],
+            p['rhc.horizon_mode'], p['rhc.horizon_min'],
+            p['rhc.hemorrhage_estimate_ml_min'], p['rhc.fallback_rate_ml_min'],
+            p['rhc.urgency_deficit_ml'])
+    if name == 'pid':
+        h = p['scenario.control_period_min']
+        if p['pid.auto_tune']:
+            m = controller_model(p)
+            gains, report = _tuned(m.K_per_min, m.alpha, h, p['pid.phase_margin_deg'],
+                                   p['pid.ti_td_ratio'], p['pid.derivative_filter_n'])
+        else:
+            from fluid_ros.control.pid import margins
+            gains = PidGains(p['pid.kp'], p['pid.ki'], p['pid.kd'], p['pid.derivative_filter_n'])
+            report = margins(controller_model(p), gains, h)
+        return PidController(gains, bounds(p), gate(p), p['scenario.target_bv_ml'], h,
+                             p['rhc.fallback_rate_ml_min'], report,
+                             observer(p) if p['pid.feedback'] == 'estimate' else None)
+    raise ParameterError(f'unknown controller {name!r}; choose from {CONTROLLERS}')

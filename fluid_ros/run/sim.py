@@ -1,0 +1,154 @@
+"""Deterministic in-process closed loop: patient + sensor + controller + pump.
+
+One control period at a time: the sensor measures the true BV at t_k, the
+controller decides, the pump's safety logic limits the command, the patient
+integrates eq. (7) exactly over [t_k, t_k + Δ] under the delivered rate and the
+hemorrhage profile (split at its breakpoints). The node graph runs the same
+objects in the same order, so both give the same numbers for the same seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from fluid_ros.control.controller import STATUS_CODE, Controller, Decision
+from fluid_ros.patient.physiology import BighamianModel, HemorrhageProfile
+from fluid_ros.pump.safety import PumpSafety
+from fluid_ros.run import factory, metrics
+
+
+@dataclass
+class Step:
+    """What happened in one control period (values at t_k unless noted)."""
+
+    t_min: float
+    true_bv_ml: float
+    measured_bv_ml: float
+    command_ml_min: float
+    delivered_ml_min: float
+    infused_ml: float           # cumulative, at the end of the period
+    hemorrhage_ml_min: float
+    status: str
+    compute_time_s: float
+
+
+@dataclass
+class Run:
+    """A whole closed-loop run of one controller."""
+
+    controller: str
+    steps: list[Step] = field(default_factory=list)
+    decisions: list[Decision] = field(default_factory=list)
+    final_t_min: float = 0.0
+    final_true_bv_ml: float = float('nan')
+    describe: dict[str, Any] = field(default_factory=dict)
+
+    def column(self, name: str) -> np.ndarray:
+        """One field of every step as an array."""
+        return np.array([getattr(s, name) for s in self.steps], dtype=float)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Arrays for reports and metrics.
+
+        t_min, true_bv_ml and infused_ml at every t_k *and* at the end of the
+        session; measured, command, delivered, the true bleed and the controller's
+        estimates (BV, loss rate v̂; NaN where it has none) once per period.
+        """
+        def est(name: str) -> np.ndarray:
+            return np.array([np.nan if getattr(d, name) is None else getattr(d, name)
+                             for d in self.decisions], dtype=float)
+        return {'t_min': np.append(self.column('t_min'), self.final_t_min),
+                'true_bv_ml': np.append(self.column('true_bv_ml'), self.final_true_bv_ml),
+                'measured_bv_ml': self.column('measured_bv_ml'),
+                'command_ml_min': self.column('command_ml_min'),
+                'delivered_ml_min': self.column('delivered_ml_min'),
+                'infused_ml': np.append(0.0, self.column('infused_ml')),
+                'hemorrhage_ml_min': self.column('hemorrhage_ml_min'),
+                'estimate_bv_ml': est('estimate_bv_ml'),
+                'estimate_loss_ml_min': est('estimate_loss_ml_min'),
+                # control.STATUS_CODE: the figure marks degraded and fallback periods
+                'status_code': np.array([STATUS_CODE.get(s.status, 2.0) for s in self.steps])}
+
+
+class Patient:
+    """The true patient: exact stepping of eq. (7) with the hemorrhage profile."""
+
+    def __init__(self, model: BighamianModel, bleed: HemorrhageProfile, initial_bv_ml: float):
+        self.model, self.bleed = model, bleed
+        self.x = model.state_at_rest(initial_bv_ml)
+        self.t_min = 0.0
+
+    @property
+    def bv_ml(self) -> float:
+        """True blood volume [mL]."""
+        return float(self.model.blood_volume_ml(self.x))
+
+    def advance(self, rate_ml_min: float, dt_min: float) -> None:
+        """Integrate exactly for ``dt`` under a constant infusion rate."""
+        t_end = self.t_min + dt_min
+        cuts = [self.t_min, *self.bleed.breakpoints_between(self.t_min, t_end), t_end]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            self.x = self.model.step(self.x, rate_ml_min - self.bleed.rate_ml_min(a), b - a)
+        self.t_min = t_end
+
+
+def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None,
+        controller: Controller | None = None) -> Run:
+    """Closed-loop run of one controller over the scenario's session."""
+    p = params
+    ctrl = controller or factory.controller(controller_name, p)
+    sensor = factory.sensor(p, seed)
+    patient = Patient(factory.patient_model(p), factory.hemorrhage(p),
+                      p['scenario.initial_bv_ml'])
+    pump = PumpSafety(factory.pump_limits(p))
+    h = p['scenario.control_period_min']
+    n_steps = int(round(p['scenario.duration_min'] / h))
+    out = Run(controller_name, describe=ctrl.describe())
+    for k in range(n_steps):
+        t = k * h
+        true_bv = patient.bv_ml
+        z = sensor.measure(true_bv)
+        applied = out.steps[-1].delivered_ml_min if out.steps else None
+        dec = ctrl.step(t, z, pump.infused_ml, applied_rate_ml_min=applied)
+        acc = pump.accept(dec.rate_ml_min, h)
+        pump.deliver(acc.rate_ml_min, h)
+        patient.advance(acc.rate_ml_min, h)
+        out.decisions.append(dec)
+        out.steps.append(Step(t, true_bv, z, dec.rate_ml_min, acc.rate_ml_min, pump.infused_ml,
+                              patient.bleed.rate_ml_min(t), dec.status, dec.compute_time_s))
+    out.final_t_min, out.final_true_bv_ml = patient.t_min, patient.bv_ml
+    return out
+
+
+def plan_checks(run_: Run) -> dict[str, float]:
+    """RHC plan quality over a run: fidelity [mL] and fine-grid bound excursion [mL/min].
+
+    Fidelity is the largest |predicted BV − exact BV| over all plans, exact being
+    eq. (7) integrated under each plan's own û and v̂ (physiology.BighamianModel.response).
+    """
+    fid, excursion = 0.0, 0.0
+    for d in run_.decisions:
+        if d.plan is not None:
+            fid = max(fid, d.plan.fidelity_ml())
+            excursion = max(excursion, d.plan.bound_excursion_ml_min())
+    return {'plan_fidelity_ml': fid, 'plan_bound_excursion_ml_min': excursion}
+
+
+def summary(run_: Run, params: Mapping[str, Any], verify_plans: bool = True) -> dict[str, Any]:
+    """Metrics of one run (see fluid_ros.run.metrics), plus plan checks for the RHC."""
+    p = params
+    s = run_.series()
+    out = metrics.compute(s['t_min'], s['true_bv_ml'], s['delivered_ml_min'], s['infused_ml'],
+                          p['scenario.target_bv_ml'], p['pump.u_min_ml_min'],
+                          p['pump.u_max_ml_min'], factory.volume_cap(p),
+                          run_.column('compute_time_s'),
+                          [d.plan.solve_time_s for d in run_.decisions if d.plan is not None])
+    out['status_counts'] = {s: sum(1 for st in run_.steps if st.status == s)
+                            for s in sorted({st.status for st in run_.steps})}
+    if verify_plans and any(d.plan is not None for d in run_.decisions):
+        out.update(plan_checks(run_))
+    out['controller_settings'] = run_.describe
+    return out

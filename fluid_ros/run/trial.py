@@ -1,0 +1,347 @@
+"""``fluid-ros trial``: a virtual-patient cohort × controllers, locally or on Dask (no ROS).
+
+One code path for every executor: patients are submitted to a ``concurrent.futures``
+executor — a local process pool, or ``distributed.Client(...).get_executor()`` for a
+Dask cluster — and each finished patient is appended as one JSON line to
+``OUT/patients.jsonl`` (flushed and fsynced: a crash loses at most the line being
+written). ``--resume`` reads that journal and runs only the missing patients. When
+all are done, the journal is streamed once into ``patients.csv``, ``trial.json``, the
+figures and ``report.html`` (trial_report.py); nothing holds all trajectories in
+memory: the BV and dose bands are per-minute histograms.
+
+A patient whose run raises, or whose controller's solver failed, is recorded with its
+status and reason and never stops the trial.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import math
+import os
+import traceback
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from fluid_ros import blas
+from fluid_ros.errors import ParameterError
+from fluid_ros.run import reachability, sim
+from fluid_ros.run.cohort import Cohort
+
+# the summary.json metrics a trial aggregates (scalars of sim.summary)
+METRICS = ('final_bv_ml', 'final_error_pct', 'overshoot_pct', 'settling_time_min',
+           'iae_ml_min', 'mdpe_pct', 'mdape_pct', 'wobble_pct', 'total_volume_ml',
+           'peak_rate_ml_min', 'first_dose_ml_min', 'bound_violations')
+JOURNAL = 'patients.jsonl'
+
+
+def run_patient(index: int, params: Mapping[str, Any],
+                controllers: Sequence[str]) -> dict[str, Any]:
+    """One patient, every controller: metrics, status and the trajectories for the bands.
+
+    Top-level and picklable: this is what a pool or Dask worker executes.
+    """
+    blas.single_thread()                          # a Dask worker has no initializer
+    out: dict[str, Any] = {'patient': index, 'results': {}}
+    try:
+        out['reachable'] = bool(reachability.target_reachable(params)['target_reachable'])
+    except Exception as exc:  # noqa: BLE001 - reported per patient, never fatal
+        out['reachable'] = None
+        out['reachable_error'] = f'{type(exc).__name__}: {exc}'
+    for c in controllers:
+        try:
+            run = sim.run(params, c)
+            s = sim.summary(run, params, verify_plans=False)
+            failed = sum(1 for d in run.decisions if d.status != 'ok')
+            res = {k: s.get(k) for k in METRICS}
+            backups = sum(1 for d in run.decisions if any('solved by' in r for r in d.reasons))
+            res.update(status='ok' if failed == 0 else 'degraded', failed_solves=failed,
+                       backup_solves=backups,
+                       reason='; '.join(sorted({r for d in run.decisions if d.status != 'ok'
+                                                for r in d.reasons}))[:300],
+                       bv_ml=[round(float(v), 3) for v in run.series()['true_bv_ml']],
+                       rate_ml_min=[round(float(v), 4)
+                                    for v in run.column('delivered_ml_min')])
+        except Exception as exc:  # noqa: BLE001 - a patient that raises is a result
+            res = {'status': 'failed', 'reason': f'{type(exc).__name__}: {exc}'[:300],
+                   'trace': traceback.format_exc(limit=3)[-500:], 'failed_solves': 0}
+        out['results'][c] = res
+    return out
+
+
+def journal_in_patient_order(path: Path) -> Iterator[dict[str, Any]]:
+    """The journal's records sorted by patient, one in memory at a time.
+
+    The journal is in completion order (it depends on the executor); one pass collects
+    (patient, byte offset), the second reads the lines in patient order.
+    """
+    index: list[tuple[int, int]] = []
+    with path.open('rb') as fh:
+        offset = 0
+        for raw in fh:
+            if not raw.endswith(b'\n'):
+                break
+            try:
+                index.append((int(json.loads(raw)['patient']), offset))
+            except (ValueError, KeyError, TypeError):
+                break
+            offset += len(raw)
+        for _, off in sorted(index):
+            fh.seek(off)
+            yield json.loads(fh.readline())
+
+
+def repair_journal(path: Path) -> set[int]:
+    """Cut a torn last line; return the patients already done."""
+    if not path.exists():
+        return set()
+    good, done = 0, set()
+    with path.open('rb') as fh:
+        for raw in fh:
+            if not raw.endswith(b'\n'):
+                break
+            try:
+                done.add(int(json.loads(raw)['patient']))
+            except (ValueError, KeyError, TypeError):
+                break
+            good += len(raw)
+    with path.open('r+b') as fh:
+        fh.truncate(good)
+    return done
+
+
+class Journal:
+    """Append-only, one fsynced JSON line per finished patient."""
+
+    def __init__(self, path: Path) -> None:
+        self.fh = path.open('a', encoding='utf-8')
+
+    def write(self, record: Mapping[str, Any]) -> None:
+        self.fh.write(json.dumps(record, allow_nan=True, separators=(',', ':')) + '\n')
+        self.fh.flush()
+        os.fsync(self.fh.fileno())
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def local_executor(jobs: int) -> cf.Executor:
+    """A process pool whose workers use single-threaded BLAS (fluid_ros/blas.py)."""
+    import multiprocessing as mp
+    blas.set_env()                               # inherited by the spawned workers
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context('spawn'),
+                                  initializer=blas.single_thread)
+
+
+def dask_executor(address: str) -> tuple[cf.Executor, Any]:
+    """An executor on a running Dask scheduler (``tcp://host:8786``) and its client."""
+    from distributed import Client
+    client = Client(address, timeout=30)
+    return client.get_executor(pure=False), client
+
+
+def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], seed: int,
+        out: Path, executor: cf.Executor, progress: Callable[[int], None] | None = None,
+        max_in_flight: int = 64) -> int:
+    """Run the patients not yet in the journal; returns how many were run now.
+
+    At most ``max_in_flight`` patients are queued at once, so memory stays flat in N.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / JOURNAL
+    done = repair_journal(path)
+    todo = [i for i in patients if i not in done]
+    journal = Journal(path)
+    n = 0
+    pending: set[cf.Future] = set()
+    it = iter(todo)
+    try:
+        while True:
+            while len(pending) < max_in_flight:
+                i = next(it, None)
+                if i is None:
+                    break
+                try:
+                    params = cohort.sample(seed, i)
+                except ParameterError as exc:      # an invalid draw is a result, not a stop
+                    journal.write({'patient': i, 'reachable': None,
+                                   'params': dict.fromkeys(param_names(cohort)),
+                                   'results': {c: {'status': 'failed', 'reason': str(exc)}
+                                               for c in controllers}})
+                    n += 1
+                    if progress is not None:
+                        progress(1)
+                    continue
+                fut = executor.submit(run_patient, i, params, tuple(controllers))
+                fut.fluid_params = params             # type: ignore[attr-defined]
+                pending.add(fut)
+            if not pending:
+                break
+            finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                rec = fut.result()
+                rec['params'] = sampled_params(fut.fluid_params, cohort)  # type: ignore
+                journal.write(rec)
+                n += 1
+                if progress is not None:
+                    progress(1)
+    finally:
+        for fut in pending:
+            fut.cancel()
+        journal.close()
+    return n
+
+
+def param_names(cohort: Cohort) -> list[str]:
+    """The parameters that vary between patients (columns of patients.csv)."""
+    return sorted(cohort.patient) + ['hemorrhage.breakpoints_min', 'hemorrhage.rates_ml_min',
+                                     'sensor.seed']
+
+
+def sampled_params(params: Mapping[str, Any], cohort: Cohort) -> dict[str, Any]:
+    """One patient's values of :func:`param_names`."""
+    return {k: params[k] for k in param_names(cohort)}
+
+
+# ----------------------------------------------------------------- aggregation
+def quantiles(values: Sequence[float]) -> dict[str, float | None]:
+    """median, IQR, p5, p95 of the finite values (None when there are none)."""
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return {'median': None, 'iqr': None, 'p5': None, 'p95': None}
+    q5, q25, q50, q75, q95 = np.percentile(v, [5, 25, 50, 75, 95])
+    return {'median': float(q50), 'iqr': float(q75 - q25), 'p5': float(q5), 'p95': float(q95)}
+
+
+def bootstrap_median_ci(diff: Sequence[float], n_boot: int = 2000,
+                        seed: int = 0) -> list[float] | None:
+    """Percentile-bootstrap 95 % CI of the median of paired differences."""
+    d = np.asarray([x for x in diff if x is not None and math.isfinite(x)], dtype=float)
+    if d.size < 2:
+        return None
+    rng = np.random.default_rng(seed)
+    chunk = max(1, min(n_boot, 500_000 // d.size))   # ≤ 0.5 M resampled values at a time
+    meds = np.concatenate([np.median(d[rng.integers(0, d.size, size=(min(chunk, n_boot - k),
+                                                                     d.size))], axis=1)
+                           for k in range(0, n_boot, chunk)])
+    lo, hi = np.percentile(meds, [2.5, 97.5])
+    return [float(lo), float(hi)]
+
+
+class Bands:
+    """Per-time-step histograms of a trajectory (flat memory), read back as percentiles."""
+
+    def __init__(self, lo: float, hi: float, width: float) -> None:
+        self.edges = np.arange(lo, hi + width, width)
+        self.counts: np.ndarray | None = None
+
+    def add(self, series: Sequence[float]) -> None:
+        x = np.asarray(series, dtype=float)
+        if self.counts is None:
+            self.counts = np.zeros((x.size, self.edges.size + 1), dtype=np.int64)
+        n = min(x.size, self.counts.shape[0])
+        idx = np.searchsorted(self.edges, x[:n])
+        self.counts[np.arange(n), idx] += 1
+
+    def percentiles(self, qs: Sequence[float]) -> np.ndarray:
+        """(len(qs), steps) bin-centre percentiles (bin width resolution)."""
+        if self.counts is None:
+            return np.zeros((len(qs), 0))
+        centres = np.concatenate([[self.edges[0]], 0.5 * (self.edges[1:] + self.edges[:-1]),
+                                  [self.edges[-1]]])
+        cum = np.cumsum(self.counts, axis=1)
+        total = cum[:, -1:]
+        out = np.empty((len(qs), self.counts.shape[0]))
+        for j, q in enumerate(qs):
+            k = np.argmax(cum >= np.maximum(1, np.ceil(q / 100.0 * total)), axis=1)
+            out[j] = centres[k]
+        return out
+
+
+def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
+              controllers: Sequence[str], wall_s: float,
+              csv_path: Path | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Stream the journal once: patients.csv, the trial.json dict, and the figure data."""
+    import csv
+    vals: dict[str, dict[str, list[float]]] = {c: {m: [] for m in METRICS} for c in controllers}
+    paired: dict[str, list[float]] = {m: [] for m in METRICS}
+    volume_pairs: list[tuple[float, float]] = []
+    counts = {c: {'completed': 0, 'failed_patients': 0, 'failed_solves': 0, 'backup_solves': 0,
+                  'bound_violations': 0, 'within_2': 0, 'within_5': 0, 'reachable': 0,
+                  'within_2_reachable': 0, 'overshoot_gt5': 0} for c in controllers}
+    bands = {c: (Bands(1500.0, 8000.0, 5.0), Bands(0.0, 1000.0, 0.5)) for c in controllers}
+    param_keys: list[str] | None = None
+    csv_path = csv_path or out / 'patients.csv'
+    seen = 0
+    with csv_path.open('w', newline='', encoding='utf-8') as fh:
+        w = csv.writer(fh)
+        for rec in journal_in_patient_order(out / JOURNAL):
+            seen += 1
+            if param_keys is None:
+                param_keys = sorted(rec['params'])
+                w.writerow(['patient', 'controller', 'status', 'reason', 'target_reachable',
+                            *param_keys, 'failed_solves', *METRICS])
+            first = {}
+            for c in controllers:
+                r = rec['results'].get(c, {'status': 'failed', 'reason': 'missing'})
+                w.writerow([rec['patient'], c, r['status'], r.get('reason', ''),
+                            rec.get('reachable'),
+                            *[json.dumps(rec['params'][k]) if isinstance(rec['params'][k], list)
+                              else rec['params'][k] for k in param_keys],
+                            r.get('failed_solves', 0), *[r.get(m) for m in METRICS]])
+                k = counts[c]
+                if r['status'] == 'failed':
+                    k['failed_patients'] += 1
+                    continue
+                k['completed'] += 1
+                k['failed_solves'] += r.get('failed_solves', 0)
+                k['backup_solves'] += r.get('backup_solves', 0)
+                k['bound_violations'] += int(r.get('bound_violations') or 0)
+                err = abs(r['final_error_pct'])
+                k['within_2'] += err <= 2.0
+                k['within_5'] += err <= 5.0
+                k['overshoot_gt5'] += (r.get('overshoot_pct') or 0.0) > 5.0
+                if rec.get('reachable'):
+                    k['reachable'] += 1
+                    k['within_2_reachable'] += err <= 2.0
+                for m in METRICS:
+                    v = r.get(m)
+                    vals[c][m].append(float('nan') if v is None else float(v))
+                    first[m] = first.get(m, {})
+                    first[m][c] = v
+                bands[c][0].add(r['bv_ml'])
+                bands[c][1].add(r['rate_ml_min'])
+            if len(controllers) >= 2:
+                a, b = controllers[0], controllers[1]
+                for m in METRICS:
+                    pair = first.get(m, {})
+                    if pair.get(a) is not None and pair.get(b) is not None:
+                        paired[m].append(float(pair[a]) - float(pair[b]))
+                        if m == 'total_volume_ml':
+                            volume_pairs.append((float(pair[a]), float(pair[b])))
+    result: dict[str, Any] = {'cohort': cohort_name, 'patients': n_patients, 'seed': seed,
+                              'wall_s': wall_s, 'recorded_patients': seen,
+                              'controllers': {}, 'paired': {}}
+    for c in controllers:
+        k = counts[c]
+        done = max(1, k['completed'])
+        result['controllers'][c] = {
+            'completed': k['completed'], 'failed_patients': k['failed_patients'],
+            'failed_solves': k['failed_solves'], 'backup_solves': k['backup_solves'],
+            'bound_violations': k['bound_violations'],
+            'within_2pct_final': k['within_2'] / done, 'within_5pct_final': k['within_5'] / done,
+            'reachable_patients': k['reachable'],
+            'within_2pct_final_reachable': k['within_2_reachable'] / max(1, k['reachable']),
+            'overshoot_above_5pct': k['overshoot_gt5'] / done,
+            'metrics': {m: quantiles(vals[c][m]) for m in METRICS}}
+    if len(controllers) >= 2:
+        result['paired_controllers'] = [controllers[0], controllers[1]]
+        result['paired'] = {m: {'median_diff': quantiles(paired[m])['median'],
+                                'ci95': bootstrap_median_ci(paired[m], seed=seed)}
+                            for m in METRICS}
+    figs = {'bands': {c: (bands[c][0].percentiles([5, 25, 50, 75, 95]),
+                          bands[c][1].percentiles([5, 25, 50, 75, 95])) for c in controllers},
+            'values': vals, 'volume_pairs': volume_pairs}
+    return result, figs
