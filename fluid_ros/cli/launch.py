@@ -1,0 +1,149 @@
+"""``fluid-ros launch``: the ROS 2 node graph, one loop per controller, then its summary.
+
+The launcher itself stays rclpy-free (``graph.launcher``): nodes are separate processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from fluid_ros import graph
+from fluid_ros.cli.common import (
+    controllers,
+    controllers_argument,
+    domain_id,
+    load_params,
+    out_dir,
+    print_summary,
+    scenario_arguments,
+    truth_and_model,
+    write_json,
+    write_report,
+)
+from fluid_ros.errors import ParameterError
+from fluid_ros.graph import launcher
+from fluid_ros.run import factory, scenarios
+
+HELP = 'the ROS 2 node graph, one loop per controller'
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of this verb (mode and pump choices are the schema's)."""
+    spec = scenarios.SPEC_BY_NAME
+    scenario_arguments(p)
+    controllers_argument(p, f"comma list of {','.join(graph.CONTROLLER_NODE)}")
+    p.add_argument('--mode', choices=spec['graph.mode'].choices, default=None,
+                   help='lockstep (deterministic, default) or paced at --rate')
+    p.add_argument('--rate', type=float, default=None, help='paced: real-time factor')
+    p.add_argument('--out', default='out/launch', help='output directory')
+    p.add_argument('--domain-id', type=domain_id, default=None,
+                   help='ROS_DOMAIN_ID 0-101 (default: $ROS_DOMAIN_ID or a fresh one)')
+    p.add_argument('--pump', choices=spec['pump.backend'].choices, default=None,
+                   help="pump backend (default: the scenario's pump.backend)")
+    p.add_argument('--port', default=None, help='serial device for --pump serial')
+    p.add_argument('--spawn', choices=launcher.SPAWN_MODES, default=launcher.DEFAULT_SPAWN,
+                   help='node start-up: fork them from one fork server that imported the '
+                   'node modules once, or exec a fresh interpreter each (default '
+                   f'{launcher.DEFAULT_SPAWN})')
+    p.add_argument('--live', action='store_true',
+                   help='serve the running graph to Foxglove (WebSocket; msg_docs/live.md)')
+    p.add_argument('--live-port', type=int, default=8765, help='--live: TCP port (8765)')
+    p.add_argument('--live-host', default='127.0.0.1',
+                   help='--live: address to bind (127.0.0.1: this machine only)')
+
+
+def _params(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
+    """The effective parameters and loops; every refusal before anything starts."""
+    over = list(args.set)
+    if args.mode:
+        over.append(f'graph.mode={args.mode}')
+    if args.rate is not None:
+        over.append(f'graph.real_time_factor={args.rate}')
+    if args.pump == 'serial':
+        over += ['pump.backend=serial', f'pump.port={args.port or ""}']
+    params = load_params(args.scenario, over)
+    names = controllers(args.controllers)
+    variants = [c for c in names if c not in graph.CONTROLLER_NODE]
+    if variants:
+        raise ParameterError(f'--controllers: {", ".join(variants)} run in-process only; in the '
+                             'graph use the base controller with --set (e.g. pid.feedback='
+                             'estimate)')
+    if args.pump == 'serial' and len(names) != 1:
+        raise ParameterError('--pump serial drives one physical pump: name one controller')
+    if args.live and not 0 < args.live_port <= 65535:
+        raise ParameterError(f'--live-port: {args.live_port} is not a TCP port')
+    return params, names
+
+
+def _run_graph(args: argparse.Namespace, params: dict[str, Any], names: list[str],
+               out: Path) -> tuple[float, list[str]]:
+    """Start the graph, wait for every loop's session, stop it: (wall [s], failures)."""
+    env = launcher.ros_env(args.domain_id)
+    # the fork server's imports run in its own process while the pre-flight runs here
+    spawner = launcher.Spawner(args.spawn, launcher.executables(names, live=args.live), env)
+    for c in names:      # pre-flight: a controller that cannot be built fails here, not in a node
+        factory.controller(c, params)
+    print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="
+          f"{env['ROS_DOMAIN_ID']}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    live = (args.live_host, args.live_port) if args.live else None
+    g = launcher.start(params, names, out, env, live=live, spawn=spawner)
+    if live is not None:
+        print(f'live view: ws://{live[0]}:{live[1]} (Foxglove: Open connection → Foxglove '
+              'WebSocket; layout foxglove/fluid_ros.json)')
+    t0 = time.monotonic()
+    from fluid_ros.io import report
+    report.preload_in_background()          # the figure's import, while the graph runs
+    try:
+        finished = launcher.wait_for_patients(g, launcher.session_timeout_s(params),
+                                              launcher.Progress(g, params))
+    except KeyboardInterrupt:
+        finished = False
+    launcher.stop(g)
+    bad = launcher.failures(g) + ([] if finished else ['session did not finish'])
+    return time.monotonic() - t0, bad
+
+
+def _summarise(params: dict[str, Any], names: list[str], out: Path, wall: float,
+               bad: list[str]) -> dict[str, Any]:
+    """summary.json, trajectory.csv and figure.png from the loops' bags; adds to ``bad``."""
+    from fluid_ros.io import records
+    summary: dict[str, Any] = {'scenario': params['scenario.name'],
+                               'seed': params['sensor.seed'], 'mode': params['graph.mode'],
+                               'wall_time_s': wall, **truth_and_model(params),
+                               'controllers': {}}
+    series = {}
+    n_steps = round(params['scenario.duration_min'] / params['scenario.control_period_min'])
+    for c in names:
+        try:
+            rec = records.from_bag(out / c / 'bag')[c]
+            summary['controllers'][c] = records.summary(rec, params)
+            series[c] = rec.series()
+        except (KeyError, RuntimeError, ValueError) as exc:
+            bad.append(f'{c}: no usable recording ({exc})')
+            continue
+        if not rec.complete or len(rec.steps) != n_steps:
+            bad.append(f'{c}: incomplete recording ({len(rec.steps)} of {n_steps} step records'
+                       f'{"" if rec.complete else ", no session end"})')
+    write_json(out / 'summary.json', summary)
+    if series:
+        write_report(series, params, out)
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the node graph (one loop per controller), wait for the session, summarise."""
+    params, names = _params(args)
+    out = out_dir(args.out)
+    wall, bad = _run_graph(args, params, names, out)
+    summary = _summarise(params, names, out, wall, bad)
+    if summary['controllers']:
+        print_summary(summary)
+    print(f'wall time {wall:.2f} s; wrote {out}/summary.json, trajectory.csv, figure.png; '
+          f'bags in {out}/<controller>/bag')
+    for b in bad:
+        print(f'fluid-ros launch: FAILED {b}', file=sys.stderr)
+    return 1 if bad else 0

@@ -1,0 +1,128 @@
+"""``fluid-ros trial``: a virtual-patient cohort × controllers (local pool or Dask).
+
+Patient i draws its parameters from SeedSequence(--seed, spawn_key=(i,)): the same on any
+machine, executor or --jobs. --resume finishes an interrupted trial without redoing
+finished patients; --patient N reruns one patient in-process and writes its parameter
+file (fluid-ros simulate --scenario FILE reproduces it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from fluid_ros.cli.common import controllers, controllers_argument, out_dir, seed, write_json
+from fluid_ros.errors import ParameterError
+from fluid_ros.run import cohort, scenarios, trial
+
+HELP = 'a virtual-patient cohort (local pool or Dask)'
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of this verb."""
+    p.add_argument('--cohort', default='nominal',
+                   help='cohort name in config/cohorts/ or a cohort YAML path')
+    p.add_argument('--patients', type=int, default=100, help='cohort size N (default: 100)')
+    controllers_argument(p, 'comma list (first − second is the paired difference)')
+    p.add_argument('--seed', type=seed, default=0, help='trial seed (default: 0)')
+    p.add_argument('--jobs', type=int, default=max(1, os.cpu_count() or 1),
+                   help='local worker processes (default: all cores)')
+    p.add_argument('--scheduler', default=None, metavar='tcp://HOST:8786',
+                   help='run on this Dask distributed scheduler instead of a local pool')
+    p.add_argument('--out', default='out/trial', help='output directory (default: out/trial)')
+    p.add_argument('--resume', action='store_true', help='finish an interrupted trial')
+    p.add_argument('--patient', type=int, default=None, metavar='N',
+                   help='rerun patient N only and write its parameter file')
+
+
+def _one_patient(co: cohort.Cohort, args: argparse.Namespace, names: list[str],
+                 out: Path) -> int:
+    """--patient N: rerun it in-process and write its parameter file."""
+    params = co.sample(args.seed, args.patient)
+    path = out / f'patient-{args.patient}.yaml'
+    path.write_text(scenarios.render_yaml(
+        params, header=f'cohort {co.name}, trial seed {args.seed}, patient {args.patient}'),
+        encoding='utf-8')
+    rec = trial.run_patient(args.patient, params, names)
+    for c, r in rec['results'].items():
+        print(f"patient {args.patient} {c}: {r['status']} final_error_pct "
+              f"{r.get('final_error_pct')} total_volume_ml {r.get('total_volume_ml')}")
+    print(f'wrote {path}')
+    return 0
+
+
+def _check_resume(out: Path, meta: dict[str, Any], resume: bool) -> None:
+    """A trial directory holds one trial: --resume must name the same one."""
+    meta_path = out / 'trial-meta.json'
+    if (out / trial.JOURNAL).exists():
+        if not resume:
+            raise ParameterError(f'{out}: holds a trial; --resume to finish it, or a new --out')
+        old = json.loads(meta_path.read_text(encoding='utf-8'))
+        if old != meta:
+            raise ParameterError(f'--resume: {out} holds a different trial ({old})')
+    else:
+        write_json(meta_path, meta)
+
+
+def _run_cohort(co: cohort.Cohort, args: argparse.Namespace, names: list[str],
+                out: Path) -> bool:
+    """Every patient not yet in the journal, with a progress bar; False if interrupted."""
+    client = None
+    if args.scheduler:
+        executor, client = trial.dask_executor(args.scheduler)
+    else:
+        executor = trial.local_executor(args.jobs)
+    from tqdm import tqdm
+    done_before = len(trial.repair_journal(out / trial.JOURNAL))
+    bar = tqdm(total=args.patients, initial=done_before, unit='patient', desc=co.name,
+               disable=None, file=sys.stderr)
+    try:
+        trial.run(co, range(args.patients), names, args.seed, out, executor, bar.update)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f'interrupted: {len(trial.repair_journal(out / trial.JOURNAL))} of '
+              f'{args.patients} patients recorded in {out}; finish with --resume',
+              file=sys.stderr)
+        executor.shutdown(wait=False, cancel_futures=True)
+        return False
+    finally:
+        bar.close()
+    executor.shutdown(wait=True)
+    if client is not None:
+        client.close()
+    return True
+
+
+def run(args: argparse.Namespace) -> int:
+    """A virtual-patient cohort × controllers: patients.csv, trial.json, figures, report.html."""
+    co = cohort.load(args.cohort)           # a bad cohort file fails before any output
+    names = controllers(args.controllers)
+    if args.patients < 1:
+        raise ParameterError('--patients: must be at least 1')
+    out = out_dir(args.out)
+    if args.patient is not None:
+        return _one_patient(co, args, names, out)
+    _check_resume(out, {'cohort': co.name, 'cohort_source': co.source,
+                        'patients': args.patients, 'seed': args.seed, 'controllers': names},
+                  args.resume)
+    t0 = time.monotonic()
+    if not _run_cohort(co, args, names, out):
+        return 130
+    wall = time.monotonic() - t0
+    result, figs = trial.aggregate(out, co.name, args.patients, args.seed, names, wall)
+    result['wall_s'] = wall
+    write_json(out / 'trial.json', result)
+    from fluid_ros.io import trial_report
+    trial_report.write(result, figs, co.base['scenario.target_bv_ml'],
+                       co.base['scenario.control_period_min'], out)
+    for c, r in result['controllers'].items():
+        print(f"{c}: {r['completed']} completed, {r['failed_patients']} failed; within ±2 % "
+              f"at the end {100 * r['within_2pct_final']:.1f} %; failed solves "
+              f"{r['failed_solves']}")
+    print(f'wall time {wall:.1f} s; wrote {out}/trial.json, patients.csv, report.html')
+    return 0
