@@ -20,7 +20,7 @@ from pathlib import Path
 
 from fluid_ros import blas, graph
 from fluid_ros.graph import launcher
-from fluid_ros.io import bag, records
+from fluid_ros.io import bag, run_bag
 from fluid_ros.run import scenarios, sim
 
 
@@ -79,7 +79,7 @@ def main() -> None:
               '(the loop itself publishes ~10 msg per control period)')
         p = scenarios.load('paper')
         for c in ('rhc', 'pid'):
-            b = records.write_run_bag(sim.run(p, c), p, tmp / f'size_{c}', c)
+            b = run_bag.write_run_bag(sim.run(p, c), p, tmp / f'size_{c}', c)
             size = bag.mcap_file(b).stat().st_size
             hours = p['scenario.duration_min'] / 60.0
             print(f'Bag size, {c} loop: {size / hours / 1024:.1f} KiB per simulated hour '

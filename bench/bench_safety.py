@@ -24,11 +24,11 @@ from pathlib import Path
 
 from fluid_ros import blas, graph
 from fluid_ros.graph import launcher
-from fluid_ros.run import scenarios
+from fluid_ros.run import scenarios, schema
 
 
 def _params(tmp: Path, rate: float) -> Path:
-    vals = scenarios.validate({'graph.mode': 'paced', 'graph.real_time_factor': rate,
+    vals = schema.validate({'graph.mode': 'paced', 'graph.real_time_factor': rate,
                                'pump.safe_rate_ml_min': 1.0, 'pump.publish_period_s': 0.1})
     f = tmp / 'params.yaml'
     f.write_text(scenarios.render_yaml(vals), encoding='utf-8')

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from fluid_ros.run import scenarios
+from fluid_ros.run import schema
 
 DOC = Path(__file__).resolve().parents[1] / 'msg_docs' / 'parameters.md'
 BEGIN, END = '<!-- BEGIN GENERATED TABLE -->', '<!-- END GENERATED TABLE -->'
@@ -12,7 +12,7 @@ def updated(text: str) -> str:
     """``text`` with the generated table replaced by the current one."""
     head, _, rest = text.partition(BEGIN)
     _, _, tail = rest.partition(END)
-    return f'{head}{BEGIN}\n{scenarios.render_markdown()}{END}{tail}'
+    return f'{head}{BEGIN}\n{schema.render_markdown()}{END}{tail}'
 
 
 if __name__ == '__main__':

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 
 from fluid_ros import blas
+from fluid_ros.run import schema
 
 blas.set_env()
 
@@ -50,7 +51,7 @@ def main() -> None:
           '| within ±2 % | failed QP solves (IPOPT backups) |')
     print('|---|---|---|---|---|---|---|---|')
     for name in TRIALS:
-        p = scenarios.validate({**scenarios.load(name), 'sensor.noise': 'uniform'})
+        p = schema.validate({**scenarios.load(name), 'sensor.noise': 'uniform'})
         for c in CONTROLLERS:
             rows, fails, backups = [], 0, 0
             for seed in range(1, args.seeds + 1):

@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from fluid_ros import graph
 from fluid_ros.graph import launcher
 from fluid_ros.nodes.common import probe
-from fluid_ros.run import scenarios
+from fluid_ros.run import scenarios, schema
 
 _used: set[int] = set()
 
@@ -38,7 +38,7 @@ def env_for(domain: int) -> dict[str, str]:
 
 def params_file(tmp: Path, name: str = 'params.yaml', **overrides: Any) -> Path:
     """A complete effective parameter file from the paper scenario plus overrides."""
-    vals = scenarios.validate({k.replace('__', '.'): v for k, v in overrides.items()})
+    vals = schema.validate({k.replace('__', '.'): v for k, v in overrides.items()})
     f = tmp / name
     f.write_text(scenarios.render_yaml(vals))
     return f

@@ -17,8 +17,8 @@ import yaml
 from conftest import fluid_ros_cli
 from rosutil import Nodes, env_for, fresh_domain, params_file, ros_context, spin_until, timed
 
-from fluid_ros.io import bag, records
-from fluid_ros.io.redrive import compare
+from fluid_ros.io import bag, records, run_bag
+from fluid_ros.io.compare import compare
 from fluid_ros.run import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -263,7 +263,7 @@ def test_example_bags_are_readable_and_reproduce_their_summary(scenario, tmp_pat
     stored = json.loads((d / 'summary.json').read_text())['controllers']
     for ctrl in ('rhc', 'pid'):
         rec = records.from_bag(d / ctrl / 'bag')[ctrl]
-        p = records.params_from_bag(d / ctrl / 'bag')
+        p = run_bag.params_from_bag(d / ctrl / 'bag')
         assert p['scenario.name'] == scenario
         got = records.summary(rec, p)
         keys = ['final_bv_ml', 'iae_ml_min', 'mdape_pct', 'total_volume_ml',
@@ -473,7 +473,7 @@ def test_disk_full_is_a_clear_error(tmp_path):
 
 
 def test_parameters_are_embedded_and_validated():
-    p = records.params_from_bag(ROOT / 'bags' / 'paper-noise' / 'rhc' / 'bag')
+    p = run_bag.params_from_bag(ROOT / 'bags' / 'paper-noise' / 'rhc' / 'bag')
     assert p == scenarios.load('paper-noise')
 
 

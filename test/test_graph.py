@@ -23,7 +23,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from fluid_ros.io import records
 from fluid_ros.nodes import common as c
-from fluid_ros.run import scenarios, sim
+from fluid_ros.run import scenarios, schema, sim
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -217,7 +217,7 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
     assert any('measurements lost' in m for m in msgs)
     # no sample at all is sensor loss: the fallback rate from the first missing period on
     # (finding: with the patient gone the controller dosed open loop for 3 more periods)
-    fallback = scenarios.validate({})['rhc.fallback_rate_ml_min']
+    fallback = schema.validate({})['rhc.fallback_rate_ml_min']
     assert commands[0].data > fallback                     # the one real sample: a dose
     assert [m.data for m in commands[1:]] == [fallback] * (len(commands) - 1)
 

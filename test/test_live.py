@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from rosutil import env_for, fresh_domain
 
-from fluid_ros.io import live, records
+from fluid_ros.io import live, record_schema, records
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOL = 'foxglove.sdk.v1'
@@ -122,7 +122,7 @@ def test_sim_timeline_stamps_by_publication_not_arrival():
 
 
 def test_record_and_plan_payloads_refuse_wrong_layouts():
-    labels = list(records.STEP_FIELDS)
+    labels = list(record_schema.STEP_FIELDS)
     p = live.record_payload('patient/step', labels, [1.0, 2.0, float('nan'), 4.0, 5.0])
     assert p == {'t_min': 1.0, 'true_bv_ml': 2.0, 'measured_bv_ml': None,
                  'delivered_ml_min': 4.0, 'hemorrhage_ml_min': 5.0}

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from fluid_ros.control.observer import BloodVolumeObserver
+from fluid_ros.io import run_bag
 from fluid_ros.patient.physiology import BighamianModel
-from fluid_ros.run import reachability, scenarios, sim
+from fluid_ros.run import reachability, scenarios, schema, sim
 
 TRIALS = ('bleed-constant', 'bleed-onset', 'bleed-multi', 'bleed-overwhelming',
           'mismatch-fast-leak', 'mismatch-slow-leak')
@@ -85,7 +86,7 @@ def test_reachability_oracle_matches_brute_force(name):
 
 
 def test_an_over_infused_patient_is_flagged_unreachable():
-    p = scenarios.validate({'scenario.initial_bv_ml': 5600.0})
+    p = schema.validate({'scenario.initial_bv_ml': 5600.0})
     r = reachability.target_reachable(p)
     assert r['target_reachable'] is False and 'cannot be removed' in r['why']
 
@@ -104,7 +105,7 @@ def test_disturbance_state_is_detectable_and_converges():
 
 
 def test_pid_feedback_variant_uses_the_estimate():
-    p = scenarios.validate({**scenarios.load('bleed-onset'), 'sensor.noise': 'uniform'})
+    p = schema.validate({**scenarios.load('bleed-onset'), 'sensor.noise': 'uniform'})
     measured, estimate = sim.run(p, 'pid'), sim.run(p, 'pid_estimate')
     assert estimate.describe['feedback'] == 'estimate'
     assert measured.describe['feedback'] == 'measured'
@@ -116,7 +117,7 @@ def test_a_bag_carries_the_estimates(tmp_path):
     from fluid_ros.io import bag, records
     p = scenarios.load('bleed-onset')
     run = sim.run(p, 'rhc')
-    records.write_run_bag(run, p, tmp_path / 'bag', 'rhc')
+    run_bag.write_run_bag(run, p, tmp_path / 'bag', 'rhc')
     back = records.from_bag(tmp_path / 'bag')['rhc'].series()
     for key in ('estimate_bv_ml', 'estimate_loss_ml_min', 'hemorrhage_ml_min'):
         assert back[key] == pytest.approx(run.series()[key], abs=1e-9), key

@@ -15,7 +15,7 @@ import pytest
 from rosutil import env_for, fresh_domain, ros_context, spin_until
 
 from fluid_ros.graph import EXECUTABLES as ENTRY
-from fluid_ros.run import scenarios
+from fluid_ros.run import schema
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -91,7 +91,7 @@ def test_launch_file_compiles_and_names_real_things():
     assert {'loop_nodes', 'CONTROLLER_NODE', 'PATIENT', 'PUMP', 'RECORDER'} <= graph_names
     assert not any(isinstance(n, ast.keyword) and n.arg == 'executable' and
                    isinstance(n.value, ast.Constant) for n in ast.walk(tree))
-    known = set(scenarios.SPEC_BY_NAME) | {'use_sim_time', 'recorder.output_dir',
+    known = set(schema.SPEC_BY_NAME) | {'use_sim_time', 'recorder.output_dir',
                                            'recorder.params_file', 'live.loops', 'live.port'}
     assert params and params <= known, params - known
     assert {'recorder.params_file', 'pump.command_source'} <= params

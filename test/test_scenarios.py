@@ -4,13 +4,13 @@ from pathlib import Path
 import pytest
 
 from fluid_ros.errors import ParameterError
-from fluid_ros.run import scenarios
+from fluid_ros.run import scenarios, schema
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_paper_file_equals_schema_defaults():
-    assert scenarios.load('paper') == scenarios.validate({})
+    assert scenarios.load('paper') == schema.validate({})
 
 
 def test_shipped_scenarios_load():
@@ -25,7 +25,7 @@ def test_config_files_are_generated_from_schema():
     sys.path.insert(0, str(ROOT / 'scripts'))
     import gen_config
     for name, (values, names, header) in gen_config.VARIANTS.items():
-        text = scenarios.render_yaml(scenarios.validate(values), names, header)
+        text = scenarios.render_yaml(schema.validate(values), names, header)
         assert (ROOT / 'config' / f'{name}.yaml').read_text(encoding='utf-8') == text, name
 
 
@@ -34,7 +34,7 @@ def test_parameter_doc_is_current():
     import gen_docs
     text = gen_docs.DOC.read_text(encoding='utf-8')
     assert gen_docs.updated(text) == text, 'run python scripts/gen_docs.py'
-    for spec in scenarios.SCHEMA:
+    for spec in schema.SCHEMA:
         assert f'`{spec.name}`' in text
 
 

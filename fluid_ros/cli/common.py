@@ -16,8 +16,9 @@ import numpy as np
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
+from fluid_ros.io import run_bag
 from fluid_ros.io.bag import BagError
-from fluid_ros.run import factory, scenarios
+from fluid_ros.run import factory, scenarios, schema
 
 EXIT_USAGE = 2
 
@@ -166,10 +167,9 @@ def bag_dirs(paths: Sequence[str]) -> list[Path]:
 
 def params_for(bag_path: Path, given: str | None) -> dict[str, Any]:
     """The parameters of a bag: ``given`` (a file), else the ones embedded in it."""
-    from fluid_ros.io import records
     if given:
         return scenarios.load(given)
-    p = records.params_from_bag(bag_path)
+    p = run_bag.params_from_bag(bag_path)
     if p is None:
         raise ParameterError(f'{bag_path}: no parameters embedded; pass --params FILE')
     return p
@@ -178,7 +178,7 @@ def params_for(bag_path: Path, given: str | None) -> dict[str, Any]:
 def seed(text: str) -> int:
     """Argparse type: a noise seed in sensor.seed's range."""
     try:
-        return scenarios.SPEC_BY_NAME['sensor.seed'].validate(int(text))
+        return schema.SPEC_BY_NAME['sensor.seed'].validate(int(text))
     except (ValueError, ParameterError) as exc:
         raise argparse.ArgumentTypeError(f'{text!r}: {exc}') from None
 

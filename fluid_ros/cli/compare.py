@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Per-topic differences between two bags (max, RMS, first divergence)."""
-    from fluid_ros.io.redrive import compare
+    from fluid_ros.io.compare import compare
     rep = compare(args.bag_a, args.bag_b, args.tol)
     if args.json:
         print(json.dumps(jsonable(rep)))

@@ -26,14 +26,14 @@ from fluid_ros.cli.common import (
 )
 from fluid_ros.errors import ParameterError
 from fluid_ros.graph import launcher
-from fluid_ros.run import factory, scenarios
+from fluid_ros.run import factory, schema
 
 HELP = 'the ROS 2 node graph, one loop per controller'
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of this verb (mode and pump choices are the schema's)."""
-    spec = scenarios.SPEC_BY_NAME
+    spec = schema.SPEC_BY_NAME
     scenario_arguments(p)
     controllers_argument(p, f"comma list of {','.join(graph.CONTROLLER_NODE)}")
     p.add_argument('--mode', choices=spec['graph.mode'].choices, default=None,

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from fluid_ros.cli.common import jsonable, load_params, scenario_arguments
-from fluid_ros.run import factory, scenarios
+from fluid_ros.run import factory, schema
 
 HELP = 'one open-loop RBF-Galerkin solve, or --convergence'
 
@@ -21,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--convergence', action='store_true', help='fidelity and cost versus N')
     p.add_argument('--nodes', type=int, default=None, help='number of nodes N')
-    spec = scenarios.SPEC_BY_NAME
+    spec = schema.SPEC_BY_NAME
     p.add_argument('--rbf', choices=spec['rhc.rbf'].choices)
     p.add_argument('--node-family', dest='node_family', choices=spec['rhc.node_family'].choices)
     p.add_argument('--epsilon', type=float, default=None, help='shape parameter (default: guard)')

@@ -18,6 +18,7 @@ from fluid_ros.cli.common import (
     write_json,
     write_report,
 )
+from fluid_ros.io import run_bag
 
 HELP = 'in-process closed loop (RHC and/or PID)'
 
@@ -46,9 +47,8 @@ def run(args: argparse.Namespace) -> int:
     for c in tqdm(names, desc='simulate', unit='controller', disable=None, file=sys.stderr):
         runs[c] = sim.run(params, c, seed=seed)
     if args.bag:
-        from fluid_ros.io import records
         for c, r in runs.items():
-            records.write_run_bag(r, dict(params, **{'sensor.seed': seed}),
+            run_bag.write_run_bag(r, dict(params, **{'sensor.seed': seed}),
                                   Path(args.bag) / c / 'bag', c)
     summary = {'scenario': params['scenario.name'], 'seed': seed, **truth_and_model(params),
                'controllers': {c: sim.summary(r, params) for c, r in runs.items()}}

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from fluid_ros import graph
-from fluid_ros.run import scenarios
+from fluid_ros.run import scenarios, schema
 
 SPAWN_MODES = ('fork', 'exec')
 DEFAULT_SPAWN = 'fork' if 'forkserver' in multiprocessing.get_all_start_methods() else 'exec'
@@ -206,7 +206,7 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
     (out / 'logs').mkdir(exist_ok=True)
     params_file = out / 'params.yaml'
     params_file.write_text(scenarios.render_yaml(
-        scenarios.validate(dict(params)), header='Effective parameters of this launch.'),
+        schema.validate(dict(params)), header='Effective parameters of this launch.'),
         encoding='utf-8')
     g = Graph(out)
     spawn_node = spawn if isinstance(spawn, Spawner) else \

@@ -19,7 +19,7 @@ import time
 from typing import Any, Iterable, Mapping
 
 from fluid_ros import graph
-from fluid_ros.io import records
+from fluid_ros.io import record_schema
 
 DEFAULT_HOST, DEFAULT_PORT = '127.0.0.1', 8765
 FLUSH_PERIOD_S = 0.1     # the view is sent at 10 Hz (LiveView.flush says why)
@@ -40,7 +40,7 @@ FROM_RECORDS = {graph.DECISION: [(graph.MEASURED_BV, 'measurement_ml'),
                              (graph.HEMORRHAGE, 'hemorrhage_ml_min')],
                 graph.SESSION_END: [(graph.TRUE_BV, 'true_bv_ml')]}
 # records: relative topic → field names (records.py's layouts) → {field: value}
-RECORD_TOPICS = {**records.RECORD_TOPICS, graph.ESTIMATE: records.ESTIMATE_FIELDS}
+RECORD_TOPICS = {**record_schema.RECORD_TOPICS, graph.ESTIMATE: record_schema.ESTIMATE_FIELDS}
 # derived channels of a loop
 PLAN, PUMP_STATE, PROGRESS, BAND = 'controller/plan', 'pump/state', 'progress', 'target_band'
 
@@ -82,14 +82,14 @@ def finite(x: float) -> float | None:
 
 def record_payload(rel: str, labels: list[str], data: Iterable[float]) -> dict[str, Any]:
     """A record (records.py layout) as {field: value}; ValueError if its layout is wrong."""
-    values = records.parse_array(labels, data, RECORD_TOPICS[rel])    # NaN left out
+    values = record_schema.parse_array(labels, data, RECORD_TOPICS[rel])    # NaN left out
     return {k: finite(values[k]) if k in values else None for k in labels}
 
 
 def plan_payload(labels: list[str], data: list[float]) -> dict[str, Any]:
-    """``controller/plan`` ([t0, dt, n, u…, bv…], records.plan_array) as named series."""
+    """``controller/plan`` ([t0, dt, n, u…, bv…], record_schema.plan_array) as named series."""
     if labels[:1] != ['header'] or len(data) < 3:
-        raise ValueError(f'controller/plan: layout {labels} is not records.plan_array')
+        raise ValueError(f'controller/plan: layout {labels} is not record_schema.plan_array')
     t0, dt, n = float(data[0]), float(data[1]), int(data[2])
     if len(data) != 3 + 2 * n:
         raise ValueError(f'controller/plan: {len(data)} values for n = {n}')

@@ -44,7 +44,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
 from fluid_ros.pump.authority import Writer
-from fluid_ros.run import scenarios
+from fluid_ros.run import schema
 
 # Start-up is a readiness chain, so no sample is published before the reader that must act
 # on it is matched (see ``FluidNode.peer_matched``): the patient subscribes
@@ -94,7 +94,7 @@ STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 EXIT_FAULT = 3
 
 
-def _descriptor(spec: scenarios.ParamSpec) -> ParameterDescriptor:
+def _descriptor(spec: schema.ParamSpec) -> ParameterDescriptor:
     d = ParameterDescriptor(
         name=spec.name,
         description=f'{spec.description} [{spec.unit}] ({spec.provenance})',
@@ -159,7 +159,7 @@ class FluidNode(Node):
                  extra_names: Iterable[str] = ()) -> None:
         super().__init__(name)
         groups = tuple(groups)
-        self.specs = [s for s in scenarios.SCHEMA if s.name.split('.')[0] in groups]
+        self.specs = [s for s in schema.SCHEMA if s.name.split('.')[0] in groups]
         values: dict[str, Any] = {}
         for spec in self.specs:
             try:
@@ -176,7 +176,7 @@ class FluidNode(Node):
                 v = [] if v is None else list(v)
             values[spec.name] = v
         self._check_overrides(extra_names)
-        self.params = scenarios.validate(values)     # cross-field rules, clear errors
+        self.params = schema.validate(values)     # cross-field rules, clear errors
         self.add_on_set_parameters_callback(self._on_set)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS_DIAG)
         self._diag_name = f'{self.get_namespace().rstrip("/")}/{name}'.lstrip('/') + \
@@ -202,7 +202,7 @@ class FluidNode(Node):
                                      'nodes (the QoS is fixed by fluid_ros.graph)')
             if name in declared or name in ROS_PARAMETERS:
                 continue
-            spec = scenarios.SPEC_BY_NAME.get(name)
+            spec = schema.SPEC_BY_NAME.get(name)
             if spec is None:
                 raise ParameterError(f'{name}: unknown parameter')
             spec.validate(param.value if spec.kind is not list or param.value is not None
@@ -211,7 +211,7 @@ class FluidNode(Node):
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
         """Second check behind the read-only descriptors (ParamSpec.read_only)."""
         for p in changes:
-            spec = scenarios.SPEC_BY_NAME.get(p.name)
+            spec = schema.SPEC_BY_NAME.get(p.name)
             if spec is not None and spec.read_only:
                 return SetParametersResult(successful=False,
                                            reason=f'{p.name} is read-only while running')

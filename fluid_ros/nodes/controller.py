@@ -26,7 +26,7 @@ import time
 from std_msgs.msg import Float64, Float64MultiArray
 
 from fluid_ros import graph
-from fluid_ros.io import records
+from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
 from fluid_ros.pump.authority import CommandAuthority
 from fluid_ros.run import factory
@@ -152,14 +152,14 @@ class ControllerNode(c.FluidNode):
         self.k, self.last_step_k, self.last_step_wall = k + 1, k, time.monotonic()
         fidelity = None
         if dec.plan is not None:
-            self.pub_plan.publish(c.multi_array(*records.plan_array(dec.plan)))
+            self.pub_plan.publish(c.multi_array(*record_schema.plan_array(dec.plan)))
             fidelity = dec.plan.fidelity_ml()
-        est = records.estimate_array(dec)
+        est = record_schema.estimate_array(dec)
         if est is not None:
             self.pub_est.publish(c.multi_array(*est))
-        self.pub_dec.publish(c.multi_array(*records.decision_array(dec, fidelity)))
+        self.pub_dec.publish(c.multi_array(*record_schema.decision_array(dec, fidelity)))
         self.last_status = dec.status
-        event = records.decision_event(dec)
+        event = record_schema.decision_event(dec)
         if event is not None:
             self.diagnose(bytes([event[0]]), event[1])
 

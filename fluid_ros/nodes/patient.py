@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 
 from fluid_ros import graph
-from fluid_ros.io import records
+from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
 from fluid_ros.run import factory
 from fluid_ros.run.sim import Patient
@@ -105,7 +105,7 @@ class PatientNode(c.FluidNode):
         rate = self.rate if self.mode == 'lockstep' else \
             (self.given_ml - self._given_at_k) / self.h_min
         self._given_at_k = self.given_ml
-        self.pub_step.publish(c.multi_array(*records.step_array(
+        self.pub_step.publish(c.multi_array(*record_schema.step_array(
             t, self._true_k, self._z, rate, self.body.bleed.rate_ml_min(t))))
         # one line per period on stdout (the launcher's live progress, launcher.Progress)
         print(f'progress t_min={t:.6g} true_bv_ml={self._true_k:.6g} '
@@ -125,7 +125,7 @@ class PatientNode(c.FluidNode):
         # period (its volume report of the last one travels on another topic and may not
         # be in yet: it was, or was not, counted from run to run); paced, the pump's own
         # volume at t_end (close_session)
-        self.pub_end.publish(c.multi_array(*records.end_array(t, self.body.bv_ml,
+        self.pub_end.publish(c.multi_array(*record_schema.end_array(t, self.body.bv_ml,
                                                               self.given_ml, wall, code)))
         if code:
             self.diagnose(c.ERROR, f'session ended early at t={t:g} min (exit {code})')

@@ -30,7 +30,7 @@ from rclpy.task import Future
 from std_msgs.msg import Float64, Float64MultiArray
 
 from fluid_ros import graph
-from fluid_ros.io import bag
+from fluid_ros.io import bag, run_bag
 from fluid_ros.nodes import common as c
 
 _CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray,
@@ -78,10 +78,9 @@ class RecorderNode(Node):
         except bag.BagError as exc:
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
         if params_file:                     # make the bag self-describing
-            from fluid_ros.io import records
             from fluid_ros.run import scenarios
             self.writer.add_record('fluid_ros',
-                                   records.params_record(scenarios.load_file(params_file)))
+                                   run_bag.params_record(scenarios.load_file(params_file)))
         self.done, self.exit_code = Future(), 0
         self._session_end = self.resolve_topic_name(graph.SESSION_END)
         self.session_ended, self.session_ended_at = False, 0.0

@@ -36,7 +36,7 @@ import numpy as np
 import yaml
 
 from fluid_ros.errors import ParameterError
-from fluid_ros.run import scenarios
+from fluid_ros.run import scenarios, schema
 
 DISTS = {'fixed': ('value',), 'normal': ('mean', 'sd'), 'lognormal': ('median', 'sigma'),
          'uniform': ('lo', 'hi')}
@@ -100,7 +100,7 @@ class Cohort:
         if 'patient.V_B0_ml' not in self.patient:    # V_B0 only normalises eq. 7
             values['patient.V_B0_ml'] = values['scenario.initial_bv_ml']
         try:
-            return scenarios.validate(values)
+            return schema.validate(values)
         except ParameterError as exc:
             raise ParameterError(f'{self.source}: patient {index}: {exc}') from None
 
@@ -162,13 +162,13 @@ def parse(tree: Any, source: str = '<cohort>') -> Cohort:
                                  f'scenario and the sensor ({", ".join(SAMPLED_GROUPS)}), '
                                  "never the controllers' model or tuning")
     try:
-        base = scenarios.validate({**scenarios.load(str(c.get('base_scenario', 'paper'))),
+        base = schema.validate({**scenarios.load(str(c.get('base_scenario', 'paper'))),
                                    **overrides})
     except ParameterError as exc:
         raise ParameterError(f'{source}: cohort.base_scenario/overrides: {exc}') from None
     patient = {}
     for k, spec in (c.get('patient') or {}).items():
-        if k not in scenarios.SPEC_BY_NAME or scenarios.SPEC_BY_NAME[k].kind is not float:
+        if k not in schema.SPEC_BY_NAME or schema.SPEC_BY_NAME[k].kind is not float:
             raise ParameterError(f'{source}: cohort.patient.{k}: not a numeric scenario '
                                  'parameter')
         patient[k] = _dist(f'{source}: cohort.patient.{k}', spec)

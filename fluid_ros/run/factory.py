@@ -1,4 +1,4 @@
-"""Core objects built from validated scenario parameters (see scenarios.SCHEMA).
+"""Core objects built from validated scenario parameters (see schema.SCHEMA).
 
 The in-process simulator and every node build their model, sensor, controllers
 and pump limits here, so a graph run and an in-process run use identical objects.

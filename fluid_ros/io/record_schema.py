@@ -1,0 +1,125 @@
+"""The run's typed records: std_msgs/Float64MultiArray, one labelled dimension per field.
+
+Each record is one flat array of float64; dimension i is labelled with field i's name
+(size 1, stride = fields left), so a bag is self-describing and Foxglove plots
+``/rhc/patient/step.data[1]``. NaN: not available (e.g. no plan, no measurement). The
+fields are documented in msg_docs/topics.md; the nodes publish them, ``io.records``
+reads them back. May import ``graph`` (topic names) and ``control`` (decisions).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from fluid_ros import graph
+from fluid_ros.control.controller import DEGRADED, FALLBACK, STATUS_CODE, Decision
+
+# DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
+
+
+# DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
+LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
+
+
+# ----- the run's records: std_msgs/Float64MultiArray, one labelled dimension per field -----
+# Each record is one flat array of float64; dimension i is labelled with field i's name
+# (size 1, stride = fields left), so a bag is self-describing and Foxglove plots
+# ``/rhc/patient/step.data[1]``. NaN: not available (e.g. no plan, no measurement).
+STEP_FIELDS = ('t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min',
+               'hemorrhage_ml_min')
+
+
+END_FIELDS = ('t_min', 'true_bv_ml', 'infused_ml', 'session_wall_s', 'exit_code')
+
+
+DECISION_FIELDS = ('t_min', 'command_ml_min', 'status', 'compute_time_ms', 'measurement_ml',
+                   'accepted', 'estimate_bv_ml', 'estimate_loss_ml_min', 'urgent',
+                   'plan_fidelity_ml', 'solve_time_ms')
+
+
+ESTIMATE_FIELDS = ('t_min', 'estimate_bv_ml', 'estimate_loss_ml_min')
+
+
+STATUS_NAME = {v: k for k, v in STATUS_CODE.items()}
+
+
+Layout = list[tuple[str, int, int]]
+
+
+def record_array(fields: tuple[str, ...], values: Mapping[str, Any]) -> tuple[Layout, list[float]]:
+    """(dims, data) of one record: a float per field, NaN for a missing or None value."""
+    dims = [(name, 1, len(fields) - i) for i, name in enumerate(fields)]
+    return dims, [_float(values.get(name)) for name in fields]
+
+
+def _float(v: Any) -> float:
+    return float('nan') if v is None else float(v)
+
+
+def parse_array(labels: list[str], data: Any, fields: tuple[str, ...]) -> dict[str, float]:
+    """A record's fields by label; NaN (not available) left out. ValueError if malformed."""
+    data = [float(x) for x in data]
+    if len(labels) != len(data) or labels[:len(fields)] != list(fields):
+        raise ValueError(f'record layout {labels} does not match {list(fields)} '
+                         f'({len(data)} values)')
+    return {k: v for k, v in zip(labels, data) if not math.isnan(v)}
+
+
+def step_array(t_min: float, true_bv_ml: float, measured_bv_ml: float,
+               delivered_ml_min: float, hemorrhage_ml_min: float) -> tuple[Layout, list[float]]:
+    """The patient's ``patient/step`` record."""
+    return record_array(STEP_FIELDS, locals())
+
+
+def end_array(t_min: float, true_bv_ml: float, infused_ml: float, session_wall_s: float,
+              exit_code: int = 0) -> tuple[Layout, list[float]]:
+    """The patient's ``patient/session_end`` record."""
+    return record_array(END_FIELDS, locals())
+
+
+def decision_array(dec: Decision, fidelity_ml: float | None) -> tuple[Layout, list[float]]:
+    """A controller's ``controller/decision`` record."""
+    return record_array(DECISION_FIELDS, {
+        't_min': dec.t_min, 'command_ml_min': dec.rate_ml_min,
+        'status': STATUS_CODE.get(dec.status, 2.0), 'compute_time_ms': dec.compute_time_s * 1e3,
+        'measurement_ml': dec.measurement_ml, 'accepted': float(dec.measurement_accepted),
+        'estimate_bv_ml': dec.estimate_bv_ml, 'estimate_loss_ml_min': dec.estimate_loss_ml_min,
+        'urgent': float(dec.urgent), 'plan_fidelity_ml': fidelity_ml,
+        'solve_time_ms': dec.plan.solve_time_s * 1e3 if dec.plan is not None else None})
+
+
+def decision_event(dec: Decision) -> tuple[int, str] | None:
+    """(level, message) of the health event a decision raises: None if it gives no reason."""
+    if not dec.reasons:
+        return None
+    level = {DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}.get(dec.status, LEVEL_OK)
+    return level, f'{dec.status} at t={dec.t_min:g} min: ' + '; '.join(dec.reasons)
+
+
+def estimate_array(dec: Decision) -> tuple[Layout, list[float]] | None:
+    """``controller/estimate``: [t_min, estimate_bv_ml, estimate_loss_ml_min].
+
+    None for a decision without an estimate (the PID on measured BV).
+    """
+    if dec.estimate_bv_ml is None:
+        return None
+    return record_array(ESTIMATE_FIELDS, {'t_min': dec.t_min, 'estimate_bv_ml': dec.estimate_bv_ml,
+                                          'estimate_loss_ml_min': dec.estimate_loss_ml_min})
+
+
+def plan_array(plan: Any, samples_per_min: int = 1) -> tuple[list[tuple[str, int, int]],
+                                                             list[float]]:
+    """``controller/plan`` layout: dims and data [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]."""
+    n = max(2, int(round(plan.horizon_min * samples_per_min)) + 1)
+    dt = plan.horizon_min / (n - 1)
+    t = plan.t0_min + dt * np.arange(n)
+    dims = [('header', 3, 3 + 2 * n), ('u_ml_min', n, n), ('bv_pred_ml', n, n)]
+    data = [plan.t0_min, dt, float(n), *map(float, plan.u_ml_min(t)), *map(float, plan.bv_ml(t))]
+    return dims, data
+
+
+RECORD_TOPICS = {graph.STEP: STEP_FIELDS, graph.SESSION_END: END_FIELDS,
+                 graph.DECISION: DECISION_FIELDS}

@@ -1,0 +1,101 @@
+"""Bags of in-process runs, and the run's parameters embedded in any bag.
+
+``write_run_bag`` records a ``run.sim`` run in the graph's format (the same topics,
+types, QoS and typed records as a recorder would), so ``report``, ``compare`` and
+``redrive`` treat both alike; ``params_record`` / ``params_from_bag`` embed and read back
+the effective parameters (an MCAP metadata record), which makes a bag self-describing.
+May import ``io.bag``, ``io.record_schema``, ``graph`` and the core.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from fluid_ros import graph
+from fluid_ros.io import bag
+from fluid_ros.io.record_schema import (
+    decision_array,
+    end_array,
+    estimate_array,
+    plan_array,
+    step_array,
+)
+from fluid_ros.run import scenarios
+
+
+def params_record(params: Mapping[str, Any]) -> dict[str, str]:
+    """The ``fluid_ros`` MCAP metadata record: the run's effective parameters."""
+    return {'parameters_yaml': scenarios.render_yaml(scenarios.validate(dict(params)))}
+
+
+def params_from_bag(path: str | Path) -> dict[str, Any] | None:
+    """Parameters embedded in a bag (None if it has none)."""
+    import yaml
+
+    recs = bag.records_of(path, 'fluid_ros')
+    if not recs or 'parameters_yaml' not in recs[0]:
+        return None
+    doc = yaml.safe_load(recs[0]['parameters_yaml'])
+    return scenarios.validate(scenarios.flatten(doc['/**']['ros__parameters']))
+
+
+def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
+                  namespace: str) -> Path:
+    """Record an in-process ``sim.Run`` as the graph's recorder would (same topics, records).
+
+    Serialised with rosbags' ROS 2 Kilted typestore (byte-identical CDR to rclpy's);
+    log times are sim time, t = 0 at the session start.
+    """
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_KILTED)
+    T = ts.types
+    f64, mlt = graph.F64, graph.F64A
+    ns = '/' + namespace.strip('/')
+    topics = {t.name: f'{ns}/{t.name}' for t in graph.TOPICS
+              if t.name not in (graph.TARGET, graph.DIAGNOSTICS)}
+    w = bag.BagWriter(Path(path))
+    for k, name in topics.items():
+        tname = graph.TOPIC_BY_NAME[k].type_name
+        w.add_topic(name, tname, bag.QOS_DATA)
+    w.add_record('fluid_ros', params_record(params))
+
+    def put(key: str, value: float, t_ns: int) -> None:
+        w.write(topics[key], ts.serialize_cdr(T[f64](data=float(value)), f64), t_ns)
+
+    def put_array(key: str, dims_data: tuple[list[tuple[str, int, int]], list[float]],
+                  t_ns: int) -> None:
+        dims, data = dims_data
+        layout = T['std_msgs/msg/MultiArrayLayout'](dim=[
+            T['std_msgs/msg/MultiArrayDimension'](label=lb, size=n, stride=s)
+            for lb, n, s in dims], data_offset=0)
+        w.write(topics[key], ts.serialize_cdr(T[mlt](layout=layout, data=np.array(data)), mlt),
+                t_ns)
+
+    for st, dec in zip(run.steps, run.decisions):
+        t_ns = int(round(st.t_min * 60e9))
+        put('patient/blood_volume_true', st.true_bv_ml, t_ns)
+        put('patient/blood_volume', st.measured_bv_ml, t_ns)
+        put('patient/hemorrhage_rate', st.hemorrhage_ml_min, t_ns)
+        put('infusion_rate/command', dec.rate_ml_min, t_ns)
+        fidelity = None
+        if dec.plan is not None:
+            put_array('controller/plan', plan_array(dec.plan), t_ns)
+            fidelity = dec.plan.fidelity_ml()
+        est = estimate_array(dec)
+        if est is not None:
+            put_array('controller/estimate', est, t_ns)
+        put_array(graph.DECISION, decision_array(dec, fidelity), t_ns)
+        put('pump/infused_volume', st.infused_ml, t_ns)
+        put('pump/infusion_rate', st.delivered_ml_min, t_ns)
+        put_array(graph.STEP, step_array(st.t_min, st.true_bv_ml, st.measured_bv_ml,
+                                         st.delivered_ml_min, st.hemorrhage_ml_min), t_ns)
+    t_end = int(round(run.final_t_min * 60e9))
+    put('patient/blood_volume_true', run.final_true_bv_ml, t_end)
+    put_array(graph.SESSION_END, end_array(run.final_t_min, run.final_true_bv_ml,
+                                           run.steps[-1].infused_ml if run.steps else 0.0,
+                                           0.0), t_end)
+    w.close()
+    return Path(path)

@@ -1,0 +1,317 @@
+"""The one schema of every run parameter: type, unit, range, default and provenance.
+
+``SCHEMA`` declares each parameter once (the defaults are the paper scenario); the
+simulator, the nodes (parameter descriptors), the CLI (choices) and msg_docs/parameters.md
+(``render_markdown``, kept in sync by a test) all read it. ``validate`` checks a whole
+parameter set, including the rules that tie parameters together. May import ``errors``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from fluid_ros.errors import ParameterError
+
+BODY_WEIGHT_KG = 70.0                        # assumed adult (paper gives no weight)
+
+
+U_MAX_ML_MIN = 25.0 * BODY_WEIGHT_KG / 30.0  # 25 mL/kg over 30 min (cited volunteer study)
+
+
+VOLUME_CAP_ML = 25.0 * BODY_WEIGHT_KG        # 25 mL/kg ("maximum permissible infusion volume")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: dotted name, type, default, closed range, unit and provenance."""
+
+    name: str
+    kind: type
+    default: Any
+    unit: str
+    description: str
+    provenance: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+    # Not changeable through the parameter service while a node runs: the nodes build their
+    # core objects from the parameters at start-up, so a later change would be silently
+    # ignored. The target BV changes at run time only through the authorised topic
+    # controller/target_request (msg_docs/topics.md).
+    read_only: bool = True
+
+    def validate(self, value: Any) -> Any:
+        """Return the value coerced to ``kind`` or raise ParameterError naming the parameter."""
+        n = self.name
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(f'{n}: expected true/false, got {value!r}')
+            return value
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(f'{n}: expected a string, got {value!r}')
+            if self.choices and value not in self.choices:
+                raise ParameterError(f'{n}: {value!r} is not one of {list(self.choices)}')
+            return value
+        if self.kind is list:
+            if not isinstance(value, (list, tuple)) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ParameterError(f'{n}: expected a list of numbers, got {value!r}')
+            vals = [float(v) for v in value]
+            for v in vals:
+                self._check_range(v)
+            return vals
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f'{n}: expected a number, got {value!r}')
+        if self.kind is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise ParameterError(f'{n}: expected an integer, got {value!r}')
+            value = int(value)
+        else:
+            value = float(value)
+        self._check_range(value)
+        return value
+
+    def _check_range(self, v: float) -> None:
+        if not math.isfinite(v):
+            raise ParameterError(f'{self.name}: must be finite, got {v!r}')
+        if (self.lo is not None and v < self.lo) or (self.hi is not None and v > self.hi):
+            raise ParameterError(
+                f'{self.name}: {v!r} {self.unit} is outside [{self.lo}, {self.hi}]')
+
+
+ASSUMED = 'assumed'
+
+
+PAPER = 'Grant & Mirinejad, Sec. III'
+
+
+S = ParamSpec
+
+
+SCHEMA: tuple[ParamSpec, ...] = (
+    S('scenario.name', str, 'paper', '-', 'scenario label', '-'),
+    S('scenario.duration_min', float, 60.0, 'min', 'session length', PAPER + ' (60 min)', 1, 600),
+    S('scenario.control_period_min', float, 1.0, 'min', 'controller period (one solve per period)',
+      PAPER + ' (sixty solutions in 60 min)', 0.05, 10),
+    S('scenario.initial_bv_ml', float, 3940.0, 'mL', 'true blood volume at t = 0',
+      PAPER + ' (baseline 3,940 mL after 900 mL withdrawal)', 500, 12000),
+    S('scenario.target_bv_ml', float, 5000.0, 'mL', 'target blood volume V*',
+      PAPER + ' (5,000 mL)', 500, 12000),
+    S('patient.K_per_min', float, 0.05, '1/min', 'fluid-shift rate K (eq. 7)',
+      ASSUMED + ' (Bighamian 2016 fitted values not available here; DESIGN.md)', 1e-4, 5),
+    S('patient.alpha', float, 1.5, '-', 'target volume ratio α (eq. 7)',
+      ASSUMED + ' (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular', 0, 20),
+    S('patient.V_B0_ml', float, 3940.0, 'mL',
+      'V_B0 of eq. (7): only normalises it (V_B = V_B0 + X1); no trajectory depends on it',
+      PAPER + ' (baseline BV)', 500, 12000),
+    S('model.K_per_min', float, 0.05, '1/min',
+      "the controllers' belief of K (RHC prediction, observer, PID tuning); the patient's "
+      'is patient.K_per_min', ASSUMED + ' (nominal = the paper scenario patient)', 1e-4, 5),
+    S('model.alpha', float, 1.5, '-',
+      "the controllers' belief of α; the patient's is patient.alpha",
+      ASSUMED + ' (nominal = the paper scenario patient)', 0, 20),
+    S('hemorrhage.breakpoints_min', list, [], 'min', 'start times of piecewise-constant bleeds',
+      PAPER + ' (no active hemorrhage)', 0, 1e4),
+    S('hemorrhage.rates_ml_min', list, [], 'mL/min', 'bleed rate v from each breakpoint on',
+      PAPER + ' (no active hemorrhage)', 0, 2000),
+    S('sensor.noise', str, 'none', '-', 'measurement noise model', PAPER,
+      choices=('none', 'uniform', 'gaussian')),
+    S('sensor.noise_amplitude_ml', float, 250.0, 'mL',
+      'uniform: half-width (|e| ≤ a); gaussian: standard deviation', PAPER + ' (±250 mL)',
+      0, 2000),
+    S('sensor.seed', int, 0, '-', 'noise generator seed', '-', 0, 2**31 - 1),
+    S('pump.u_min_ml_min', float, 0.0, 'mL/min', 'lowest infusion rate', PAPER, 0, 10,
+      read_only=True),
+    S('pump.u_max_ml_min', float, U_MAX_ML_MIN, 'mL/min', 'highest infusion rate',
+      ASSUMED + ': 25 mL/kg over 30 min (cited volunteer study) at 70 kg', 0.1, 1000,
+      read_only=True),
+    S('pump.volume_cap_enabled', bool, False, '-', 'enforce a total-volume cap', ASSUMED),
+    S('pump.volume_cap_ml', float, VOLUME_CAP_ML, 'mL', 'total infused volume cap',
+      PAPER + ' (25 mL/kg) at 70 kg', 1, 20000, read_only=True),
+    S('pump.resolution_ml_min', float, 0.1, 'mL/min', 'rate resolution of the pump',
+      ASSUMED + ' (typical volumetric pump)', 0, 10, read_only=True),
+    S('pump.command_timeout_periods', float, 1.5, 'periods',
+      'command silence (sim time, in control periods Δ) before the pump goes to its safe state',
+      ASSUMED + ' (one missed command plus half a period of jitter)', 1.05, 100),
+    S('pump.command_timeout_s', float, 5.0, 's',
+      'wall-clock slack of the command watchdog (steady clock): lockstep ceiling; paced ceiling '
+      '= command_timeout_periods·Δ/real_time_factor + this', ASSUMED, 0.1, 3600),
+    S('pump.command_source', str, 'controller', '-',
+      "the one node (in the pump's namespace) whose commands the pump obeys; set by fluid-ros "
+      'launch from fluid_ros.graph', '-'),
+    S('pump.stated_accuracy', float, 0.01, '-',
+      "serial: the pump's stated volumetric accuracy; a measured rate above u_max·(1 + this) "
+      'is a fault', 'NE-1000 manual (±1 %)', 0, 0.5),
+    S('pump.safe_rate_ml_min', float, 0.0, 'mL/min',
+      'rate in the safe state (0 = stop; >0 keep-vein-open)', ASSUMED, 0, 5, read_only=True),
+    S('pump.response_lag_s', float, 0.0, 's',
+      'simulated pump: delay before a new rate takes effect (paced mode)', ASSUMED, 0, 60,
+      read_only=True),
+    S('pump.publish_period_s', float, 0.5, 's',
+      'paced/HIL: period of delivered-rate and volume reports (wall clock)', ASSUMED, 0.01, 10),
+    S('pump.backend', str, 'simulated', '-', 'pump driver backend', '-',
+      choices=('simulated', 'serial'), read_only=True),
+    S('pump.port', str, '', '-', 'serial: device path (e.g. /dev/ttyUSB0 or a stand-in pty)',
+      '-', read_only=True),
+    S('pump.baud', int, 19200, 'baud', 'serial: line speed', 'NE-1000 manual (default 19200)',
+      300, 115200, read_only=True),
+    S('pump.reply_timeout_s', float, 0.5, 's', 'serial: wait for each reply before a fault',
+      ASSUMED, 0.01, 10, read_only=True),
+    S('pump.poll_period_s', float, 0.5, 's', 'serial: period of volume/status polls (wall)',
+      ASSUMED, 0.05, 10, read_only=True),
+    S('pump.syringe_diameter_mm', float, 29.2, 'mm', 'serial: syringe inside diameter',
+      'BD 60 mL plastic syringe (NE-1000 manual table)', 0.1, 50, read_only=True),
+    S('pump.device_safe_mode_s', int, 10, 's',
+      "serial: the pump's own communication watchdog (SAF), 0 = off", 'NE-1000 manual',
+      0, 255, read_only=True),
+    S('pump.delivery_tolerance', float, 0.10, '-',
+      'serial: relative measured-vs-commanded delivery error that counts as a fault', ASSUMED,
+      0.001, 1, read_only=True),
+    S('supervisor.resume_after_fault', bool, True, '-',
+      'after a pump fault (pump → inactive), request activate again until the device is healthy',
+      ASSUMED),
+    S('supervisor.activate_timeout_s', float, 30.0, 's',
+      'wall time to bring the pump to active at start-up before the launch fails', ASSUMED,
+      0.5, 3600),
+    S('graph.mode', str, 'lockstep', '-',
+      'lockstep: patient waits for each delivery (deterministic); paced: real-time factor',
+      'DESIGN.md', choices=('lockstep', 'paced')),
+    S('graph.real_time_factor', float, 1.0, '-', 'paced mode: sim seconds per wall second',
+      ASSUMED, 0.01, 10000),
+    S('graph.handshake_timeout_s', float, 15.0, 's',
+      'lockstep: wall time the patient waits for the delivered rate before faulting', ASSUMED,
+      0.1, 3600),
+    S('graph.discovery_timeout_s', float, 30.0, 's',
+      'wall time to wait for the other nodes at start-up', ASSUMED, 0.1, 3600),
+    S('graph.expect_recorder', bool, False, '-',
+      'patient waits for a recorder before starting (set by fluid-ros launch)', '-'),
+    S('measurement.min_plausible_ml', float, 1000.0, 'mL', 'lowest accepted BV measurement',
+      ASSUMED, 0, 20000),
+    S('measurement.max_plausible_ml', float, 12000.0, 'mL', 'highest accepted BV measurement',
+      ASSUMED, 0, 20000),
+    S('measurement.max_consecutive_rejects', int, 3, '-',
+      'rejected/missing measurements in a row before the controller falls back', ASSUMED, 0, 100),
+    S('observer.process_sigma_x1_ml', float, 2.0, 'mL', 'process noise on ΔV_B per period',
+      ASSUMED, 0, 1000),
+    S('observer.process_sigma_x2_ml_min', float, 0.5, 'mL/min',
+      'process noise on the shift state per period', ASSUMED, 0, 1000),
+    S('observer.measurement_sigma_ml', float, 0.0, 'mL',
+      'measurement noise σ for the Kalman filter; 0 = derive from sensor.*', ASSUMED, 0, 5000),
+    S('observer.disturbance_sigma_ml_min', float, 0.5, 'mL/min',
+      'offset-free: random-walk step σ of the unexplained net loss rate d per period '
+      '(bleed + model error); 0 = no disturbance state (not offset-free)',
+      ASSUMED + ' (tuned on the named scenarios, README)', 0, 100),
+    S('observer.disturbance_prior_sigma_ml_min', float, 20.0, 'mL/min',
+      'offset-free: prior σ of d at t = 0 (how large an unknown bleed may be)', ASSUMED, 0, 1000),
+    S('rhc.rbf', str, 'gaussian', '-', 'radial basis function', 'Sec. II (global RBFs)',
+      choices=('gaussian', 'multiquadric', 'inverse_multiquadric')),
+    S('rhc.node_family', str, 'lgl', '-', 'node set on τ ∈ [−1, 1]', 'Sec. II (arbitrary nodes)',
+      choices=('lgl', 'lg', 'cgl', 'equispaced')),
+    S('rhc.n_nodes', int, 24, '-', 'RBF centres / nodes N', ASSUMED + ' (convergence study)',
+      3, 200),
+    S('rhc.epsilon', float, 0.0, '-', 'RBF shape parameter ε; 0 = conditioning guard chooses',
+      ASSUMED, 0, 1e4),
+    S('rhc.kappa_max', float, 1e8, '-', 'conditioning guard: max cond(Φ)', ASSUMED, 1, 1e16),
+    S('rhc.solver', str, 'daqp', '-',
+      'QP/NLP solver: daqp (its own API), qpoases (CasADi), ipopt (CasADi, as an NLP)',
+      'bench/ measurement', choices=('daqp', 'qpoases', 'ipopt')),
+    S('rhc.horizon_mode', str, 'shrinking', '-',
+      'shrinking: to the end of the session (paper); moving: fixed length', PAPER,
+      choices=('shrinking', 'moving')),
+    S('rhc.horizon_min', float, 60.0, 'min', 'horizon length in moving mode', ASSUMED, 1, 600),
+    S('rhc.q_track', float, 1.0, '-', 'weight on ((V_B − V*)/V*)² per min', ASSUMED, 0, 1e9),
+    S('rhc.q_terminal', float, 0.0, '-', 'weight on the terminal relative error²', ASSUMED,
+      0, 1e9),
+    S('rhc.r_rate', float, 0.001, '-', 'weight on (u/u_max)² per min', ASSUMED, 0, 1e9),
+    S('rhc.r_rate_change', float, 0.5, '-', 'weight on (u̇/(u_max/min))² per min (smooth dosing)',
+      ASSUMED, 0, 1e9),
+    S('rhc.control_continuity', bool, True, '-',
+      'plan starts at the previous dose (paper: recent control as initial value)', PAPER),
+    S('rhc.fallback_rate_ml_min', float, 0.0, 'mL/min',
+      'dose when neither a new nor a shifted plan is available', ASSUMED, 0, 1000),
+    S('rhc.hemorrhage_estimate_ml_min', float, 0.0, 'mL/min',
+      'feed-forward bleed estimate v̂_ff over the horizon; 0: the bleed is unknown to the RHC '
+      '(the observer estimates it)', ASSUMED, 0, 2000),
+    S('rhc.urgency_deficit_ml', float, 500.0, 'mL',
+      'dose when it matters: while the estimated BV is more than this below target and '
+      'falling, no dose-change penalty or continuity holds the dose back; 0 = off',
+      ASSUMED + ' (10 % of the paper target)', 0, 10000),
+    S('pid.feedback', str, 'measured', '-',
+      "measured: the raw BV (the paper's PID); estimate: the same Kalman estimate the RHC "
+      'uses (separates filter from optimiser)', PAPER, choices=('measured', 'estimate')),
+    S('pid.auto_tune', bool, True, '-', 'tune gains from the model (loop shaping)', ASSUMED),
+    S('pid.phase_margin_deg', float, 60.0, 'deg', 'design phase margin for auto-tuning',
+      'MATLAB PID Tuner default (60°)', 20, 89),
+    S('pid.ti_td_ratio', float, 4.0, '-', 'Ti/Td during auto-tuning',
+      'Åström & Hägglund (2006), classical PID', 1, 100),
+    S('pid.kp', float, 0.05, '(mL/min)/mL', 'proportional gain when auto_tune is false',
+      ASSUMED, 0, 100),
+    S('pid.ki', float, 0.002, '(mL/min)/(mL·min)', 'integral gain when auto_tune is false',
+      ASSUMED, 0, 100),
+    S('pid.kd', float, 0.0, '(mL/min)·min/mL', 'derivative gain when auto_tune is false',
+      ASSUMED, 0, 1000),
+    S('pid.derivative_filter_n', float, 10.0, '-', 'derivative filter Td/N',
+      'Åström & Hägglund (2006)', 1, 100),
+)
+
+
+SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SCHEMA}
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested mapping → dotted names (the ROS 2 parameter naming)."""
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        name = f'{prefix}{k}'
+        if isinstance(v, Mapping):
+            out.update(flatten(v, name + '.'))
+        else:
+            out[name] = v
+    return out
+
+
+def validate(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Defaults overlaid with ``values``; every name checked, cross-field rules applied."""
+    merged = {s.name: s.default for s in SCHEMA}
+    for name, value in values.items():
+        spec = SPEC_BY_NAME.get(name)
+        if spec is None:
+            raise ParameterError(f'{name}: unknown parameter')
+        merged[name] = spec.validate(value)
+    m = merged
+    if m['measurement.min_plausible_ml'] >= m['measurement.max_plausible_ml']:
+        raise ParameterError('measurement.min_plausible_ml must be below max_plausible_ml')
+    if len(m['hemorrhage.breakpoints_min']) != len(m['hemorrhage.rates_ml_min']):
+        raise ParameterError('hemorrhage.rates_ml_min: needs one rate per breakpoint')
+    if m['pump.safe_rate_ml_min'] > m['pump.u_max_ml_min']:
+        raise ParameterError('pump.safe_rate_ml_min exceeds pump.u_max_ml_min')
+    if m['rhc.fallback_rate_ml_min'] > m['pump.u_max_ml_min']:
+        raise ParameterError('rhc.fallback_rate_ml_min exceeds pump.u_max_ml_min')
+    if m['pump.backend'] == 'serial':
+        if not m['pump.port']:
+            raise ParameterError('pump.port: the serial backend needs a device path')
+        if m['graph.mode'] != 'paced':
+            raise ParameterError('pump.backend: serial needs graph.mode paced (real hardware '
+                                 'runs on wall time)')
+    if m['graph.mode'] == 'lockstep' and m['pump.response_lag_s'] > 0:
+        raise ParameterError('pump.response_lag_s: a lag needs graph.mode paced')
+    periods = m['scenario.duration_min'] / m['scenario.control_period_min']
+    if abs(periods - round(periods)) > 1e-9:
+        raise ParameterError('scenario.duration_min must be a whole number of control periods')
+    return merged
+
+
+def render_markdown() -> str:
+    """The parameter table of msg_docs/parameters.md (kept in sync by a test)."""
+    rows = ['| parameter | type | default | unit | range / choices | read-only | meaning | '
+            'provenance |', '|---|---|---|---|---|---|---|---|']
+    for s in SCHEMA:
+        rng = ', '.join(s.choices) if s.choices else (
+            f'[{s.lo:g}, {s.hi:g}]' if s.lo is not None and s.hi is not None else '')
+        default = s.default if not isinstance(s.default, float) else f'{s.default:g}'
+        rows.append(f'| `{s.name}` | {s.kind.__name__} | `{default}` | {s.unit} | {rng} | '
+                    f'{"yes" if s.read_only else ""} | {s.description} | {s.provenance} |')
+    return '\n'.join(rows) + '\n'
