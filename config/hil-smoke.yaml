@@ -8,5 +8,5 @@
       name: hil-smoke  # [-] scenario label; -
       duration_min: 5.0  # [min] session length; Grant & Mirinejad, Sec. III (60 min)
     graph:
-      mode: paced  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; DESIGN.md
+      mode: paced  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; msg_docs/architecture.md
       real_time_factor: 30.0  # [-] paced mode: sim seconds per wall second; assumed

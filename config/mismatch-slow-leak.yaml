@@ -12,5 +12,5 @@
       name: mismatch-slow-leak  # [-] scenario label; -
       duration_min: 180.0  # [min] session length; Grant & Mirinejad, Sec. III (60 min)
     patient:
-      K_per_min: 0.02  # [1/min] fluid-shift rate K (eq. 7); assumed (Bighamian 2016 fitted values not available here; DESIGN.md)
-      alpha: 4.0  # [-] target volume ratio α (eq. 7); assumed (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular
+      K_per_min: 0.02  # [1/min] fluid-shift rate K (eq. 7); assumed (Bighamian 2016 fitted values not available here; msg_docs/parameters.md)
+      alpha: 4.0  # [-] target volume ratio α (eq. 7); assumed (msg_docs/parameters.md); long-run 1/(1+α) of infused volume stays intravascular

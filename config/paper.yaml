@@ -13,8 +13,8 @@
       initial_bv_ml: 3940.0  # [mL] true blood volume at t = 0; Grant & Mirinejad, Sec. III (baseline 3,940 mL after 900 mL withdrawal)
       target_bv_ml: 5000.0  # [mL] target blood volume V*; Grant & Mirinejad, Sec. III (5,000 mL)
     patient:
-      K_per_min: 0.05  # [1/min] fluid-shift rate K (eq. 7); assumed (Bighamian 2016 fitted values not available here; DESIGN.md)
-      alpha: 1.5  # [-] target volume ratio α (eq. 7); assumed (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular
+      K_per_min: 0.05  # [1/min] fluid-shift rate K (eq. 7); assumed (Bighamian 2016 fitted values not available here; msg_docs/parameters.md)
+      alpha: 1.5  # [-] target volume ratio α (eq. 7); assumed (msg_docs/parameters.md); long-run 1/(1+α) of infused volume stays intravascular
       V_B0_ml: 3940.0  # [mL] V_B0 of eq. (7): only normalises it (V_B = V_B0 + X1); no trajectory depends on it; Grant & Mirinejad, Sec. III (baseline BV)
     model:
       K_per_min: 0.05  # [1/min] the controllers' belief of K (RHC prediction, observer, PID tuning); the patient's is patient.K_per_min; assumed (nominal = the paper scenario patient)
@@ -48,7 +48,7 @@
       resume_after_fault: true  # [-] after a pump fault (pump → inactive), request activate again until the device is healthy; assumed
       activate_timeout_s: 30.0  # [s] wall time to bring the pump to active at start-up before the launch fails; assumed
     graph:
-      mode: lockstep  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; DESIGN.md
+      mode: lockstep  # [-] lockstep: patient waits for each delivery (deterministic); paced: real-time factor; msg_docs/architecture.md
       real_time_factor: 1.0  # [-] paced mode: sim seconds per wall second; assumed
       handshake_timeout_s: 15.0  # [s] lockstep: wall time the patient waits for the delivered rate before faulting; assumed
       discovery_timeout_s: 30.0  # [s] wall time to wait for the other nodes at start-up; assumed

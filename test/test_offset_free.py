@@ -12,6 +12,7 @@ import pytest
 
 from fluid_ros.control.observer import BloodVolumeObserver
 from fluid_ros.io import run_bag
+from fluid_ros.patient import body
 from fluid_ros.patient.physiology import BighamianModel
 from fluid_ros.run import reachability, scenarios, schema, sim
 
@@ -77,7 +78,7 @@ def test_reachability_oracle_matches_brute_force(name):
     h = p['scenario.control_period_min']
     n = int(round(p['scenario.duration_min'] / h))
     for u, expect in ((p['pump.u_min_ml_min'], lo), (p['pump.u_max_ml_min'], hi)):
-        pat = sim.Patient(BighamianModel(p['patient.K_per_min'], p['patient.alpha'],
+        pat = body.Patient(BighamianModel(p['patient.K_per_min'], p['patient.alpha'],
                                          p['patient.V_B0_ml']),
                           sim.factory.hemorrhage(p), p['scenario.initial_bv_ml'])
         for _ in range(n):

@@ -1,6 +1,6 @@
 """``patient``: the simulated patient and its blood-volume sensor; owns sim time.
 
-Integrates eq. (7) exactly (``sim.Patient``) under the delivered rate reported on
+Integrates eq. (7) exactly (``body.Patient``) under the delivered rate reported on
 ``pump/infusion_rate`` and the scenario's hemorrhage; publishes measured BV
 (with the scenario's noise), true BV, hemorrhage rate and ``/clock``.
 
@@ -33,8 +33,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 from fluid_ros import graph
 from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
+from fluid_ros.patient.body import Patient
 from fluid_ros.run import factory
-from fluid_ros.run.sim import Patient
 
 
 class PatientNode(c.FluidNode):

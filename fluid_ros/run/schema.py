@@ -101,9 +101,11 @@ SCHEMA: tuple[ParamSpec, ...] = (
     S('scenario.target_bv_ml', float, 5000.0, 'mL', 'target blood volume V*',
       PAPER + ' (5,000 mL)', 500, 12000),
     S('patient.K_per_min', float, 0.05, '1/min', 'fluid-shift rate K (eq. 7)',
-      ASSUMED + ' (Bighamian 2016 fitted values not available here; DESIGN.md)', 1e-4, 5),
+      ASSUMED + ' (Bighamian 2016 fitted values not available here; '
+      'msg_docs/parameters.md)', 1e-4, 5),
     S('patient.alpha', float, 1.5, '-', 'target volume ratio α (eq. 7)',
-      ASSUMED + ' (DESIGN.md); long-run 1/(1+α) of infused volume stays intravascular', 0, 20),
+      ASSUMED + ' (msg_docs/parameters.md); long-run 1/(1+α) of infused volume stays '
+      'intravascular', 0, 20),
     S('patient.V_B0_ml', float, 3940.0, 'mL',
       'V_B0 of eq. (7): only normalises it (V_B = V_B0 + X1); no trajectory depends on it',
       PAPER + ' (baseline BV)', 500, 12000),
@@ -178,7 +180,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
       0.5, 3600),
     S('graph.mode', str, 'lockstep', '-',
       'lockstep: patient waits for each delivery (deterministic); paced: real-time factor',
-      'DESIGN.md', choices=('lockstep', 'paced')),
+      'msg_docs/architecture.md', choices=('lockstep', 'paced')),
     S('graph.real_time_factor', float, 1.0, '-', 'paced mode: sim seconds per wall second',
       ASSUMED, 0.01, 10000),
     S('graph.handshake_timeout_s', float, 15.0, 's',

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from fluid_ros.control.controller import STATUS_CODE, Controller, Decision
-from fluid_ros.patient.physiology import BighamianModel, HemorrhageProfile
+from fluid_ros.patient.body import Patient
 from fluid_ros.pump.safety import PumpSafety
 from fluid_ros.run import factory, metrics
 
@@ -71,28 +71,6 @@ class Run:
                 'estimate_loss_ml_min': est('estimate_loss_ml_min'),
                 # control.STATUS_CODE: the figure marks degraded and fallback periods
                 'status_code': np.array([STATUS_CODE.get(s.status, 2.0) for s in self.steps])}
-
-
-class Patient:
-    """The true patient: exact stepping of eq. (7) with the hemorrhage profile."""
-
-    def __init__(self, model: BighamianModel, bleed: HemorrhageProfile, initial_bv_ml: float):
-        self.model, self.bleed = model, bleed
-        self.x = model.state_at_rest(initial_bv_ml)
-        self.t_min = 0.0
-
-    @property
-    def bv_ml(self) -> float:
-        """True blood volume [mL]."""
-        return float(self.model.blood_volume_ml(self.x))
-
-    def advance(self, rate_ml_min: float, dt_min: float) -> None:
-        """Integrate exactly for ``dt`` under a constant infusion rate."""
-        t_end = self.t_min + dt_min
-        cuts = [self.t_min, *self.bleed.breakpoints_between(self.t_min, t_end), t_end]
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            self.x = self.model.step(self.x, rate_ml_min - self.bleed.rate_ml_min(a), b - a)
-        self.t_min = t_end
 
 
 def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None,

@@ -1,0 +1,100 @@
+"""The dependency rule of msg_docs/architecture.md: lower layers never import higher ones.
+
+Every import statement of every module under fluid_ros/ — at the top or inside a function —
+is read with ``ast`` (not by importing anything) and its target's layer compared with the
+importer's. Nothing outside ``fluid_ros.nodes`` imports rclpy or a ROS message package.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parents[1] / 'fluid_ros'
+# lowest first (msg_docs/architecture.md); a module may import its own layer and lower ones
+LAYERS = ('errors', 'blas', 'patient', 'ocp', 'control', 'pump', 'run', 'graph', 'io',
+          'nodes', 'cli')
+RANK = {'errors': 0, 'blas': 0, **{name: i for i, name in enumerate(LAYERS) if i >= 2}}
+ROS = ('rclpy', 'std_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'rcl_interfaces',
+       'lifecycle_msgs', 'builtin_interfaces', 'rmw')
+
+
+def modules() -> list[Path]:
+    return sorted(p for p in PKG.rglob('*.py') if '__pycache__' not in p.parts)
+
+
+def layer_of(dotted: str) -> str | None:
+    """'fluid_ros.ocp.qp' → 'ocp'; the package itself (fluid_ros) has no layer."""
+    parts = dotted.split('.')
+    return parts[1] if len(parts) > 1 and parts[0] == 'fluid_ros' else None
+
+
+def imports(path: Path) -> list[tuple[int, str]]:
+    """(line, dotted target) of every import in the file, lazy ones included.
+
+    ``from fluid_ros.a import b`` gives ``fluid_ros.a.b``: b may be a module or a name, its
+    layer is a's either way.
+    """
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module.split('.')[0] == 'fluid_ros':      # the name may be a module
+                out += [(node.lineno, f'{node.module}.{a.name}') for a in node.names]
+            else:
+                out.append((node.lineno, node.module))
+    return out
+
+
+def dotted(path: Path) -> str:
+    rel = path.relative_to(PKG.parent).with_suffix('')
+    parts = list(rel.parts)
+    if parts[-1] == '__init__':
+        parts.pop()
+    return '.'.join(parts)
+
+
+def test_every_module_has_a_layer():
+    for path in modules():
+        name = dotted(path)
+        if name == 'fluid_ros':
+            continue
+        assert layer_of(name) in RANK, f'{name}: not in a layer of msg_docs/architecture.md'
+
+
+@pytest.mark.parametrize('path', modules(), ids=lambda p: dotted(p))
+def test_no_module_imports_a_higher_layer_or_ros_outside_nodes(path):
+    me = layer_of(dotted(path))
+    if me is None:
+        return
+    bad = []
+    for line, target in imports(path):
+        top = target.split('.')[0]
+        if top in ROS and me != 'nodes':
+            bad.append(f'line {line}: {target} (ROS outside fluid_ros.nodes)')
+        there = layer_of(target)
+        if there is not None and RANK[there] > RANK[me]:
+            bad.append(f'line {line}: {target} (layer {there} above {me})')
+    assert not bad, f'{dotted(path)}: ' + '; '.join(bad)
+
+
+def test_the_rule_can_fail(tmp_path):
+    """The checker itself: a lower layer importing a higher one is caught."""
+    bad = tmp_path / 'm.py'
+    bad.write_text('def f():\n    from fluid_ros.io import records\n    import rclpy\n')
+    found = imports(bad)
+    assert (2, 'fluid_ros.io.records') in found and (3, 'rclpy') in found
+    assert RANK[layer_of('fluid_ros.io.records')] > RANK['patient']
+
+
+def test_architecture_doc_names_every_layer_and_package():
+    doc = (PKG.parent / 'msg_docs' / 'architecture.md').read_text(encoding='utf-8')
+    for layer in LAYERS:
+        assert f'`{layer}`' in doc, layer
+    for path in modules():
+        if path.name != '__init__.py' and path.parent != PKG:
+            rel = path.relative_to(PKG).as_posix()
+            assert rel in doc, f'msg_docs/architecture.md does not list {rel}'
