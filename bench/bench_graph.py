@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
+
 from fluid_ros import blas, graph
 from fluid_ros.graph import launcher
 from fluid_ros.io import records
@@ -99,6 +101,7 @@ def watch_everything(port: int, seconds: float) -> int:
 
 def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False,
                   client: bool = True) -> np.ndarray:
+    from rosutil import ros_context  # the tests' probe (test/rosutil.py)
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
@@ -106,7 +109,7 @@ def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False,
     env = launcher.ros_env(d)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # benchmarks never leave loopback
     meas, cmd = [], []
-    with c.probe(d, 'bench_probe') as (node, ex):
+    with ros_context(d, 'bench_probe') as (node, ex):
         node.create_subscription(Float64, '/rhc/patient/blood_volume',
                                  lambda m: meas.append(time.perf_counter()), c.QOS_DATA)
         node.create_subscription(Float64, '/rhc/infusion_rate/command',

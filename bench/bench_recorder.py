@@ -18,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
+
 from fluid_ros import blas, graph
 from fluid_ros.graph import launcher
 from fluid_ros.io import bag, run_bag
@@ -25,6 +27,7 @@ from fluid_ros.run import scenarios, sim
 
 
 def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
+    from rosutil import ros_context  # the tests' probe (test/rosutil.py)
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
@@ -36,7 +39,7 @@ def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
                             '-r', '__ns:=/b', '-p', f'recorder.output_dir:={out}',
                             '-p', 'recorder.wait_for_loop:=false'], env=env,
                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    with c.probe(d, 'bench_pub') as (node, ex):
+    with ros_context(d, 'bench_pub') as (node, ex):
         pub = node.create_publisher(Float64, '/b/patient/blood_volume', c.QOS_DATA)
         deadline = time.monotonic() + 30
         while pub.get_subscription_count() == 0 and time.monotonic() < deadline:

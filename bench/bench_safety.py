@@ -18,9 +18,12 @@ import os
 import signal
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
 
 from fluid_ros import blas, graph
 from fluid_ros.graph import launcher
@@ -42,6 +45,7 @@ def _stamps(log: str, text: str) -> list[float]:
 
 def trial(rate: float, phase_s: float) -> float | None:
     """One kill; latency [s], or None if the pump never noticed it."""
+    from rosutil import ros_context  # the tests' probe (test/rosutil.py)
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
@@ -57,7 +61,7 @@ def trial(rate: float, phase_s: float) -> float | None:
                                           stdout=log, stderr=subprocess.STDOUT,
                                           start_new_session=True)
         try:
-            with c.probe(domain, 'bench_probe') as (node, ex):
+            with ros_context(domain, 'bench_probe') as (node, ex):
                 seen: list[float] = []
                 node.create_subscription(Float64, '/t/pump/infusion_rate',
                                          lambda m: seen.append(m.data), c.QOS_DATA)

@@ -2,19 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import signal
 import subprocess
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from rclpy.executors import SingleThreadedExecutor
 
 from fluid_ros import graph
 from fluid_ros.graph import launcher
-from fluid_ros.nodes.common import probe
 from fluid_ros.run import scenarios, schema
 
 _used: set[int] = set()
@@ -83,13 +83,28 @@ class Nodes:
                 p.wait()
 
 
-def ros_context(domain: int, name: str = 'test_probe', namespace: str | None = None):
-    """An rclpy probe on ``domain`` (loopback only).
+@contextlib.contextmanager
+def ros_context(domain: int, name: str = 'test_probe', namespace: str | None = None
+                ) -> Iterator[tuple[Any, SingleThreadedExecutor]]:
+    """A private rclpy context + node on ``domain`` (loopback only): tests, benchmarks.
 
     ``name``/``namespace`` let it play a peer's part in the start-up chain (e.g. ``pump``
     in ``/t`` when a controller is tested alone).
     """
-    return probe(domain, name, namespace)
+    import rclpy
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(graph.FASTDDS_PROFILE))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node(name, namespace=namespace, context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        yield node, ex
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
 
 
 def timed(node: Any, topic: str) -> list[tuple[float, float]]:

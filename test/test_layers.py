@@ -98,3 +98,18 @@ def test_architecture_doc_names_every_layer_and_package():
         if path.name != '__init__.py' and path.parent != PKG:
             rel = path.relative_to(PKG).as_posix()
             assert rel in doc, f'msg_docs/architecture.md does not list {rel}'
+
+
+def test_long_functions_say_why():
+    """No function over ~40 lines without a reason stated in it (a ``# Long (`` comment)."""
+    bad = []
+    for path in modules():
+        src = path.read_text(encoding='utf-8')
+        lines = src.split('\n')
+        for node in ast.walk(ast.parse(src)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                body = '\n'.join(lines[node.lineno - 1:node.end_lineno])
+                if n > 40 and '# Long (' not in body:
+                    bad.append(f'{dotted(path)}.{node.name}: {n} lines')
+    assert not bad, bad

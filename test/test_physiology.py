@@ -45,7 +45,7 @@ def test_response_both_branches_match_tight_ode_solve(K):
 
     def w(t):
         return 30 + 20 * np.sin(0.3 * t)
-    t = np.linspace(0, 60, 301)
+    t = np.linspace(0, 60, 601)
     ours = m.response([5.0, -1.0], w, t)
     ref = solve_ivp(lambda tt, x: m.f(x, w(tt)), (0, 60), [5.0, -1.0], t_eval=t,
                     method='DOP853', rtol=1e-12, atol=1e-10)
@@ -75,16 +75,6 @@ def test_closed_form_satisfies_eq7():
 def test_step_composes():
     a = MODEL.step(MODEL.step([10.0, -2.0], 25.0, 0.4), 25.0, 0.6)
     assert np.allclose(a, MODEL.step([10.0, -2.0], 25.0, 1.0), rtol=1e-13)
-
-
-def test_response_matches_tight_ode_solve():
-    def w(t):
-        return 30 + 20 * np.sin(0.3 * t)
-    t = np.linspace(0, 60, 601)
-    ours = MODEL.response([5.0, -1.0], w, t)
-    ref = solve_ivp(lambda tt, x: MODEL.f(x, w(tt)), (0, 60), [5.0, -1.0], t_eval=t,
-                    method='DOP853', rtol=1e-12, atol=1e-10)
-    assert np.max(np.abs(ours - ref.y.T)) < 1e-7
 
 
 @pytest.mark.parametrize('kwargs, name', [

@@ -54,29 +54,29 @@ def _solve_open_loop(ocp: Any, params: dict[str, Any]):
                      factory.volume_cap(params) or math.inf)
 
 
-def run(args: argparse.Namespace) -> int:
-    """One open-loop solve from the initial state, or a convergence study over N."""
+def _convergence(params: dict[str, Any], args: argparse.Namespace, v_hat: float) -> None:
+    """Cost, fidelity and solve time of the open-loop solve for N = 4, 6, …, 40."""
+    rows = []
+    for n in range(4, 41, 2):
+        ocp = _ocp_for(params, args, n_nodes=n)
+        plan = _solve_open_loop(ocp, params)
+        rows.append({'n_nodes': n, 'epsilon': ocp.epsilon,
+                     'condition_number': ocp.condition_number, 'cost': plan.cost,
+                     'fidelity_ml': plan.fidelity_ml(v_hat),
+                     'solve_time_ms': plan.solve_time_s * 1e3})
+    if args.json:
+        print(json.dumps(jsonable({'scenario': params['scenario.name'], 'rows': rows})))
+        return
+    print(f"{'N':>4} {'epsilon':>9} {'cond(Phi)':>10} {'cost':>12} {'fidelity_mL':>12} "
+          f"{'solve_ms':>9}")
+    for r in rows:
+        print(f"{r['n_nodes']:>4} {r['epsilon']:>9.4f} {r['condition_number']:>10.2e} "
+              f"{r['cost']:>12.7f} {r['fidelity_ml']:>12.3e} {r['solve_time_ms']:>9.3f}")
+
+
+def _single(params: dict[str, Any], args: argparse.Namespace, v_hat: float) -> None:
+    """One open-loop solve: the plan on a 601-point grid, its checks and settings."""
     from fluid_ros.ocp.rbf_galerkin import fine_grid_bound_violation
-    params = load_params(args.scenario, args.set)
-    v_hat = params['rhc.hemorrhage_estimate_ml_min']
-    if args.convergence:
-        rows = []
-        for n in range(4, 41, 2):
-            ocp = _ocp_for(params, args, n_nodes=n)
-            plan = _solve_open_loop(ocp, params)
-            rows.append({'n_nodes': n, 'epsilon': ocp.epsilon,
-                         'condition_number': ocp.condition_number, 'cost': plan.cost,
-                         'fidelity_ml': plan.fidelity_ml(v_hat),
-                         'solve_time_ms': plan.solve_time_s * 1e3})
-        if args.json:
-            print(json.dumps(jsonable({'scenario': params['scenario.name'], 'rows': rows})))
-        else:
-            print(f"{'N':>4} {'epsilon':>9} {'cond(Phi)':>10} {'cost':>12} {'fidelity_mL':>12} "
-                  f"{'solve_ms':>9}")
-            for r in rows:
-                print(f"{r['n_nodes']:>4} {r['epsilon']:>9.4f} {r['condition_number']:>10.2e} "
-                      f"{r['cost']:>12.7f} {r['fidelity_ml']:>12.3e} {r['solve_time_ms']:>9.3f}")
-        return 0
     ocp = _ocp_for(params, args)
     plan = _solve_open_loop(ocp, params)
     m = ocp.model
@@ -93,11 +93,18 @@ def run(args: argparse.Namespace) -> int:
            'solve_time_ms': plan.solve_time_s * 1e3}
     if args.json:
         print(json.dumps(jsonable(out)))
-    else:
-        d = out['transcription']
-        volume = plan.mean_rate_ml_min(0.0, t[-1]) * t[-1]
-        print(f"cost {plan.cost:.6f}  fidelity {out['fidelity_ml']:.3e} mL  "
-              f"BV(T) {out['bv_pred_ml'][-1]:.1f} mL  volume {volume:.0f} mL")
-        print(f"rbf {d['rbf']}  nodes {d['node_family']} N={d['n_nodes']}  "
-              f"eps {d['epsilon']:.4f}  cond {d['condition_number']:.2e}  solver {d['solver']}")
+        return
+    d = out['transcription']
+    volume = plan.mean_rate_ml_min(0.0, t[-1]) * t[-1]
+    print(f"cost {plan.cost:.6f}  fidelity {out['fidelity_ml']:.3e} mL  "
+          f"BV(T) {out['bv_pred_ml'][-1]:.1f} mL  volume {volume:.0f} mL")
+    print(f"rbf {d['rbf']}  nodes {d['node_family']} N={d['n_nodes']}  "
+          f"eps {d['epsilon']:.4f}  cond {d['condition_number']:.2e}  solver {d['solver']}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """One open-loop solve from the initial state, or a convergence study over N."""
+    params = load_params(args.scenario, args.set)
+    v_hat = params['rhc.hemorrhage_estimate_ml_min']
+    (_convergence if args.convergence else _single)(params, args, v_hat)
     return 0

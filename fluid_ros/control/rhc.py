@@ -89,6 +89,8 @@ class RecedingHorizonController(Controller):
         return falling and self.target_bv_ml - self.observer.bv_ml > self.urgency_deficit_ml
 
     def _compute(self, t_min: float, g: GateResult, infused_volume_ml: float) -> Decision:
+        # Long (43 lines) on purpose: the control law in the order of the paper's Sec. II, each
+        # fallback next to the step it guards.
         if self._t_last is not None:            # propagate the estimate under what was applied
             self.observer.predict(self.applied_rate_ml_min - self.v_ff)
         self._t_last = t_min

@@ -49,6 +49,8 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
     Serialised with rosbags' ROS 2 Kilted typestore (byte-identical CDR to rclpy's);
     log times are sim time, t = 0 at the session start.
     """
+    # Long (57 lines) on purpose: one message per topic per period, in the order a recorder
+    # receives them; the two writers are closures over the bag.
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_KILTED)
     T = ts.types

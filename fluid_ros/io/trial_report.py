@@ -92,6 +92,7 @@ def volume_scatter(figs: Mapping[str, Any], pair: list[str], path: Path) -> str:
 def write(result: Mapping[str, Any], figs: Mapping[str, Any], target_bv_ml: float,
           h_min: float, out: Path) -> Path:
     """bands.png, metrics.png, volume.png and report.html (images embedded)."""
+    # Long (51 lines) on purpose: one HTML page, section by section.
     imgs = [('BV and dose bands', bands_figure(figs, target_bv_ml, h_min, out / 'bands.png')),
             ('Key metrics', boxes_figure(figs, out / 'metrics.png'))]
     pair = result.get('paired_controllers')

@@ -9,10 +9,8 @@ through ``controller/target_request`` from the authorised source (graph.TARGET_S
 
 from __future__ import annotations
 
-import contextlib
-import os
 import sys
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -257,25 +255,6 @@ class FluidNode(Node):
 
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
-
-
-@contextlib.contextmanager
-def probe(domain: int, name: str = 'probe',
-          namespace: str | None = None) -> Iterator[tuple[Node, SingleThreadedExecutor]]:
-    """A private rclpy context + node on ``domain`` (loopback only): tests, benchmarks."""
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(graph.FASTDDS_PROFILE))
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    node = rclpy.create_node(name, namespace=namespace, context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    try:
-        yield node, ex
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
 
 
 MAX_TAKE_ERRORS = 10      # in a row: then the middleware is broken, not one message

@@ -143,6 +143,7 @@ def _finite(where: str, v: Any) -> float:
 
 def parse(tree: Any, source: str = '<cohort>') -> Cohort:
     """Validate a loaded cohort file; every error names the field."""
+    # Long (50 lines) on purpose: one pass over a cohort file, each key checked where it is read.
     if not isinstance(tree, Mapping) or set(tree) != {'cohort'} or \
             not isinstance(tree['cohort'], Mapping):
         raise ParameterError(f'{source}: expected one top-level mapping "cohort"')

@@ -55,6 +55,8 @@ def compute(t_min: Sequence[float], true_bv_ml: Sequence[float], delivered_ml_mi
     QP assembly, solve, verification, plan); ``solve_time_s``: the solver call alone,
     reported only for a controller that solves something (the RHC).
     """
+    # Long (47 lines) on purpose: every metric of a run from the same arrays, in the order of
+    # msg_docs.
     t = np.asarray(t_min, dtype=float)
     bv = np.asarray(true_bv_ml, dtype=float)
     u = np.asarray(delivered_ml_min, dtype=float)

@@ -149,6 +149,8 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
 
     At most ``max_in_flight`` patients are queued at once, so memory stays flat in N.
     """
+    # Long (50 lines) on purpose: submission, journal and retry of a trial's patients share one
+    # bounded window of futures.
     out.mkdir(parents=True, exist_ok=True)
     path = out / JOURNAL
     done = repair_journal(path)
@@ -260,22 +262,80 @@ class Bands:
         return out
 
 
+class _Tally:
+    """One controller's counts, metric values and percentile bands over a trial."""
+
+    COUNTS = ('completed', 'failed_patients', 'failed_solves', 'backup_solves',
+              'bound_violations', 'within_2', 'within_5', 'reachable', 'within_2_reachable',
+              'overshoot_gt5')
+
+    def __init__(self) -> None:
+        self.k = dict.fromkeys(self.COUNTS, 0)
+        self.vals: dict[str, list[float]] = {m: [] for m in METRICS}
+        self.bands = (Bands(1500.0, 8000.0, 5.0), Bands(0.0, 1000.0, 0.5))
+
+    def add(self, r: dict[str, Any], reachable: bool | None) -> bool:
+        """Count one patient's result; False if it failed (no metrics then)."""
+        k = self.k
+        if r['status'] == 'failed':
+            k['failed_patients'] += 1
+            return False
+        k['completed'] += 1
+        k['failed_solves'] += r.get('failed_solves', 0)
+        k['backup_solves'] += r.get('backup_solves', 0)
+        k['bound_violations'] += int(r.get('bound_violations') or 0)
+        err = abs(r['final_error_pct'])
+        k['within_2'] += err <= 2.0
+        k['within_5'] += err <= 5.0
+        k['overshoot_gt5'] += (r.get('overshoot_pct') or 0.0) > 5.0
+        if reachable:
+            k['reachable'] += 1
+            k['within_2_reachable'] += err <= 2.0
+        for m in METRICS:
+            v = r.get(m)
+            self.vals[m].append(float('nan') if v is None else float(v))
+        self.bands[0].add(r['bv_ml'])
+        self.bands[1].add(r['rate_ml_min'])
+        return True
+
+    def result(self) -> dict[str, Any]:
+        """This controller's entry of trial.json."""
+        k = self.k
+        done = max(1, k['completed'])
+        return {'completed': k['completed'], 'failed_patients': k['failed_patients'],
+                'failed_solves': k['failed_solves'], 'backup_solves': k['backup_solves'],
+                'bound_violations': k['bound_violations'],
+                'within_2pct_final': k['within_2'] / done,
+                'within_5pct_final': k['within_5'] / done,
+                'reachable_patients': k['reachable'],
+                'within_2pct_final_reachable': k['within_2_reachable'] / max(1, k['reachable']),
+                'overshoot_above_5pct': k['overshoot_gt5'] / done,
+                'metrics': {m: quantiles(self.vals[m]) for m in METRICS}}
+
+
+def _csv_row(rec: dict[str, Any], c: str, r: dict[str, Any], param_keys: list[str]) -> list:
+    return [rec['patient'], c, r['status'], r.get('reason', ''), rec.get('reachable'),
+            *[json.dumps(rec['params'][k]) if isinstance(rec['params'][k], list)
+              else rec['params'][k] for k in param_keys],
+            r.get('failed_solves', 0), *[r.get(m) for m in METRICS]]
+
+
 def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
               controllers: Sequence[str], wall_s: float,
               csv_path: Path | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Stream the journal once: patients.csv, the trial.json dict, and the figure data."""
+    """Stream the journal once: patients.csv, the trial.json dict, and the figure data.
+
+    One pass (a trial can be larger than memory): each patient's rows and every tally.
+    The paired differences are the first controller minus the second, per patient.
+    """
+    # Long (49 lines) on purpose: the one pass writes the rows and feeds the tallies.
     import csv
-    vals: dict[str, dict[str, list[float]]] = {c: {m: [] for m in METRICS} for c in controllers}
+    tally = {c: _Tally() for c in controllers}
     paired: dict[str, list[float]] = {m: [] for m in METRICS}
     volume_pairs: list[tuple[float, float]] = []
-    counts = {c: {'completed': 0, 'failed_patients': 0, 'failed_solves': 0, 'backup_solves': 0,
-                  'bound_violations': 0, 'within_2': 0, 'within_5': 0, 'reachable': 0,
-                  'within_2_reachable': 0, 'overshoot_gt5': 0} for c in controllers}
-    bands = {c: (Bands(1500.0, 8000.0, 5.0), Bands(0.0, 1000.0, 0.5)) for c in controllers}
     param_keys: list[str] | None = None
-    csv_path = csv_path or out / 'patients.csv'
     seen = 0
-    with csv_path.open('w', newline='', encoding='utf-8') as fh:
+    with (csv_path or out / 'patients.csv').open('w', newline='', encoding='utf-8') as fh:
         w = csv.writer(fh)
         for rec in journal_in_patient_order(out / JOURNAL):
             seen += 1
@@ -283,65 +343,30 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
                 param_keys = sorted(rec['params'])
                 w.writerow(['patient', 'controller', 'status', 'reason', 'target_reachable',
                             *param_keys, 'failed_solves', *METRICS])
-            first = {}
+            ok = {}
             for c in controllers:
                 r = rec['results'].get(c, {'status': 'failed', 'reason': 'missing'})
-                w.writerow([rec['patient'], c, r['status'], r.get('reason', ''),
-                            rec.get('reachable'),
-                            *[json.dumps(rec['params'][k]) if isinstance(rec['params'][k], list)
-                              else rec['params'][k] for k in param_keys],
-                            r.get('failed_solves', 0), *[r.get(m) for m in METRICS]])
-                k = counts[c]
-                if r['status'] == 'failed':
-                    k['failed_patients'] += 1
-                    continue
-                k['completed'] += 1
-                k['failed_solves'] += r.get('failed_solves', 0)
-                k['backup_solves'] += r.get('backup_solves', 0)
-                k['bound_violations'] += int(r.get('bound_violations') or 0)
-                err = abs(r['final_error_pct'])
-                k['within_2'] += err <= 2.0
-                k['within_5'] += err <= 5.0
-                k['overshoot_gt5'] += (r.get('overshoot_pct') or 0.0) > 5.0
-                if rec.get('reachable'):
-                    k['reachable'] += 1
-                    k['within_2_reachable'] += err <= 2.0
+                w.writerow(_csv_row(rec, c, r, param_keys))
+                if tally[c].add(r, rec.get('reachable')):
+                    ok[c] = r
+            if len(controllers) >= 2 and controllers[0] in ok and controllers[1] in ok:
+                a, b = ok[controllers[0]], ok[controllers[1]]
                 for m in METRICS:
-                    v = r.get(m)
-                    vals[c][m].append(float('nan') if v is None else float(v))
-                    first[m] = first.get(m, {})
-                    first[m][c] = v
-                bands[c][0].add(r['bv_ml'])
-                bands[c][1].add(r['rate_ml_min'])
-            if len(controllers) >= 2:
-                a, b = controllers[0], controllers[1]
-                for m in METRICS:
-                    pair = first.get(m, {})
-                    if pair.get(a) is not None and pair.get(b) is not None:
-                        paired[m].append(float(pair[a]) - float(pair[b]))
-                        if m == 'total_volume_ml':
-                            volume_pairs.append((float(pair[a]), float(pair[b])))
+                    if a.get(m) is not None and b.get(m) is not None:
+                        paired[m].append(float(a[m]) - float(b[m]))
+                if a.get('total_volume_ml') is not None and b.get('total_volume_ml') is not None:
+                    volume_pairs.append((float(a['total_volume_ml']), float(b['total_volume_ml'])))
     result: dict[str, Any] = {'cohort': cohort_name, 'patients': n_patients, 'seed': seed,
                               'wall_s': wall_s, 'recorded_patients': seen,
-                              'controllers': {}, 'paired': {}}
-    for c in controllers:
-        k = counts[c]
-        done = max(1, k['completed'])
-        result['controllers'][c] = {
-            'completed': k['completed'], 'failed_patients': k['failed_patients'],
-            'failed_solves': k['failed_solves'], 'backup_solves': k['backup_solves'],
-            'bound_violations': k['bound_violations'],
-            'within_2pct_final': k['within_2'] / done, 'within_5pct_final': k['within_5'] / done,
-            'reachable_patients': k['reachable'],
-            'within_2pct_final_reachable': k['within_2_reachable'] / max(1, k['reachable']),
-            'overshoot_above_5pct': k['overshoot_gt5'] / done,
-            'metrics': {m: quantiles(vals[c][m]) for m in METRICS}}
+                              'controllers': {c: t.result() for c, t in tally.items()},
+                              'paired': {}}
     if len(controllers) >= 2:
         result['paired_controllers'] = [controllers[0], controllers[1]]
         result['paired'] = {m: {'median_diff': quantiles(paired[m])['median'],
                                 'ci95': bootstrap_median_ci(paired[m], seed=seed)}
                             for m in METRICS}
-    figs = {'bands': {c: (bands[c][0].percentiles([5, 25, 50, 75, 95]),
-                          bands[c][1].percentiles([5, 25, 50, 75, 95])) for c in controllers},
-            'values': vals, 'volume_pairs': volume_pairs}
+    pct = [5, 25, 50, 75, 95]
+    figs = {'bands': {c: (t.bands[0].percentiles(pct), t.bands[1].percentiles(pct))
+                      for c, t in tally.items()},
+            'values': {c: t.vals for c, t in tally.items()}, 'volume_pairs': volume_pairs}
     return result, figs

@@ -248,6 +248,8 @@ class RbfGalerkinOcp:
         ū alone: N unknowns, box bounds at the nodes, linear bounds at the
         inner check points, û(−1) = u_prev and the volume integral.
         """
+        # Long (61 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
+        # its pieces only make sense together.
         n = self.settings.n_nodes
         self._u_scale = self.bounds.u_max_ml_min
         Sq, dSq = self.state_basis(self.tau_q), self.state_basis_dtau(self.tau_q)
@@ -356,6 +358,8 @@ class RbfGalerkinOcp:
         ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
         with u_prev for this solve; bounds, volume cap and dynamics stay.
         """
+        # Long (48 lines) on purpose: the per-step QP from the horizon terms, term by term as in
+        # the docstring's formula.
         w, vb0 = self.weights, self.model.V_B0_ml
         h, target = p[self.P_T] / 2.0, p[self.P_TARGET]
         T = self._horizon(float(h))
