@@ -4,7 +4,7 @@ Like for like: the same closed loop (paper scenario, exact patient, 60 one-minut
 the same bounds and weights, the same 60-min moving horizon (do-mpc's MPC has a fixed
 horizon); ours also in its shipped shrinking mode. Timed per step, wall clock:
 
-* ours: ``Controller.step`` whole (observer, QP assembly, solve, verification, plan);
+* ours: ``Controller.step`` whole (observer, QP set-up, solve, verification, plan);
 * do-mpc: ``MPC.make_step`` whole, with orthogonal collocation on the continuous model
   and with its discrete model (our exact ZOH of eq. 7).
 

@@ -1,4 +1,4 @@
-"""Regenerate config/*.yaml from fluid_ros.run.scenarios.SCHEMA (python scripts/gen_config.py)."""
+"""Regenerate config/*.yaml from fluid_ros.run.schema.SCHEMA (python scripts/gen_config.py)."""
 
 from pathlib import Path
 

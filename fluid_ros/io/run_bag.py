@@ -23,12 +23,12 @@ from fluid_ros.io.record_schema import (
     plan_array,
     step_array,
 )
-from fluid_ros.run import scenarios
+from fluid_ros.run import scenarios, schema
 
 
 def params_record(params: Mapping[str, Any]) -> dict[str, str]:
     """The ``fluid_ros`` MCAP metadata record: the run's effective parameters."""
-    return {'parameters_yaml': scenarios.render_yaml(scenarios.validate(dict(params)))}
+    return {'parameters_yaml': scenarios.render_yaml(schema.validate(dict(params)))}
 
 
 def params_from_bag(path: str | Path) -> dict[str, Any] | None:
@@ -39,7 +39,7 @@ def params_from_bag(path: str | Path) -> dict[str, Any] | None:
     if not recs or 'parameters_yaml' not in recs[0]:
         return None
     doc = yaml.safe_load(recs[0]['parameters_yaml'])
-    return scenarios.validate(scenarios.flatten(doc['/**']['ros__parameters']))
+    return schema.validate(schema.flatten(doc['/**']['ros__parameters']))
 
 
 def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,

@@ -1,6 +1,6 @@
 """What every fluid_ros node shares: QoS, topic names, parameters, diagnostics, main().
 
-Parameters are declared from ``fluid_ros.run.scenarios.SCHEMA`` (one schema for the
+Parameters are declared from ``fluid_ros.run.schema.SCHEMA`` (one schema for the
 simulator and the graph) with descriptors carrying unit, range and provenance.
 All of them are read-only once the node runs (``ParamSpec.read_only``): the core
 objects are built from them at start-up. The target BV changes at run time only

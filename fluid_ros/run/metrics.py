@@ -52,7 +52,7 @@ def compute(t_min: Sequence[float], true_bv_ml: Sequence[float], delivered_ml_mi
     ``t_min``/``true_bv_ml`` include the final sample; ``delivered_ml_min`` holds
     one rate per period and ``infused_ml`` the cumulative volume after each period.
     ``step_time_s``: the whole controller step per period (wall clock: gate, observer,
-    QP assembly, solve, verification, plan); ``solve_time_s``: the solver call alone,
+    QP set-up, solve, verification, plan); ``solve_time_s``: the solver call alone,
     reported only for a controller that solves something (the RHC).
     """
     # Long (47 lines) on purpose: every metric of a run from the same arrays, in the order of
