@@ -12,18 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from fluid_ros import graph
-from fluid_ros.cli.common import (
-    controllers,
-    controllers_argument,
-    domain_id,
-    load_params,
-    out_dir,
-    print_summary,
-    scenario_arguments,
-    truth_and_model,
-    write_json,
-    write_report,
-)
+from fluid_ros.cli import common
 from fluid_ros.errors import ParameterError
 from fluid_ros.graph import launcher
 from fluid_ros.run import factory, schema
@@ -34,13 +23,13 @@ HELP = 'the ROS 2 node graph, one loop per controller'
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of this verb (mode and pump choices are the schema's)."""
     spec = schema.SPEC_BY_NAME
-    scenario_arguments(p)
-    controllers_argument(p, f"comma list of {','.join(graph.CONTROLLER_NODE)}")
+    common.scenario_arguments(p)
+    common.controllers_argument(p, f"comma list of {','.join(graph.CONTROLLER_NODE)}")
     p.add_argument('--mode', choices=spec['graph.mode'].choices, default=None,
                    help='lockstep (deterministic, default) or paced at --rate')
     p.add_argument('--rate', type=float, default=None, help='paced: real-time factor')
     p.add_argument('--out', default='out/launch', help='output directory')
-    p.add_argument('--domain-id', type=domain_id, default=None,
+    p.add_argument('--domain-id', type=common.domain_id, default=None,
                    help='ROS_DOMAIN_ID 0-101 (default: $ROS_DOMAIN_ID or a fresh one)')
     p.add_argument('--pump', choices=spec['pump.backend'].choices, default=None,
                    help="pump backend (default: the scenario's pump.backend)")
@@ -65,8 +54,8 @@ def _params(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
         over.append(f'graph.real_time_factor={args.rate}')
     if args.pump == 'serial':
         over += ['pump.backend=serial', f'pump.port={args.port or ""}']
-    params = load_params(args.scenario, over)
-    names = controllers(args.controllers)
+    params = common.load_params(args.scenario, over)
+    names = common.controllers(args.controllers)
     variants = [c for c in names if c not in graph.CONTROLLER_NODE]
     if variants:
         raise ParameterError(f'--controllers: {", ".join(variants)} run in-process only; in the '
@@ -113,7 +102,7 @@ def _summarise(params: dict[str, Any], names: list[str], out: Path, wall: float,
     from fluid_ros.io import records
     summary: dict[str, Any] = {'scenario': params['scenario.name'],
                                'seed': params['sensor.seed'], 'mode': params['graph.mode'],
-                               'wall_time_s': wall, **truth_and_model(params),
+                               'wall_time_s': wall, **common.truth_and_model(params),
                                'controllers': {}}
     series = {}
     n_steps = round(params['scenario.duration_min'] / params['scenario.control_period_min'])
@@ -128,20 +117,20 @@ def _summarise(params: dict[str, Any], names: list[str], out: Path, wall: float,
         if not rec.complete or len(rec.steps) != n_steps:
             bad.append(f'{c}: incomplete recording ({len(rec.steps)} of {n_steps} step records'
                        f'{"" if rec.complete else ", no session end"})')
-    write_json(out / 'summary.json', summary)
+    common.write_json(out / 'summary.json', summary)
     if series:
-        write_report(series, params, out)
+        common.write_report(series, params, out)
     return summary
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the node graph (one loop per controller), wait for the session, summarise."""
     params, names = _params(args)
-    out = out_dir(args.out)
+    out = common.out_dir(args.out)
     wall, bad = _run_graph(args, params, names, out)
     summary = _summarise(params, names, out, wall, bad)
     if summary['controllers']:
-        print_summary(summary)
+        common.print_summary(summary)
     print(f'wall time {wall:.2f} s; wrote {out}/summary.json, trajectory.csv, figure.png; '
           f'bags in {out}/<controller>/bag')
     for b in bad:

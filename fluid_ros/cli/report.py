@@ -6,15 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from fluid_ros.cli.common import (
-    bag_dirs,
-    out_dir,
-    params_for,
-    print_summary,
-    truth_and_model,
-    write_json,
-    write_report,
-)
+from fluid_ros.cli import common
 from fluid_ros.io.bag import BagError
 
 HELP = 'metrics and figure from bags'
@@ -30,11 +22,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Summary metrics, trajectory.csv and the figure from recorded bags (graph or in-process)."""
     from fluid_ros.io import records
-    bags = bag_dirs(args.bags)
-    out = out_dir(args.out)
-    params = params_for(bags[0], args.params)
+    bags = common.bag_dirs(args.bags)
+    out = common.out_dir(args.out)
+    params = common.params_for(bags[0], args.params)
     summary: dict[str, Any] = {'scenario': params['scenario.name'], 'seed': params['sensor.seed'],
-                               'bags': [str(b) for b in bags], **truth_and_model(params),
+                               'bags': [str(b) for b in bags], **common.truth_and_model(params),
                                'controllers': {}}
     series = {}
     for b in bags:
@@ -47,8 +39,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f'fluid-ros report: WARNING {b}: incomplete recording ({ns}: no session '
                       f'end); metrics over the {len(rec.steps) - 1} periods recorded',
                       file=sys.stderr)
-    write_json(out / 'summary.json', summary)
-    write_report(series, params, out)
-    print_summary(summary)
+    common.write_json(out / 'summary.json', summary)
+    common.write_report(series, params, out)
+    common.print_summary(summary)
     print(f'wrote {out}/summary.json, trajectory.csv, figure.png')
     return 0

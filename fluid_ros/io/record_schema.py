@@ -15,13 +15,12 @@ from typing import Any, Mapping
 import numpy as np
 
 from fluid_ros import graph
-from fluid_ros.control.controller import DEGRADED, FALLBACK, STATUS_CODE, Decision
-
-# DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
-
+from fluid_ros.control.controller import DEGRADED, FALLBACK, OK, STATUS_CODE, Decision
 
 # DiagnosticStatus levels (diagnostic_msgs), here so the core needs no ROS import.
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
+# a decision's status as a health level (the controller node's heartbeat and its events)
+STATUS_LEVEL = {OK: LEVEL_OK, DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}
 
 
 # ----- the run's records: std_msgs/Float64MultiArray, one labelled dimension per field -----
@@ -95,8 +94,8 @@ def decision_event(dec: Decision) -> tuple[int, str] | None:
     """(level, message) of the health event a decision raises: None if it gives no reason."""
     if not dec.reasons:
         return None
-    level = {DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}.get(dec.status, LEVEL_OK)
-    return level, f'{dec.status} at t={dec.t_min:g} min: ' + '; '.join(dec.reasons)
+    message = f'{dec.status} at t={dec.t_min:g} min: ' + '; '.join(dec.reasons)
+    return STATUS_LEVEL.get(dec.status, LEVEL_ERROR), message
 
 
 def estimate_array(dec: Decision) -> tuple[Layout, list[float]] | None:

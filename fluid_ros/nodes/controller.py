@@ -164,7 +164,7 @@ class ControllerNode(c.FluidNode):
             self.diagnose(bytes([event[0]]), event[1])
 
     def health(self) -> tuple[bytes, str, dict]:
-        level = {'degraded': c.WARN, 'fallback': c.ERROR}.get(self.last_status, c.OK)
+        level = bytes([record_schema.STATUS_LEVEL.get(self.last_status, record_schema.LEVEL_OK)])
         return level, f'step {self.k} of {self.n_steps}; last decision {self.last_status}', {}
 
     def tick(self) -> None:

@@ -28,14 +28,12 @@ class PumpLimits:
     volume_cap_ml: float | None = None
     resolution_ml_min: float = 0.1
     safe_rate_ml_min: float = 0.0
-    command_timeout_s: float = 5.0
 
     def __post_init__(self) -> None:
         require_range('pump.u_max_ml_min', self.u_max_ml_min, 0.0, 1000.0, lo_open=True)
         require_range('pump.u_min_ml_min', self.u_min_ml_min, 0.0, self.u_max_ml_min)
         require_range('pump.resolution_ml_min', self.resolution_ml_min, 0.0, 10.0)
         require_range('pump.safe_rate_ml_min', self.safe_rate_ml_min, 0.0, self.u_max_ml_min)
-        require_range('pump.command_timeout_s', self.command_timeout_s, 0.0, 3600.0, lo_open=True)
         if self.volume_cap_ml is not None:
             require_range('pump.volume_cap_ml', self.volume_cap_ml, 0.0, 20000.0, lo_open=True)
 

@@ -74,8 +74,7 @@ def pump_limits(p: P) -> PumpLimits:
     """The pump's own limits."""
     return PumpLimits(u_max_ml_min=p['pump.u_max_ml_min'], u_min_ml_min=p['pump.u_min_ml_min'],
                       volume_cap_ml=volume_cap(p), resolution_ml_min=p['pump.resolution_ml_min'],
-                      safe_rate_ml_min=p['pump.safe_rate_ml_min'],
-                      command_timeout_s=p['pump.command_timeout_s'])
+                      safe_rate_ml_min=p['pump.safe_rate_ml_min'])
 
 
 def command_watchdog(p: P) -> CommandWatchdog:
