@@ -44,7 +44,7 @@ def in_process_s(params) -> float:
 def lockstep_once(tmp: Path, spawn: str) -> tuple[float, float, dict[str, float]]:
     """One ``fluid-ros launch`` of both loops: (process wall [s], spawn-to-stop [s], sessions)."""
     d = graph.random_domain_id()
-    out = tmp / f'lock{d}-{spawn}'
+    out = Path(tempfile.mkdtemp(prefix=f'lock-{spawn}-', dir=tmp)) / 'run'   # never reused
     t0 = time.perf_counter()
     r = fluid_ros(['launch', '--scenario', 'paper', '--controllers', 'rhc,pid',
                    '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d),
