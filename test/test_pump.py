@@ -6,7 +6,7 @@ from fluid_ros.errors import ParameterError
 from fluid_ros.pump.safety import CommandWatchdog, PumpLimits, PumpSafety, wall_ceiling_s
 
 LIM = PumpLimits(u_max_ml_min=58.3, volume_cap_ml=100.0, resolution_ml_min=0.1,
-                 safe_rate_ml_min=1.0, command_timeout_s=5.0)
+                 safe_rate_ml_min=1.0)
 
 
 @pytest.mark.parametrize('cmd', [math.nan, math.inf, -math.inf, -5.0, None, 'x', True])
@@ -91,8 +91,15 @@ def test_measured_rate_above_u_max_beyond_stated_accuracy_is_a_fault():
 
 @pytest.mark.parametrize('kw', [{'u_max_ml_min': 0.0}, {'u_max_ml_min': math.nan},
                                 {'u_max_ml_min': 10.0, 'safe_rate_ml_min': 11.0},
-                                {'u_max_ml_min': 10.0, 'command_timeout_s': 0.0},
+                                {'u_max_ml_min': 10.0, 'resolution_ml_min': -0.1},
                                 {'u_max_ml_min': 10.0, 'volume_cap_ml': -1.0}])
 def test_bad_limits_rejected(kw):
     with pytest.raises(ParameterError):
         PumpLimits(**kw)
+
+
+@pytest.mark.parametrize('ceiling_s', [0.0, -1.0, math.nan])
+def test_a_watchdog_without_a_positive_wall_ceiling_is_refused(ceiling_s):
+    """pump.command_timeout_s is the watchdog's wall ceiling: it must be a positive time."""
+    with pytest.raises(ParameterError, match='pump.command_timeout_s'):
+        CommandWatchdog(3.0, 1.0, ceiling_s)

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from fluid_ros import graph
+from fluid_ros.errors import ParameterError
 from fluid_ros.run import scenarios, schema
 
 SPAWN_MODES = ('fork', 'exec')
@@ -94,7 +95,7 @@ class Spawner:
 
     def __init__(self, mode: str, exes: Sequence[str], env: Mapping[str, str]) -> None:
         if mode not in SPAWN_MODES:
-            raise scenarios.ParameterError(f'spawn: {mode!r} is not one of {SPAWN_MODES}')
+            raise ParameterError(f'spawn: {mode!r} is not one of {SPAWN_MODES}')
         self.mode = mode
         if mode == 'fork':
             self._ctx = multiprocessing.get_context('forkserver')
@@ -119,6 +120,9 @@ class Spawner:
                     cmd, env=dict(env), stdout=fh, stderr=subprocess.STDOUT,
                     start_new_session=True)
         else:
+            # the same command line, run in the fork: [python, -m, fluid_ros.nodes, EXE, args…]
+            if cmd[1:3] != ['-m', 'fluid_ros.nodes']:
+                raise ValueError(f'not a node command line: {cmd[:4]}')
             exe, argv = cmd[3], [cmd[0]] + cmd[4:]
             process = self._ctx.Process(target=_forked_node, name=name,
                                         args=(exe, argv, dict(env), str(log)))
@@ -171,7 +175,7 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
         try:
             graph.check_domain_id(env['ROS_DOMAIN_ID'])
         except ValueError as exc:
-            raise scenarios.ParameterError(f'ROS_DOMAIN_ID: {exc}') from None
+            raise ParameterError(f'ROS_DOMAIN_ID: {exc}') from None
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(graph.FASTDDS_PROFILE))
     from fluid_ros import blas
