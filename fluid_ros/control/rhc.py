@@ -37,7 +37,7 @@ from fluid_ros.patient.physiology import BighamianModel
 
 
 class RecedingHorizonController(Controller):
-    """RBF-Galerkin RHC for fluid dosing."""
+    """Receding-horizon controller for fluid dosing on any transcription of the OCP."""
 
     name = 'rhc'
 

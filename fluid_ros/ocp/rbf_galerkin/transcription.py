@@ -52,9 +52,9 @@ from fluid_ros.ocp.rbf_galerkin.plan import Plan
 from fluid_ros.patient.physiology import BighamianModel, gauss_legendre
 
 FloatArray = NDArray[np.float64]
-# Gauss–Legendre rule for a plan's mean rate over one period (computed once: it was 0.17 ms
-# of every RHC step)
-_GL16 = np.polynomial.legendre.leggauss(16)
+# points of the Gauss–Legendre rule of a plan's mean rate over one period (the rule is
+# cached by physiology.gauss_legendre: recomputing it was 0.17 ms of every RHC step)
+MEAN_RATE_GAUSS_POINTS = 16
 
 
 @dataclass(frozen=True)
@@ -185,7 +185,7 @@ class RbfGalerkinOcp:
             if b_min is None:
                 t_rel, w = np.array([a_min]), np.ones(1)
             else:
-                s, w = _GL16
+                s, w = gauss_legendre(MEAN_RATE_GAUSS_POINTS)
                 t_rel, w = 0.5 * (b_min - a_min) * (s + 1.0) + a_min, 0.5 * w
             hit = (self.control_basis(2.0 * t_rel / horizon_min - 1.0), w)
             for arr in hit:
