@@ -50,12 +50,16 @@ class PidGains:
 
 
 def _plant_response(model: BighamianModel, h: float, omega: np.ndarray) -> np.ndarray:
-    """G(e^{jωh}) of the ZOH-discretised eq. (7), rate [mL/min] → BV [mL]."""
-    Phi, Gam = model.zoh(h)
+    """G(e^{jωh}) = [1 0] (zI − Φ)⁻¹ Γ of the ZOH-discretised eq. (7), rate [mL/min] → BV [mL].
+
+    Closed form of the 2×2 inverse (adjugate over determinant): a batched complex solve was
+    most of a cold design's frequency grid.
+    """
+    (p11, p12), (p21, p22) = model.zoh(h)[0]
+    g1, g2 = model.zoh(h)[1]
     z = np.exp(1j * np.asarray(omega, dtype=float) * h)
-    lhs = z[:, None, None] * np.eye(2)[None] - Phi[None]
-    rhs = np.broadcast_to(Gam.astype(complex), (z.size, 2))[..., None]
-    return np.linalg.solve(lhs, rhs)[:, 0, 0]
+    zp22 = z - p22
+    return (zp22 * g1 + p12 * g2) / ((z - p11) * zp22 - p12 * p21)
 
 
 def _pid_response(kp: float, ki: float, kd: float, n_filter: float, h: float,
@@ -145,7 +149,8 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
         f_lo = np.where(left, f_lo, f_mid)
     log_ti = 0.5 * (lo + hi)
     is_root = bracketed & (np.abs(phase_err(log_ti)) < 1e-6)
-    for wc, gp, lt in zip(wcs[is_root], gps[is_root], log_ti[is_root]):
+    # the fastest design that meets both targets: from the highest ω_c down, the first pass
+    for wc, gp, lt in zip(wcs[is_root][::-1], gps[is_root][::-1], log_ti[is_root][::-1]):
         ti = math.exp(lt)
         c = _pid_response(1.0, 1.0 / ti, ti / ti_td_ratio, n_filter, h, np.array([wc]))[0]
         kp = 1.0 / abs(c * gp)
@@ -155,6 +160,7 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
         _, _, _, ms, _, pm = _loop(model, gains, h)      # the gain margin only for the pick
         if ms <= ms_max and abs(pm - phase_margin_deg) < 1.0:
             best = gains
+            break
     if best is None:
         raise ParameterError('pid: no design meets the phase margin and Ms targets')
     return best, margins(model, best, h)
