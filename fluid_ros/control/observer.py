@@ -57,6 +57,7 @@ class BloodVolumeObserver:
         self.R = max(sigma, 0.1) ** 2
         self.H = np.zeros((1, n))
         self.H[0, 0] = 1.0
+        self._F_T, self._I = self.F.T.copy(), np.eye(n)     # per-step constants
         self.z = np.zeros(n)
         self.z[:2] = np.asarray(x0, dtype=float)
         d0 = require_range('observer.disturbance_prior_sigma_ml_min', d0_sigma_ml_min, 0, 1e3)
@@ -88,7 +89,7 @@ class BloodVolumeObserver:
     def predict(self, w_ml_min: float) -> None:
         """Propagate one period under the known net rate w = u − v̂_ff [mL/min]."""
         self.z = self.F @ self.z + self.G * float(w_ml_min)
-        self.P = self.F @ self.P @ self.F.T + self.Q
+        self.P = self.F @ self.P @ self._F_T + self.Q
 
     def update(self, z_ml: float) -> float:
         """Fuse one measured BV [mL]; returns the innovation [mL]."""
@@ -98,7 +99,7 @@ class BloodVolumeObserver:
         self.z = self.z + K * innov
         # Joseph form: stays symmetric positive semidefinite. H = [1 0 …], so K Hᵀ only
         # has its first column: I − K H is the identity less K in column 0.
-        IKH = np.eye(self.z.size)
+        IKH = self._I.copy()
         IKH[:, 0] -= K
         self.P = IKH @ self.P @ IKH.T + self.R * (K[:, None] * K[None, :])
         return innov

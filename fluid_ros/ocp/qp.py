@@ -68,7 +68,9 @@ class DaqpSolver:
 
     def __init__(self, n: int) -> None:
         self.n = n
-        self._models: OrderedDict[Any, tuple[Any, NDArray[np.int32]]] = OrderedDict()
+        # key → (workspace, which rows are equalities, DAQP's constraint types)
+        self._models: OrderedDict[Any, tuple[Any, NDArray[np.bool_], NDArray[np.int32]]] = \
+            OrderedDict()
         self._a: FloatArray | None = None
         self._active: NDArray[np.int32] | None = None
         self._stats: dict[str, Any] = {}
@@ -76,48 +78,62 @@ class DaqpSolver:
     def __call__(self, h: FloatArray, g: FloatArray, a: FloatArray, lba: FloatArray,
                  uba: FloatArray, lbx: FloatArray, ubx: FloatArray,
                  x0: FloatArray | None = None, key: Any = None,
-                 lo: FloatArray | None = None, hi: FloatArray | None = None,
                  **_warm: Any) -> dict[str, Any]:
-        # DAQP's bounds: simple bounds first, then the rows of A (given stacked, or built)
-        bl = np.concatenate([lbx, lba]) if lo is None else lo
-        bu = np.concatenate([ubx, uba]) if hi is None else hi
-        sense = self._sense(bl, bu)
+        """CasADi's conic signature; :meth:`solve_stacked` with the bounds stacked."""
+        return self.solve_stacked(h, np.array(g, dtype=np.float64), a,
+                                  np.concatenate([lbx, lba]), np.concatenate([ubx, uba]), key,
+                                  cold=x0 is None)
+
+    def solve_stacked(self, h: FloatArray | None, g: FloatArray, a: FloatArray,
+                      lo: FloatArray, hi: FloatArray, key: Any = None,
+                      cold: bool = False) -> dict[str, Any]:
+        """Solve with DAQP's bounds layout: [x; Ax] between ``lo`` and ``hi``.
+
+        ``h`` is only read when the key has no workspace yet (None: the caller knows it
+        has one). ``cold``: no active set and a fresh workspace for the key.
+        """
+        eq = lo == hi
         self._adopt(a)
-        if x0 is None:                  # cold: no active set, a fresh workspace
+        if cold:
             self._active = None
             self._models.pop(key, None)
-        warm = sense if self._active is None else np.maximum(sense, self._active)
         entry = self._models.get(key) if key is not None else None
-        if entry is None or entry[1].tobytes() != sense.tobytes():
-            model = self._setup(h, g, a, bu, bl, sense, warm, key)
+        if entry is None or entry[1].tobytes() != eq.tobytes():
+            if h is None:
+                raise ValueError('DAQP: no workspace for this key and no H to set one up')
+            sense = eq.astype(np.int32) * self.EQUALITY
+            model = self._setup(h, g, a, hi, lo, eq, sense, self._warm(sense), key)
         else:
-            model = entry[0]
+            model, _, sense = entry
             self._models.move_to_end(key)
-            model.update(f=np.array(g, dtype=np.float64), bupper=bu, blower=bl, sense=warm)
+            # g, lo and hi are fresh arrays per solve: DAQP may keep them (no copies)
+            model.update(f=g, bupper=hi, blower=lo, sense=self._warm(sense))
         x, fval, flag, info = model.solve()
         lam = np.asarray(info['lam'])
-        self._active = ((lam != 0.0) * self.ACTIVE + (lam < 0.0) * self.LOWER).astype(np.int32)
+        active = (lam != 0.0).astype(np.int32)          # ACTIVE
+        active[lam < 0.0] = self.ACTIVE + self.LOWER
+        self._active = active
         self._stats = {'success': flag >= 1, 'return_status': _DAQP_EXIT.get(flag, str(flag)),
                        'iter_count': info['iterations']}
         return {'x': x, 'cost': fval, 'lam_x': lam[:self.n], 'lam_a': lam[self.n:]}
 
+    def _warm(self, sense: NDArray[np.int32]) -> NDArray[np.int32]:
+        """The constraint types with the previous solve's active set marked (warm start)."""
+        return sense if self._active is None else np.maximum(sense, self._active)
+
     def _setup(self, h: FloatArray, g: FloatArray, a: FloatArray, bu: FloatArray,
-               bl: FloatArray, sense: NDArray[np.int32], warm: NDArray[np.int32],
-               key: Any) -> Any:
+               bl: FloatArray, eq: NDArray[np.bool_], sense: NDArray[np.int32],
+               warm: NDArray[np.int32], key: Any) -> Any:
         model = daqp.Model()
         model.settings = {'primal_tol': 1e-9}
         # DAQP takes writable C buffers; the transcription's H and A are read-only
         model.setup(np.array(h, dtype=np.float64, order='C'), np.array(g, dtype=np.float64),
                     np.array(a, dtype=np.float64, order='C'), bu, bl, warm)
         if key is not None:
-            self._models[key] = (model, sense)
+            self._models[key] = (model, eq, sense)
             if len(self._models) > self.MAX_MODELS:
                 self._models.popitem(last=False)
         return model
-
-    def _sense(self, bl: FloatArray, bu: FloatArray) -> NDArray[np.int32]:
-        """DAQP's constraint types: equality where the bounds coincide, else inequality."""
-        return (bl == bu).astype(np.int32) * self.EQUALITY
 
     def _adopt(self, a: FloatArray) -> None:
         """Another transcription (another A): no workspace and no active set applies."""
@@ -130,8 +146,9 @@ class DaqpSolver:
         if qp['key'] in self._models:
             return
         self._adopt(qp['a'])
-        sense = self._sense(qp['lo'], qp['hi'])
-        self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], sense, sense, qp['key'])
+        eq = qp['lo'] == qp['hi']
+        sense = eq.astype(np.int32) * self.EQUALITY
+        self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], eq, sense, sense, qp['key'])
 
     def stats(self) -> dict[str, Any]:
         """As ``casadi.Function.stats()``: success, return_status, iter_count."""
@@ -199,39 +216,38 @@ class VerifiedQp:
         of them, for CasADi) and key (what H depends on: DAQP keeps one factorisation
         per key).
         """
-        args: dict[str, Any] = {k: qp[k] for k in ('h', 'g', 'a', 'lba', 'uba', 'lbx', 'ubx')}
-        if warm_start and self._warm is not None:
-            args['x0'] = self._warm
-            args['lam_a0'], args['lam_x0'] = self._lam_a, self._lam_x
+        warm = warm_start and self._warm is not None
         solver = self.name
         try:
-            sol, x = self._solve_checked(self._fn, args, qp)
+            sol, x = self._solve_checked(self._fn, qp, warm)
         except SolverFailure as first:
             # A working set from a different problem (e.g. before the urgency rule changed
             # the cost) can exhaust qpOASES' recalculations: a cold retry; then the same QP
             # with IPOPT (interior point: no working set). Every answer is verified.
-            for k in ('x0', 'lam_a0', 'lam_x0'):
-                args.pop(k, None)
             try:
-                sol, x = self._solve_checked(self._fn, args, qp)
+                sol, x = self._solve_checked(self._fn, qp, False)
             except SolverFailure:
                 if self.name == 'ipopt':
                     raise
                 if self._backup is None:
                     self._backup = make_solver(self._a.shape[1], self._a.shape[0], 'ipopt')
-                sol, x = self._solve_checked(self._backup, args, qp)
+                sol, x = self._solve_checked(self._backup, qp, False)
                 solver = f'ipopt (after {first})'
         self._warm = x
-        self._lam_a = np.asarray(sol['lam_a']).ravel()
-        self._lam_x = np.asarray(sol['lam_x']).ravel()
+        self._lam_a, self._lam_x = sol['lam_a'], sol['lam_x']
         return x, float(sol['cost']), solver
 
-    def _solve_checked(self, fn: ca.Function | DaqpSolver, args: dict[str, Any],
-                       qp: dict[str, Any]) -> tuple[dict[str, Any], FloatArray]:
-        extra = ({k: qp[k] for k in ('key', 'lo', 'hi')} if isinstance(fn, DaqpSolver)
-                 else {})
+    def _solve_checked(self, fn: ca.Function | DaqpSolver, qp: dict[str, Any],
+                       warm: bool) -> tuple[dict[str, Any], FloatArray]:
         try:
-            sol = fn(**args, **extra)
+            if isinstance(fn, DaqpSolver):      # its own layout: no argument dict to build
+                sol = fn.solve_stacked(qp['h'], qp['g'], qp['a'], qp['lo'], qp['hi'],
+                                       qp['key'], cold=not warm)
+            else:
+                args = {k: qp[k] for k in ('h', 'g', 'a', 'lba', 'uba', 'lbx', 'ubx')}
+                if warm:
+                    args.update(x0=self._warm, lam_a0=self._lam_a, lam_x0=self._lam_x)
+                sol = fn(**args)
         except (RuntimeError, ValueError) as exc:   # some raise instead of flagging
             raise SolverFailure(f'{self.name}: {exc}') from exc
         x = np.asarray(sol['x']).ravel()
@@ -239,14 +255,17 @@ class VerifiedQp:
         return sol, x
 
     def verify(self, stats: dict[str, Any], x: FloatArray, qp: dict[str, Any]) -> None:
-        """Independent verification: plugins do not all flag failure reliably."""
+        """Independent verification: plugins do not all flag failure reliably.
+
+        [x; Ax] against the stacked bounds in one product for this structure's A. A NaN
+        or ±inf in x makes the worst violation NaN or inf, so one comparison catches both;
+        the message then says which.
+        """
         if not stats.get('success', False):
             raise SolverFailure(f"{self.name}: {stats.get('return_status', 'failed')}")
-        if not np.isfinite(x).all():
-            raise SolverFailure(f'{self.name}: non-finite solution')
-        # [x; Ax] against the stacked bounds (one product for this structure's A)
         g = self._c_all @ x if qp['a'] is self._a else np.concatenate([x, qp['a'] @ x])
-        lo, hi = qp['lo'], qp['hi']
-        viol = max(0.0, float((lo - g).max()), float((g - hi).max()))
-        if viol > VIOLATION_TOL:
+        viol = float(np.maximum(qp['lo'] - g, g - qp['hi']).max())
+        if not viol <= VIOLATION_TOL:
+            if not np.isfinite(x).all():
+                raise SolverFailure(f'{self.name}: non-finite solution')
             raise SolverFailure(f'{self.name}: constraint violation {viol:.3g}')

@@ -84,16 +84,16 @@ class Plan:
         16-point Gauss–Legendre of û held within the bounds, the basis cached per
         (T, t_start − t0, t_end − t0): every RHC step asks for its first period.
         """
-        return self._weighted_rate(t_start_min, t_end_min)
+        B, w = self._ocp.gauss_basis(self.horizon_min, t_start_min - self.t0_min,
+                                     t_end_min - self.t0_min)
+        return float(w @ self._clipped(B @ self.u_nodes_ml_min))
 
     def rate_at_ml_min(self, t_min: float) -> float:
         """û(t) held within the bounds at one instant [mL/min] (cached basis, as above)."""
-        return self._weighted_rate(t_min, None)
+        B, _ = self._ocp.gauss_basis(self.horizon_min, t_min - self.t0_min)
+        b = self._ocp.bounds          # one value: Python's min/max, no array round trip
+        return min(max(float(B[0] @ self.u_nodes_ml_min), b.u_min_ml_min), b.u_max_ml_min)
 
-    def _weighted_rate(self, a_min: float, b_min: float | None) -> float:
-        B, w = self._ocp.gauss_basis(self.horizon_min, a_min - self.t0_min,
-                                     None if b_min is None else b_min - self.t0_min)
-        return float(w @ self._clipped(B @ self.u_nodes_ml_min))
 
     def bound_excursion_ml_min(self, n: int = 2001) -> float:
         """The raw expansion's largest excursion outside its own rate bounds [mL/min]."""

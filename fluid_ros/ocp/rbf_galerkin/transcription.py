@@ -121,8 +121,6 @@ class RbfGalerkinOcp:
     horizon), horizon T = t_f − t_0 [min] and volume still allowed V_left [mL].
     """
 
-    P_X1, P_X2, P_UPREV, P_TARGET, P_V, P_T, P_VLEFT = range(7)
-
     def __init__(self, model: BighamianModel, bounds: OcpBounds,
                  settings: TranscriptionSettings | None = None,
                  weights: CostWeights | None = None) -> None:
@@ -292,6 +290,8 @@ class RbfGalerkinOcp:
         self._lo_base = np.concatenate([self._lbx, self._lba_base])
         self._hi_base = np.concatenate([self._ubx, self._uba_base])
         self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
+        self._hessians: OrderedDict[tuple[float, float, bool],
+                                    tuple[FloatArray, FloatArray | None]] = OrderedDict()
         self._check_bases: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
         self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
             OrderedDict()
@@ -300,9 +300,13 @@ class RbfGalerkinOcp:
     def parameters(self, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
                    horizon_min: float, v_hat_ml_min: float = 0.0,
                    volume_left_ml: float = math.inf) -> FloatArray:
-        """Pack and validate the per-step parameter vector p."""
+        """Pack and validate the per-step parameter vector p.
+
+        p = (X1 [mL], X2 [mL/min], u_prev [mL/min], V* [mL], v̂ [mL/min], T [min],
+        V_left [mL]), the order :meth:`qp_matrices` unpacks.
+        """
         x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (2,) or not np.isfinite(x0).all():
+        if x0.shape != (2,) or not (math.isfinite(x0[0]) and math.isfinite(x0[1])):
             raise ParameterError(f'x0: expected two finite numbers, got {x0!r}')
         require_range('u_prev_ml_min', u_prev_ml_min, 0.0, self.bounds.u_max_ml_min)
         require_range('target_bv_ml', target_bv_ml, 500.0, 15000.0)
@@ -358,27 +362,27 @@ class RbfGalerkinOcp:
         ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
         with u_prev for this solve; bounds, volume cap and dynamics stay.
         """
-        # Long (48 lines) on purpose: the per-step QP from the horizon terms, term by term as in
+        # Long (44 lines) on purpose: the per-step QP from the horizon terms, term by term as in
         # the docstring's formula.
         w, vb0 = self.weights, self.model.V_B0_ml
-        h, target = p[self.P_T] / 2.0, p[self.P_TARGET]
-        T = self._horizon(float(h))
+        x1, x2, u_prev, target, v, horizon, v_left = p.tolist()     # Python floats: cheaper
+        h = horizon / 2.0
+        T = self._horizon(h)
         s = vb0 / target
-        c0 = (p[self.P_X1] - (target - vb0)) / target
-        y20, v = p[self.P_X2] / vb0, p[self.P_V]
-        H = s * s * T.H_track + (T.H_relaxed if relax else T.H_reg)
+        c0 = (x1 - (target - vb0)) / target
+        y20 = x2 / vb0
+        key = (h, target, relax)                  # what H depends on (DAQP's workspace key)
+        H, e_end = self._hessian(key, T, s)
         # r_rate weighs the dose above the one that holds the target against the loss v̂
         # (u_ss = v̂, clipped to the bounds): penalising u itself would leave an offset
         # wherever holding the target needs a dose (offset-free MPC).
         u_ss = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min) / self._u_scale
         z = np.array([c0, s * y20, s * v])               # e₀ = z · (1, S_q a₁, S_q b₁)
         k = 2.0 * h * w.q_track * s
-        g = np.array([k * z[0], k * z[1], k * z[2], -2.0 * h * w.r_rate * u_ss]) @ T.G4
+        g = np.array([k * c0, k * (s * y20), k * (s * v), -2.0 * h * w.r_rate * u_ss]) @ T.G4
         const = h * w.q_track * float(z @ T.gram @ z) + 2.0 * h * w.r_rate * u_ss ** 2
-        if w.q_terminal > 0.0:
+        if e_end is not None:
             e_end0 = c0 + s * (y20 * T.X_end[-2] + v * T.X_end[-1])
-            e_end = s * T.X_end[:-2]
-            H = H + 2.0 * w.q_terminal * np.outer(e_end, e_end)
             g = g + 2.0 * w.q_terminal * e_end0 * e_end
             const += w.q_terminal * e_end0 ** 2
         # bounds of [ū; Aū] in one array each (DAQP's layout and the check's); the CasADi
@@ -390,13 +394,36 @@ class RbfGalerkinOcp:
             if relax:                                   # û(t0) free within the rate bounds
                 lo[r], hi[r] = self._lbx[0], self._ubx[0]
             else:
-                lo[r] = hi[r] = p[self.P_UPREV] / self._u_scale
+                lo[r] = hi[r] = u_prev / self._u_scale
         if self._row_vol is not None:       # h·u_max·∫ℓ ū dτ ≤ V_left, A kept constant
-            hi[n + self._row_vol] = p[self.P_VLEFT] / (h * self._u_scale)
+            hi[n + self._row_vol] = v_left / (h * self._u_scale)
         return {'h': H, 'g': g, 'a': self._A_base, 'lba': lo[n:], 'uba': hi[n:],
                 'lbx': lo[:n], 'ubx': hi[:n], 'lo': lo, 'hi': hi, 'const': const,
-                'key': (float(h), float(target), relax),      # what H depends on (DAQP)
+                'key': key,
                 'states': (T.X, y20, v)}
+
+    def _hessian(self, key: tuple[float, float, bool], T: _HorizonTerms,
+                 s: float) -> tuple[FloatArray, FloatArray | None]:
+        """H and the terminal error's ū-row of a (h, V*, relax) key, cached (bounded LRU).
+
+        H = s² H_track + H_reg (H_relaxed under the urgency rule) + 2 q_T e_end e_endᵀ: the
+        same for every step at the same horizon and target, so only its first step pays.
+        """
+        hit = self._hessians.get(key)
+        if hit is not None:
+            return hit
+        w = self.weights
+        H = s * s * T.H_track + (T.H_relaxed if key[2] else T.H_reg)
+        e_end = None
+        if w.q_terminal > 0.0:
+            e_end = s * T.X_end[:-2]
+            H = H + 2.0 * w.q_terminal * np.outer(e_end, e_end)
+            e_end.setflags(write=False)
+        H.setflags(write=False)
+        self._hessians[key] = (H, e_end)
+        if len(self._hessians) > HORIZON_CACHE_SIZE:
+            self._hessians.popitem(last=False)
+        return H, e_end
 
     def solve(self, t0_min: float, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
               horizon_min: float, v_hat_ml_min: float = 0.0,
@@ -414,8 +441,7 @@ class RbfGalerkinOcp:
         X, y20, v = qp['states']
         elapsed = time.perf_counter() - t_start
         return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
-                    x0=np.asarray(x0, dtype=float).copy(),
-                    u_nodes_ml_min=ub * self._u_scale,
+                    x0=p[:2].copy(), u_nodes_ml_min=ub * self._u_scale,
                     state_coeffs=(X @ np.concatenate([ub, (y20, v)])).reshape(2, -1),
                     cost=cost + qp['const'], solve_time_s=elapsed,
                     solver=solver, _ocp=self,
