@@ -358,3 +358,66 @@ def test_supervisor_settles_an_unanswered_transition_by_the_pumps_state(tmp_path
     assert any(k == 'get_state' for _, k in calls), calls
     assert any(k == f'change {Transition.TRANSITION_ACTIVATE}' for _, k in calls), calls
     assert active[0] - configure < 4.0, (calls, diags)    # not by the slow answer
+
+
+def test_supervisor_tells_a_late_configure_event_from_a_deactivation(tmp_path):
+    """Finding (this stop): a two-loop launch failed about 1 run in 8 with "pump left active".
+
+    The supervisor had brought the pump up by its service answers; the configure step's own
+    transition event (configuring → inactive) arrived after that and was taken for the pump
+    leaving active. A stand-in pump answers at once and publishes that event late: no fault
+    may follow. Then a real deactivation (deactivating → inactive): the fault must be raised.
+    """
+    import threading
+
+    from lifecycle_msgs.msg import State, TransitionEvent
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from rclpy.executors import MultiThreadedExecutor
+
+    d = fresh_domain()
+    p = params_file(tmp_path, supervisor__resume_after_fault=False)
+    nodes = Nodes(tmp_path, d)
+    with ros_context(d, 'pump', '/t') as (node, _):
+        def change(req, res):
+            res.success = True
+            return res
+
+        def get(req, res):
+            res.current_state = State(id=State.PRIMARY_STATE_ACTIVE)
+            return res
+
+        node.create_service(ChangeState, 'pump/change_state', change)
+        node.create_service(GetState, 'pump/get_state', get)
+        events = node.create_publisher(TransitionEvent, 'pump/transition_event', 10)
+        diags: list[str] = []
+        node.create_subscription(
+            DiagnosticArray, '/diagnostics',
+            lambda m: diags.extend(s.message for s in m.status
+                                   if s.name == 't/supervisor: pump lifecycle'), c.QOS_DIAG)
+        ex = MultiThreadedExecutor(num_threads=2, context=node.context)
+        ex.add_node(node)
+        threading.Thread(target=ex.spin, daemon=True).start()
+
+        def wait_for(pred, timeout_s):
+            deadline = time.monotonic() + timeout_s
+            while not pred() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            return pred()
+
+        def event(start, goal):
+            events.publish(TransitionEvent(start_state=State(id=start),
+                                           goal_state=State(id=goal)))
+
+        nodes.start('supervisor', p)
+        try:
+            assert wait_for(lambda: 'pump active' in diags, 30), nodes.log('supervisor')
+            assert wait_for(lambda: events.get_subscription_count() > 0, 10)
+            event(State.TRANSITION_STATE_CONFIGURING, State.PRIMARY_STATE_INACTIVE)   # late
+            time.sleep(1.5)                       # > one heartbeat: a fault would be out
+            assert not any('left active' in m for m in diags), diags
+            event(State.TRANSITION_STATE_DEACTIVATING, State.PRIMARY_STATE_INACTIVE)  # real
+            assert wait_for(lambda: any('pump left active (fault 1)' in m for m in diags), 10), \
+                (diags, nodes.log('supervisor'))
+        finally:
+            nodes.stop_all()
+            ex.shutdown()

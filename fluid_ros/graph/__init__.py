@@ -30,6 +30,9 @@ EXECUTABLES: dict[str, str] = {
     LIVE: 'fluid_ros.nodes.live:main',
     'pump_standin': 'fluid_ros.pump.standin:main',
 }
+# What a fork server imports besides the node modules: the ROS type supports (loaded once
+# there instead of once per node)
+PRELOAD_MODULES: tuple[str, ...] = ('fluid_ros.nodes.type_supports',)
 
 
 def entry_point(exe: str) -> Callable[[], int]:

@@ -100,6 +100,7 @@ class Spawner:
         if mode == 'fork':
             self._ctx = multiprocessing.get_context('forkserver')
             modules = sorted({graph.EXECUTABLES[e].partition(':')[0] for e in exes})
+            modules += list(graph.PRELOAD_MODULES)
             self._ctx.set_forkserver_preload(modules)
             # the server imports numpy & co. under the nodes' environment (BLAS threads)
             saved = dict(os.environ)

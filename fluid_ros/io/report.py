@@ -106,11 +106,19 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
     ax2.set_ylabel('infusion rate [mL/min]')
     ax2.grid(alpha=0.3)
     ax2.legend(loc='upper right', fontsize=8)
+    lo3, hi3 = ax3.get_ylim()
+    if hi3 - lo3 < 2.0:          # v̂ ≈ 0 to rounding (a model patient): no 1e-13 scale
+        mid = 0.5 * (lo3 + hi3)
+        ax3.set_ylim(mid - 1.0, mid + 1.0)
     ax3.set_ylabel('loss rate [mL/min]')
     ax3.set_xlabel('time [min]')
     ax3.grid(alpha=0.3)
     ax3.legend(loc='upper right', fontsize=7)
-    fig.tight_layout()
+    # fixed margins [in] for 5-digit tick labels and the y labels: tight_layout's extra
+    # layout pass (every tick label measured) was a third of the figure's time
+    w_in, h_in = fig.get_size_inches()
+    fig.subplots_adjust(left=0.85 / w_in, right=1 - 0.15 / w_in, top=1 - 0.35 / h_in,
+                        bottom=0.5 / h_in, hspace=0.08)
     path = Path(path)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -49,7 +49,7 @@ class SupervisorNode(c.FluidNode):
         self.pending: Future | None = None
         self.next_try = 0.0
         self.created = time.monotonic()
-        self.steady_timer(0.1, self.tick)
+        self.steady_timer(0.02, self.tick)     # each bring-up step waits for a tick
 
     def request(self, transition: int) -> None:
         self.pending = self.client.call_async(ChangeState.Request(
@@ -91,7 +91,10 @@ class SupervisorNode(c.FluidNode):
             self.pending, self.state = None, 'active'
             self.diagnose(c.OK, 'pump active')
             return
-        if self.state == 'active' and goal == State.PRIMARY_STATE_INACTIVE:
+        # Only a deactivation leaves active: the configure step's own event (configuring →
+        # inactive) can arrive after the service responses already brought the pump up.
+        if self.state == 'active' and goal == State.PRIMARY_STATE_INACTIVE \
+                and ev.start_state.id == State.TRANSITION_STATE_DEACTIVATING:
             self.faults += 1
             self.exit_code = c.EXIT_FAULT           # a fault latched: the run is not clean
             self.diagnose(c.ERROR, f'pump left active (fault {self.faults}); '

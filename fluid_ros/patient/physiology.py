@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
+from numpy.polynomial import legendre  # imported now: a node paid 20 ms at first use
 from numpy.typing import ArrayLike, NDArray
 
 from fluid_ros.errors import ParameterError, require_range
@@ -184,7 +185,7 @@ class BighamianModel:
 @functools.lru_cache(maxsize=16)
 def gauss_legendre(n: int) -> tuple[FloatArray, FloatArray]:
     """n-point Gauss–Legendre nodes and weights on [−1, 1] (cached, read-only)."""
-    s, w = np.polynomial.legendre.leggauss(n)
+    s, w = legendre.leggauss(n)
     s.setflags(write=False)
     w.setflags(write=False)
     return s, w

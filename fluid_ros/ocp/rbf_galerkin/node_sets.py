@@ -6,6 +6,7 @@ May import ``errors`` only.
 from __future__ import annotations
 
 import numpy as np
+from numpy.polynomial import legendre
 from numpy.typing import NDArray
 
 from fluid_ros.errors import ParameterError
@@ -20,10 +21,10 @@ def nodes(family: str, n: int) -> FloatArray:
         raise ParameterError(f'nodes: need at least 3 nodes, got {n}')
     if family == 'lgl':
         # ±1 and the roots of P'_{n−1}
-        interior = np.polynomial.legendre.Legendre.basis(n - 1).deriv().roots()
+        interior = legendre.Legendre.basis(n - 1).deriv().roots()
         return np.concatenate(([-1.0], np.sort(interior.real), [1.0]))
     if family == 'lg':
-        return np.polynomial.legendre.leggauss(n)[0]
+        return legendre.leggauss(n)[0]
     if family == 'cgl':
         return -np.cos(np.pi * np.arange(n) / (n - 1))
     if family == 'equispaced':

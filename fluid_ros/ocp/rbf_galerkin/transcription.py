@@ -40,6 +40,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from numpy.polynomial import legendre
 from numpy.typing import ArrayLike, NDArray
 
 from fluid_ros.errors import ParameterError, require_range
@@ -140,7 +141,7 @@ class RbfGalerkinOcp:
         self.epsilon, self.condition_number = float(eps), float(kappa)
         self.settings = replace(settings, epsilon=self.epsilon)
         m = settings.quad_points or 3 * n
-        self.tau_q, self.w_q = np.polynomial.legendre.leggauss(m)
+        self.tau_q, self.w_q = legendre.leggauss(m)
 
         # Orthonormalised bases (same spans as the raw RBF expansions). A user-given ε can
         # make them rank-deficient on the quadrature grid (e.g. very narrow Gaussians that
