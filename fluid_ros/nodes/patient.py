@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 
+from rclpy.duration import Duration
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
@@ -35,6 +36,9 @@ from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
 from fluid_ros.patient.body import Patient
 from fluid_ros.run import factory
+
+LINGER_S = 0.5                    # at most this long after the session end [s]
+NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they are
 
 
 class PatientNode(c.FluidNode):
@@ -131,8 +135,15 @@ class PatientNode(c.FluidNode):
             self.diagnose(c.ERROR, f'session ended early at t={t:g} min (exit {code})')
         self.exit_code = code
         self.timer.cancel()
-        # let the last messages leave before the process ends
-        self.steady_timer(0.5, lambda: self.done.done() or self.done.set_result(code))
+        # let the last messages leave before the process ends: until every reliable reader
+        # has acknowledged them (the recorder has the session end), at most LINGER_S
+        linger_until = time.monotonic() + LINGER_S
+
+        def leave() -> None:
+            acked = all(pub.wait_for_all_acked(NO_WAIT) for pub in self.publishers)
+            if (acked or time.monotonic() > linger_until) and not self.done.done():
+                self.done.set_result(code)
+        self.steady_timer(0.02, leave)
 
     def health(self) -> tuple[bytes, str, dict]:
         state = ('waiting for peers' if self._started_at is None

@@ -9,7 +9,8 @@ progress; SIGINT/SIGTERM finish the file properly (``last_words``).
 
 With ``recorder.wait_for_loop`` (a loop's recorder) it ends on its own once its patient's
 ``patient/session_end`` record is in and nothing has arrived on the loop's own topics for
-``DRAIN_S`` (at most ``DRAIN_MAX_S`` after it, should something keep publishing): a
+``DRAIN_S`` — ``DRAIN_COMPLETE_S`` once every per-period record of the session is in —
+(at most ``DRAIN_MAX_S`` after it, should something keep publishing): a
 recorder that is behind (a loaded machine) drains its queue instead of being cut off by the
 launcher. ``/diagnostics`` does not count: it is shared by every loop and each node's 1 Hz
 heartbeat goes on until the launcher stops it, so it was never quiet (every loop waited the
@@ -39,6 +40,7 @@ TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
                                              for t in graph.TOPICS)
 
 DRAIN_S = 0.5      # quiet time on the loop topics after the session end, then finish
+DRAIN_COMPLETE_S = 0.1   # ... or this, once every per-period record is in (complete())
 DRAIN_MAX_S = 3.0  # ... or this long after it, whatever traffic goes on (a rogue's flood)
 _POLICY = {1: 'reliable', 2: 'best_effort'}
 _DURABILITY = {1: 'transient_local', 2: 'volatile'}
@@ -77,10 +79,13 @@ class RecorderNode(Node):
                                         defer_flush=True)   # fsync from the timer, not here
         except bag.BagError as exc:
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
+        self.expected_periods: int | None = None    # step and decision records of a session
         if params_file:                     # make the bag self-describing
             from fluid_ros.run import scenarios
-            self.writer.add_record('fluid_ros',
-                                   run_bag.params_record(scenarios.load_file(params_file)))
+            loop_params = scenarios.load_file(params_file)
+            self.writer.add_record('fluid_ros', run_bag.params_record(loop_params))
+            self.expected_periods = round(loop_params['scenario.duration_min']
+                                          / loop_params['scenario.control_period_min'])
         self.done, self.exit_code = Future(), 0
         self._session_end = self.resolve_topic_name(graph.SESSION_END)
         self.session_ended, self.session_ended_at = False, 0.0
@@ -140,8 +145,10 @@ class RecorderNode(Node):
         if not self.armed:
             self.arm()
         now = time.monotonic()
+        quiet = now - self.last_message
         if self.session_ended and not self.done.done() and (
-                now - self.last_message > DRAIN_S or now - self.session_ended_at > DRAIN_MAX_S):
+                quiet > DRAIN_S or (quiet > DRAIN_COMPLETE_S and self.complete())
+                or now - self.session_ended_at > DRAIN_MAX_S):
             self.get_logger().info('session end recorded and the queue drained: finishing')
             self.done.set_result(True)
         if not self.done.done():
@@ -151,6 +158,26 @@ class RecorderNode(Node):
                 self.get_logger().fatal(str(exc))
                 self.exit_code = c.EXIT_FAULT
                 self.done.set_result(False)
+
+    def complete(self) -> bool:
+        """Everything a session of n periods sends once per period is in.
+
+        The patient's step record and true BV (n + 1: the final one), the controller's
+        command and decision, the pump's rate and volume reports. Only then may the drain
+        be short; a session that lost or skipped any (a fault, a paced run's stale sample)
+        waits the whole ``DRAIN_S`` of quiet.
+        """
+        n = self.expected_periods
+        if n is None:
+            return False
+        need = {graph.STEP: n, graph.TRUE_BV: n + 1, graph.COMMAND: n, graph.DECISION: n,
+                graph.DELIVERED: n, graph.INFUSED: n}
+        topics = self.writer.topics
+        for rel, count in need.items():
+            name = self.resolve_topic_name(rel)
+            if name not in topics or topics[name].count < count:
+                return False
+        return True
 
     def last_words(self) -> None:
         try:
