@@ -4,9 +4,6 @@
   has not set one): every participant talks UDPv4 on 127.0.0.1 and nothing else.
 
   * Loopback only: no DDS traffic leaves this machine, whatever its interfaces.
-  * maxInitialPeersRange 32: the localhost ports of up to 32 participants (processes) are
-    announced to, as rmw_fastrtps does for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; Fast DDS's
-    default of 4 is fewer than the 10 processes of a two-loop graph.
   * No shared-memory transport: a SIGKILLed peer (a crashed controller, a test's kill)
     leaves SHM ports whose health check can block live publishers for seconds
     (eProsima/Fast-DDS#6535); measured here as 2-3 s late liveliness alarms at the pump.
@@ -17,7 +14,6 @@
       <transport_descriptor>
         <transport_id>fluid_ros_udp_loopback</transport_id>
         <type>UDPv4</type>
-        <maxInitialPeersRange>32</maxInitialPeersRange>
         <interfaceWhiteList>
           <address>127.0.0.1</address>
         </interfaceWhiteList>
