@@ -79,7 +79,7 @@ class RecorderNode(Node):
                                         defer_flush=True)   # fsync from the timer, not here
         except bag.BagError as exc:
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
-        self.expected_periods: int | None = None    # step and decision records of a session
+        self.expected_periods: int | None = None    # n, the periods of a session (complete())
         if params_file:                     # make the bag self-describing
             from fluid_ros.run import scenarios
             loop_params = scenarios.load_file(params_file)

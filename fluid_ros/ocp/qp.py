@@ -60,7 +60,8 @@ class DaqpSolver:
     kept per key (bounded LRU), and each solve only updates f and the bounds. The warm
     start is the previous solve's active set (DAQP's ``sense`` flags: 1 active, +2 at
     the lower bound, 5 equality), whatever its key. A call without ``x0`` (the first
-    solve, the cold retry) starts from no active set and a fresh workspace for its key.
+    solve, the cold retry) starts from no active set, and from a fresh workspace for its key
+    unless that one has not solved yet (e.g. set up by ``prepare``).
     """
 
     ACTIVE, LOWER, EQUALITY = 1, 2, 5
@@ -71,6 +72,7 @@ class DaqpSolver:
         # key → (workspace, which rows are equalities, DAQP's constraint types)
         self._models: OrderedDict[Any, tuple[Any, NDArray[np.bool_], NDArray[np.int32]]] = \
             OrderedDict()
+        self._solved: set[Any] = set()       # keys whose workspace has solved since set-up
         self._a: FloatArray | None = None
         self._active: NDArray[np.int32] | None = None
         self._stats: dict[str, Any] = {}
@@ -84,23 +86,22 @@ class DaqpSolver:
                                   np.concatenate([lbx, lba]), np.concatenate([ubx, uba]), key,
                                   cold=x0 is None)
 
-    def solve_stacked(self, h: FloatArray | None, g: FloatArray, a: FloatArray,
-                      lo: FloatArray, hi: FloatArray, key: Any = None,
-                      cold: bool = False) -> dict[str, Any]:
+    def solve_stacked(self, h: FloatArray, g: FloatArray, a: FloatArray, lo: FloatArray,
+                      hi: FloatArray, key: Any = None, cold: bool = False) -> dict[str, Any]:
         """Solve with DAQP's bounds layout: [x; Ax] between ``lo`` and ``hi``.
 
-        ``h`` is only read when the key has no workspace yet (None: the caller knows it
-        has one). ``cold``: no active set and a fresh workspace for the key.
+        ``h`` is only read when the key has no workspace yet. ``cold``: no active set, and
+        a fresh workspace for the key unless its workspace has never solved (a prepared one).
         """
         eq = lo == hi
         self._adopt(a)
         if cold:
             self._active = None
-            self._models.pop(key, None)
+            if key in self._solved:
+                self._models.pop(key, None)
+                self._solved.discard(key)
         entry = self._models.get(key) if key is not None else None
         if entry is None or entry[1].tobytes() != eq.tobytes():
-            if h is None:
-                raise ValueError('DAQP: no workspace for this key and no H to set one up')
             sense = eq.astype(np.int32) * self.EQUALITY
             model = self._setup(h, g, a, hi, lo, eq, sense, self._warm(sense), key)
         else:
@@ -109,6 +110,8 @@ class DaqpSolver:
             # g, lo and hi are fresh arrays per solve: DAQP may keep them (no copies)
             model.update(f=g, bupper=hi, blower=lo, sense=self._warm(sense))
         x, fval, flag, info = model.solve()
+        if key is not None:
+            self._solved.add(key)
         lam = np.asarray(info['lam'])
         active = (lam != 0.0).astype(np.int32)          # ACTIVE
         active[lam < 0.0] = self.ACTIVE + self.LOWER
@@ -131,14 +134,16 @@ class DaqpSolver:
                     np.array(a, dtype=np.float64, order='C'), bu, bl, warm)
         if key is not None:
             self._models[key] = (model, eq, sense)
+            self._solved.discard(key)
             if len(self._models) > self.MAX_MODELS:
-                self._models.popitem(last=False)
+                self._solved.discard(self._models.popitem(last=False)[0])
         return model
 
     def _adopt(self, a: FloatArray) -> None:
         """Another transcription (another A): no workspace and no active set applies."""
         if a is not self._a:
             self._models.clear()
+            self._solved.clear()
             self._a, self._active = a, None
 
     def prepare(self, qp: dict[str, Any]) -> None:
