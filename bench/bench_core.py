@@ -101,6 +101,19 @@ def load() -> str:
     return 'load average %.2f %.2f %.2f' % os.getloadavg()
 
 
+def yardstick_s() -> float:
+    """Seconds for 2 M iterations of a pure-Python loop: this machine's speed right now.
+
+    The whole-run rows have no contender to be interleaved with; compared between runs, this
+    tells a slow phase of a shared machine from a slower program.
+    """
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(2_000_000):
+        s += i
+    return time.perf_counter() - t0
+
+
 def report(name: str, per_rep: list[np.ndarray], base_ms: float | None) -> float:
     """One line: min/median/max of the per-repetition medians, p99 of all, ratio."""
     meds = np.array([np.median(t) for t in per_rep]) * 1e3
@@ -122,7 +135,8 @@ def whole_runs(params, reps: int) -> None:
         t2 = time.perf_counter()
         build.append(t1 - t0)
         loop.append(t2 - t1)
-    print('Whole 60-minute paper run, in-process (shrinking horizon, paper default)')
+    print('Whole 60-minute paper run, in-process (shrinking horizon, paper default); '
+          f'Python yardstick {yardstick_s():.2f} s (2 M-iteration loop)')
     b_ms, l_ms = np.median(build) * 1e3, np.median(loop) * 1e3
     print(f'  controller construction (horizons prepared)  median {b_ms:7.1f} ms')
     print(f'  closed loop (controller + simulation)        median {l_ms:7.1f} ms'
