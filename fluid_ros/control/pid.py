@@ -55,8 +55,9 @@ def _plant_response(model: BighamianModel, h: float, omega: np.ndarray) -> np.nd
     Closed form of the 2×2 inverse (adjugate over determinant): a batched complex solve was
     most of a cold design's frequency grid.
     """
-    (p11, p12), (p21, p22) = model.zoh(h)[0]
-    g1, g2 = model.zoh(h)[1]
+    Phi, Gam = model.zoh(h)
+    (p11, p12), (p21, p22) = Phi
+    g1, g2 = Gam
     z = np.exp(1j * np.asarray(omega, dtype=float) * h)
     zp22 = z - p22
     return (zp22 * g1 + p12 * g2) / ((z - p11) * zp22 - p12 * p21)
@@ -122,7 +123,7 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
          ti_td_ratio: float = 4.0, n_filter: float = 10.0,
          ms_max: float = 1.6) -> tuple[PidGains, dict[str, float]]:
     """Loop-shaping PID design; returns gains and the achieved margins."""
-    # Long (42 lines) on purpose: one derivation (the loop's phase margin, then the gains), kept
+    # Long (46 lines) on purpose: one derivation (the loop's phase margin, then the gains), kept
     # together to read like its equations.
     best: PidGains | None = None
     target = math.radians(phase_margin_deg) - math.pi

@@ -94,7 +94,6 @@ class Plan:
         b = self._ocp.bounds          # one value: Python's min/max, no array round trip
         return min(max(float(B[0] @ self.u_nodes_ml_min), b.u_min_ml_min), b.u_max_ml_min)
 
-
     def bound_excursion_ml_min(self, n: int = 2001) -> float:
         """The raw expansion's largest excursion outside its own rate bounds [mL/min]."""
         return fine_grid_bound_violation(self, self._ocp.bounds, n)

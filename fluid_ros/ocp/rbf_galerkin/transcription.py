@@ -363,7 +363,7 @@ class RbfGalerkinOcp:
         ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
         with u_prev for this solve; bounds, volume cap and dynamics stay.
         """
-        # Long (44 lines) on purpose: the per-step QP from the horizon terms, term by term as in
+        # Long (50 lines) on purpose: the per-step QP from the horizon terms, term by term as in
         # the docstring's formula.
         w, vb0 = self.weights, self.model.V_B0_ml
         x1, x2, u_prev, target, v, horizon, v_left = p.tolist()     # Python floats: cheaper
@@ -412,6 +412,7 @@ class RbfGalerkinOcp:
         """
         hit = self._hessians.get(key)
         if hit is not None:
+            self._hessians.move_to_end(key)
             return hit
         w = self.weights
         H = s * s * T.H_track + (T.H_relaxed if key[2] else T.H_reg)
