@@ -49,24 +49,18 @@ class SupervisorNode(c.FluidNode):
         self.pending: Future | None = None
         self.next_try = 0.0
         self.created = time.monotonic()
-        self.steady_timer(0.05, self.tick)
+        self.steady_timer(0.1, self.tick)
 
     def request(self, transition: int) -> None:
         self.pending = self.client.call_async(ChangeState.Request(
             transition=Transition(id=transition)))
-        self.pending.add_done_callback(self.on_answer)
         self.asked_at = time.monotonic()
 
     def ask_state(self) -> None:
         """No answer in time: ask the pump where it is (idempotent, so safe to repeat)."""
         self.pending = None
         self.query = self.state_client.call_async(GetState.Request())
-        self.query.add_done_callback(self.on_answer)
         self.asked_at = time.monotonic()
-
-    def on_answer(self, _future: Future) -> None:
-        """A service answer: take the next bring-up step now, not at the next tick."""
-        self.tick()
 
     def on_state(self, state_id: int) -> None:
         """The pump's state from get_state: continue the start-up chain from there."""
