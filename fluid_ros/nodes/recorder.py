@@ -79,13 +79,14 @@ class RecorderNode(Node):
                                         defer_flush=True)   # fsync from the timer, not here
         except bag.BagError as exc:
             raise c.ParameterError(f'recorder.output_dir: {exc}') from None
-        self.expected_periods: int | None = None    # n, the periods of a session (complete())
+        self.expected_periods: int | None = None    # n periods of a lockstep session
         if params_file:                     # make the bag self-describing
             from fluid_ros.run import scenarios
             loop_params = scenarios.load_file(params_file)
             self.writer.add_record('fluid_ros', run_bag.params_record(loop_params))
-            self.expected_periods = round(loop_params['scenario.duration_min']
-                                          / loop_params['scenario.control_period_min'])
+            if loop_params['graph.mode'] == 'lockstep':     # one record per period, exactly
+                self.expected_periods = round(loop_params['scenario.duration_min']
+                                              / loop_params['scenario.control_period_min'])
         self.done, self.exit_code = Future(), 0
         self._session_end = self.resolve_topic_name(graph.SESSION_END)
         self.session_ended, self.session_ended_at = False, 0.0
@@ -160,12 +161,12 @@ class RecorderNode(Node):
                 self.done.set_result(False)
 
     def complete(self) -> bool:
-        """Everything a session of n periods sends once per period is in.
+        """Everything a lockstep session of n periods sends once per period is in.
 
         The patient's step record and true BV (n + 1: the final one), the controller's
         command and decision, the pump's rate and volume reports. Only then may the drain
-        be short; a session that lost or skipped any (a fault, a paced run's stale sample)
-        waits the whole ``DRAIN_S`` of quiet.
+        be short; a session that lost any (a fault), and every paced session (its pump
+        reports at its own rate, so counts prove nothing), waits ``DRAIN_S`` of quiet.
         """
         n = self.expected_periods
         if n is None:
