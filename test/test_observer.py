@@ -1,4 +1,6 @@
+import control
 import numpy as np
+import pytest
 
 from fluid_ros.control.observer import BloodVolumeObserver
 from fluid_ros.patient.physiology import BighamianModel
@@ -48,3 +50,59 @@ def test_covariance_stays_symmetric_positive():
             obs.update(3940.0)
     assert np.allclose(obs.P, obs.P.T)
     assert np.all(np.linalg.eigvalsh(obs.P) > 0)
+
+
+def _textbook_filter(obs: BloodVolumeObserver):
+    """The Kalman recursion in matrix form, written from the textbook, for comparison."""
+    F, G, Q, H, R = obs.F, obs.G, obs.Q, obs.H, obs.R
+    z, P = obs.z, obs.P
+
+    def predict(w):
+        nonlocal z, P
+        z, P = F @ z + G * w, F @ P @ F.T + Q
+
+    def update(meas):
+        nonlocal z, P
+        S = (H @ P @ H.T).item() + R
+        K = (P @ H.T / S).ravel()
+        z = z + K * (meas - MODEL.V_B0_ml - (H @ z).item())
+        A = np.eye(len(z)) - np.outer(K, H)
+        P = A @ P @ A.T + R * np.outer(K, K)
+
+    return predict, update, lambda: (z, P)
+
+
+@pytest.mark.parametrize('sigma_d', [0.0, 0.5])
+def test_recursion_matches_the_matrix_form_step_by_step(sigma_d):
+    rng = np.random.default_rng(7)
+    obs = BloodVolumeObserver(MODEL, 1.0, [120.0, -3.0], 2.0, 0.5, 60.0,
+                              sigma_d_ml_min=sigma_d)
+    predict, update, state = _textbook_filter(obs)
+    for k in range(120):
+        w = float(rng.uniform(-20.0, 60.0))
+        obs.predict(w)
+        predict(w)
+        if k % 7 != 3:                       # some periods without an accepted sample
+            meas = float(3940.0 + rng.normal(0.0, 60.0))
+            obs.update(meas)
+            update(meas)
+        z, P = state()
+        np.testing.assert_allclose(obs.z, z, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(obs.P, P, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize('sigma_d', [0.0, 0.5])
+def test_converges_to_python_controls_stationary_filter(sigma_d):
+    obs = BloodVolumeObserver(MODEL, 1.0, [0.0, 0.0], 2.0, 0.5, 50.0, sigma_d_ml_min=sigma_d)
+    for _ in range(3000):
+        obs.update(3940.0)
+        obs.predict(10.0)
+    n = obs.F.shape[0]
+    # the stationary a-priori covariance (discrete Riccati equation) and predictor gain
+    L, P, _ = control.dlqe(obs.F, np.eye(n), obs.H, obs.Q, [[obs.R]])
+    np.testing.assert_allclose(obs.P, P, rtol=1e-8)
+    K = P[:, 0] / (P[0, 0] + obs.R)
+    np.testing.assert_allclose(obs.F @ K, np.asarray(L).ravel(), rtol=1e-8)
+    before = obs.z
+    innov = obs.update(4100.0)
+    np.testing.assert_allclose(obs.z - before, K * innov, rtol=1e-8)

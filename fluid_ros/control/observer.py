@@ -23,6 +23,8 @@ C = [1 0], det [A  B_d; C  0] = −K/(1+α) ≠ 0.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -33,7 +35,15 @@ FloatArray = NDArray[np.float64]
 
 
 class BloodVolumeObserver:
-    """Discrete Kalman filter on (X1 [mL], X2 [mL/min]), optionally with d [mL/min]."""
+    """Discrete Kalman filter on (X1 [mL], X2 [mL/min]), optionally with d [mL/min].
+
+    ``F``, ``G``, ``Q``, ``H``, ``R`` are the model of the module docstring (numpy, n × n
+    with n = 2, or 3 offset-free). The recursion itself runs on Python floats over three
+    states: numpy's per-call cost is most of a 3 × 3 product's time, and the filter runs in
+    every control period. Without the disturbance the third state is held at exactly 0
+    (no process noise, no prior variance, no coupling), so the same three-state code is
+    the two-state filter.
+    """
 
     def __init__(self, model: BighamianModel, period_min: float, x0: ArrayLike,
                  sigma_x1_ml: float, sigma_x2_ml_min: float, sigma_meas_ml: float,
@@ -44,7 +54,7 @@ class BloodVolumeObserver:
         Phi, Gam = model.zoh(self.period_min)
         sd = require_range('observer.disturbance_sigma_ml_min', sigma_d_ml_min, 0, 1e3)
         self.offset_free = sd > 0.0
-        n = 3 if self.offset_free else 2
+        n = self.n = 3 if self.offset_free else 2
         self.F, self.G = np.eye(n), np.zeros(n)
         self.F[:2, :2], self.G[:2] = Phi, Gam
         if self.offset_free:
@@ -57,49 +67,96 @@ class BloodVolumeObserver:
         self.R = max(sigma, 0.1) ** 2
         self.H = np.zeros((1, n))
         self.H[0, 0] = 1.0
-        self._F_T, self._I = self.F.T.copy(), np.eye(n)     # per-step constants
-        self.z = np.zeros(n)
-        self.z[:2] = np.asarray(x0, dtype=float)
         d0 = require_range('observer.disturbance_prior_sigma_ml_min', d0_sigma_ml_min, 0, 1e3)
         default_p0 = [self.R, 1.0] + [d0 ** 2] * (n - 2)
-        self.P = np.diag(p0_diag if p0_diag is not None else default_p0)
-        if self.P.shape != (n, n):
+        P0 = np.diag(p0_diag if p0_diag is not None else default_p0)
+        if P0.shape != (n, n):
             raise ValueError(f'p0_diag: expected {n} variances, got {len(p0_diag or ())}')
+        # the recursion's copies: three states, Python floats
+        self._F, self._G, self._Q = (_padded(self.F).tolist(), _padded(self.G).tolist(),
+                                     _padded(self.Q).tolist())
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (2,):
+            raise ValueError(f'x0: expected (X1, X2), got shape {x0.shape}')
+        self._z = _padded(x0).tolist()
+        self._P = _padded(P0).tolist()
+
+    @property
+    def z(self) -> FloatArray:
+        """The filter's state (X1 [mL], X2 [mL/min][, d [mL/min]]), a copy."""
+        return np.array(self._z[:self.n])
+
+    @property
+    def P(self) -> FloatArray:
+        """The state's covariance (n × n), a copy."""
+        return np.array(self._P)[:self.n, :self.n]
 
     @property
     def x(self) -> FloatArray:
         """Estimated model state (X1 [mL], X2 [mL/min])."""
-        return self.z[:2].copy()
+        return np.array(self._z[:2])
+
+    @property
+    def x2_ml_min(self) -> float:
+        """Estimated shift state X2 [mL/min]."""
+        return self._z[1]
 
     @property
     def d_ml_min(self) -> float:
         """Estimated unexplained net loss rate d̂ [mL/min] (0 unless offset-free)."""
-        return float(self.z[2]) if self.offset_free else 0.0
+        return self._z[2]
 
     @property
     def bv_ml(self) -> float:
         """Estimated blood volume [mL]."""
-        return float(self.model.V_B0_ml + self.z[0])
+        return self.model.V_B0_ml + self._z[0]
 
     @property
     def bv_sigma_ml(self) -> float:
         """Standard deviation of the BV estimate [mL]."""
-        return float(np.sqrt(self.P[0, 0]))
+        return math.sqrt(self._P[0][0])
 
     def predict(self, w_ml_min: float) -> None:
-        """Propagate one period under the known net rate w = u − v̂_ff [mL/min]."""
-        self.z = self.F @ self.z + self.G * float(w_ml_min)
-        self.P = self.F @ self.P @ self._F_T + self.Q
+        """Propagate one period under the known net rate w = u − v̂_ff [mL/min].
+
+        z⁺ = F z + G w,  P⁺ = F P Fᵀ + Q.
+        """
+        w = float(w_ml_min)
+        z0, z1, z2 = self._z
+        F = self._F
+        self._z = [f0 * z0 + f1 * z1 + f2 * z2 + g * w for (f0, f1, f2), g in zip(F, self._G)]
+        p0, p1, p2 = self._P
+        FP = [(f0 * p0[0] + f1 * p1[0] + f2 * p2[0], f0 * p0[1] + f1 * p1[1] + f2 * p2[1],
+               f0 * p0[2] + f1 * p1[2] + f2 * p2[2]) for f0, f1, f2 in F]
+        self._P = [[a0 * f0 + a1 * f1 + a2 * f2 + q for (f0, f1, f2), q in zip(F, q_row)]
+                   for (a0, a1, a2), q_row in zip(FP, self._Q)]
 
     def update(self, z_ml: float) -> float:
-        """Fuse one measured BV [mL]; returns the innovation [mL]."""
-        innov = float(z_ml - self.model.V_B0_ml - self.z[0])
-        S = float(self.P[0, 0] + self.R)
-        K = self.P[:, 0] / S
-        self.z = self.z + K * innov
-        # Joseph form: stays symmetric positive semidefinite. H = [1 0 …], so K Hᵀ only
-        # has its first column: I − K H is the identity less K in column 0.
-        IKH = self._I.copy()
-        IKH[:, 0] -= K
-        self.P = IKH @ self.P @ IKH.T + self.R * (K[:, None] * K[None, :])
+        """Fuse one measured BV [mL]; returns the innovation [mL].
+
+        K = P Hᵀ / (H P Hᵀ + R), then the Joseph form P⁺ = (I − K H) P (I − K H)ᵀ + R K Kᵀ,
+        which stays symmetric positive semidefinite. With H = [1 0 0]: M = P − K P₀ (P₀
+        the first row), P⁺ = M − M_{·0} Kᵀ + R K Kᵀ.
+        """
+        z, P, R = self._z, self._P, self.R
+        innov = float(z_ml) - self.model.V_B0_ml - z[0]
+        S = P[0][0] + R
+        K = [row[0] / S for row in P]
+        self._z = [a + k * innov for a, k in zip(z, K)]
+        P0 = P[0]
+        M = [[p - k * q for p, q in zip(row, P0)] for row, k in zip(P, K)]
+        self._P = [[m - row[0] * kj + R * ki * kj for m, kj in zip(row, K)]
+                   for row, ki in zip(M, K)]
         return innov
+
+
+def _padded(a: FloatArray) -> FloatArray:
+    """A vector or square matrix of the filter, zero-padded to three states.
+
+    Zeros for d keep it at exactly 0: no process noise, no prior variance, no coupling.
+    """
+    if a.ndim == 1:
+        return np.concatenate([a, np.zeros(3 - a.size)])
+    out = np.zeros((3, 3))
+    out[:a.shape[0], :a.shape[1]] = a
+    return out

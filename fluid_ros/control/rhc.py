@@ -85,7 +85,7 @@ class RecedingHorizonController(Controller):
         """The dose-when-it-matters rule (module docstring)."""
         if self.urgency_deficit_ml <= 0.0:
             return False
-        falling = self.observer.x[1] + u_applied_ml_min - self.v_hat_ml_min < 0.0
+        falling = self.observer.x2_ml_min + u_applied_ml_min - self.v_hat_ml_min < 0.0
         return falling and self.target_bv_ml - self.observer.bv_ml > self.urgency_deficit_ml
 
     def _compute(self, t_min: float, g: GateResult, infused_volume_ml: float) -> Decision:

@@ -58,10 +58,16 @@ class DaqpSolver:
     DAQP factorises H at set-up (most of its time), and a receding horizon sees the
     same H again at the same horizon, target and urgency (``key``): one workspace is
     kept per key (bounded LRU), and each solve only updates f and the bounds. The warm
-    start is the previous solve's active set (DAQP's ``sense`` flags: 1 active, +2 at
-    the lower bound, 5 equality), whatever its key. A call without ``x0`` (the first
+    start is the previous solve's active set, whatever its key: a workspace that solved
+    last still holds it (DAQP's own hot start); another one is handed it as ``sense``
+    flags (1 active, +2 at the lower bound, 5 equality). A call without ``x0`` (the first
     solve, the cold retry) starts from no active set, and from a fresh workspace for its key
     unless that one has not solved yet (e.g. set up by ``prepare``).
+
+    The warm start matters where the active set persists: on the 180-min mismatch
+    scenario it takes 4–5× fewer iterations than cold starts (bench_core.py
+    ``--iterations``); on the paper scenario the active set changes every early step and
+    it makes no difference.
     """
 
     ACTIVE, LOWER, EQUALITY = 1, 2, 5
@@ -74,7 +80,8 @@ class DaqpSolver:
             OrderedDict()
         self._solved: set[Any] = set()       # keys whose workspace has solved since set-up
         self._a: FloatArray | None = None
-        self._active: NDArray[np.int32] | None = None
+        self._lam: FloatArray | None = None         # the last solve's multipliers
+        self._last_key: Any = None
         self._stats: dict[str, Any] = {}
 
     def __call__(self, h: FloatArray, g: FloatArray, a: FloatArray, lba: FloatArray,
@@ -93,10 +100,11 @@ class DaqpSolver:
         ``h`` is only read when the key has no workspace yet. ``cold``: no active set, and
         a fresh workspace for the key unless its workspace has never solved (a prepared one).
         """
+        if a is not self._a:
+            self._adopt(a)
         eq = lo == hi
-        self._adopt(a)
         if cold:
-            self._active = None
+            self._lam = None
             if key in self._solved:
                 self._models.pop(key, None)
                 self._solved.discard(key)
@@ -108,21 +116,31 @@ class DaqpSolver:
             model, _, sense = entry
             self._models.move_to_end(key)
             # g, lo and hi are fresh arrays per solve: DAQP may keep them (no copies)
-            model.update(f=g, bupper=hi, blower=lo, sense=self._warm(sense))
+            if key == self._last_key and self._lam is not None:
+                # the same workspace solved last: it still holds that working set
+                model.update(f=g, bupper=hi, blower=lo)
+            else:
+                model.update(f=g, bupper=hi, blower=lo, sense=self._warm(sense))
         x, fval, flag, info = model.solve()
         if key is not None:
             self._solved.add(key)
-        lam = np.asarray(info['lam'])
-        active = (lam != 0.0).astype(np.int32)          # ACTIVE
-        active[lam < 0.0] = self.ACTIVE + self.LOWER
-        self._active = active
+        lam = self._lam = np.asarray(info['lam'])
+        self._last_key = key
         self._stats = {'success': flag >= 1, 'return_status': _DAQP_EXIT.get(flag, str(flag)),
                        'iter_count': info['iterations']}
         return {'x': x, 'cost': fval, 'lam_x': lam[:self.n], 'lam_a': lam[self.n:]}
 
     def _warm(self, sense: NDArray[np.int32]) -> NDArray[np.int32]:
-        """The constraint types with the previous solve's active set marked (warm start)."""
-        return sense if self._active is None else np.maximum(sense, self._active)
+        """The constraint types with the previous solve's active set marked (warm start).
+
+        Active: a nonzero multiplier; at its lower bound: a negative one.
+        """
+        lam = self._lam
+        if lam is None:
+            return sense
+        active = (lam != 0.0).astype(np.int32)          # ACTIVE
+        active[lam < 0.0] = self.ACTIVE + self.LOWER
+        return np.maximum(sense, active)
 
     def _setup(self, h: FloatArray, g: FloatArray, a: FloatArray, bu: FloatArray,
                bl: FloatArray, eq: NDArray[np.bool_], sense: NDArray[np.int32],
@@ -144,7 +162,7 @@ class DaqpSolver:
         if a is not self._a:
             self._models.clear()
             self._solved.clear()
-            self._a, self._active = a, None
+            self._a, self._lam, self._last_key = a, None, None
 
     def prepare(self, qp: dict[str, Any]) -> None:
         """Set up (factorise) the workspace of ``qp['key']`` ahead of its first solve."""

@@ -28,7 +28,6 @@ class Plan:
     horizon_min: float
     x0: FloatArray
     u_nodes_ml_min: FloatArray
-    state_coeffs: FloatArray            # (2, N), y-units
     cost: float
     solve_time_s: float
     solver: str
@@ -36,6 +35,19 @@ class Plan:
     v_hat_ml_min: float = 0.0           # the loss rate v̂ the plan assumed [mL/min]
     relaxed: bool = False               # solved under the urgency rule (rhc.py)
     _fidelity: dict[tuple[float, int], float] = field(default_factory=dict, repr=False)
+    # (X, ū, y₂₀, v̂): the state coefficients are X [ū; y₂₀; v̂] (transcription._HorizonTerms),
+    # computed when first asked for: a step only needs the control
+    _state_map: tuple[FloatArray, FloatArray, float, float] | None = field(default=None,
+                                                                           repr=False)
+    _state_coeffs: FloatArray | None = field(default=None, repr=False)
+
+    @property
+    def state_coeffs(self) -> FloatArray:
+        """State coefficients [c₁; c₂] of the trial expansion, shape (2, N), y-units."""
+        if self._state_coeffs is None:
+            X, ub, y20, v = self._state_map
+            self._state_coeffs = (X @ np.concatenate([ub, (y20, v)])).reshape(2, -1)
+        return self._state_coeffs
 
     def tau(self, t_min: ArrayLike) -> FloatArray:
         """Map absolute time to τ (eq. 5)."""

@@ -37,7 +37,7 @@ import math
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.polynomial import legendre
@@ -112,6 +112,12 @@ class _HorizonTerms:
 
 
 HORIZON_CACHE_SIZE = 256    # distinct horizons kept (a shrinking session has one per step)
+
+
+def _quadratic(C: tuple[tuple[float, ...], ...], z: tuple[float, ...]) -> float:
+    """zᵀ C z for 4-vectors on Python floats: numpy's two calls would cost more than the sum."""
+    a, b, c, d = z
+    return sum(zi * (r[0] * a + r[1] * b + r[2] * c + r[3] * d) for r, zi in zip(C, z))
 
 
 class RbfGalerkinOcp:
@@ -291,8 +297,9 @@ class RbfGalerkinOcp:
         self._lo_base = np.concatenate([self._lbx, self._lba_base])
         self._hi_base = np.concatenate([self._ubx, self._uba_base])
         self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
-        self._hessians: OrderedDict[tuple[float, float, bool],
-                                    tuple[FloatArray, FloatArray | None]] = OrderedDict()
+        self._keyed: OrderedDict[tuple[float, float, bool],
+                                 tuple[FloatArray, FloatArray, tuple[tuple[float, ...], ...]]] = \
+            OrderedDict()
         self._check_bases: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
         self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
             OrderedDict()
@@ -300,24 +307,36 @@ class RbfGalerkinOcp:
 
     def parameters(self, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
                    horizon_min: float, v_hat_ml_min: float = 0.0,
-                   volume_left_ml: float = math.inf) -> FloatArray:
-        """Pack and validate the per-step parameter vector p.
+                   volume_left_ml: float = math.inf) -> tuple[float, ...]:
+        """Validate and pack the per-step parameters p as Python floats.
 
         p = (X1 [mL], X2 [mL/min], u_prev [mL/min], V* [mL], v̂ [mL/min], T [min],
-        V_left [mL]), the order :meth:`qp_matrices` unpacks.
+        V_left [mL]), the order :meth:`qp_matrices` unpacks. Every step passes the checks
+        in one expression; only a failing one pays for the message.
         """
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (2,) or not (math.isfinite(x0[0]) and math.isfinite(x0[1])):
+        try:
+            x1, x2 = x0
+            x1, x2 = float(x1), float(x2)
+        except (TypeError, ValueError):
+            x1 = x2 = math.nan
+        if not (math.isfinite(x1) and math.isfinite(x2)):
             raise ParameterError(f'x0: expected two finite numbers, got {x0!r}')
-        require_range('u_prev_ml_min', u_prev_ml_min, 0.0, self.bounds.u_max_ml_min)
-        require_range('target_bv_ml', target_bv_ml, 500.0, 15000.0)
-        require_range('horizon_min', horizon_min, 0.0, 1e4, lo_open=True)
-        # v̂: a bleed estimate plus what the observer cannot otherwise explain (offset-free
-        # RHC, observer.py), so it may be negative (the patient keeps more than the model)
-        require_range('v_hat_ml_min', v_hat_ml_min, -2000.0, 2000.0)
+        try:
+            u, target, v, horizon = (float(u_prev_ml_min), float(target_bv_ml),
+                                     float(v_hat_ml_min), float(horizon_min))
+        except (TypeError, ValueError):
+            u = math.nan                        # require_range below says which one
+        if not (0.0 <= u <= self.bounds.u_max_ml_min and 500.0 <= target <= 15000.0
+                and 0.0 < horizon <= 1e4 and -2000.0 <= v <= 2000.0):
+            require_range('u_prev_ml_min', u_prev_ml_min, 0.0, self.bounds.u_max_ml_min)
+            require_range('target_bv_ml', target_bv_ml, 500.0, 15000.0)
+            require_range('horizon_min', horizon_min, 0.0, 1e4, lo_open=True)
+            # v̂: a bleed estimate plus what the observer cannot otherwise explain
+            # (offset-free RHC, observer.py), so it may be negative (the patient keeps more
+            # than the model)
+            require_range('v_hat_ml_min', v_hat_ml_min, -2000.0, 2000.0)
         vleft = 1e9 if not math.isfinite(volume_left_ml) else max(0.0, float(volume_left_ml))
-        return np.array([x0[0], x0[1], u_prev_ml_min, target_bv_ml, v_hat_ml_min,
-                         horizon_min, vleft])
+        return x1, x2, u, target, v, horizon, vleft
 
     def _horizon(self, h: float) -> _HorizonTerms:
         """The horizon-only terms for h = T/2, computed once per distinct h (bounded LRU)."""
@@ -352,40 +371,35 @@ class RbfGalerkinOcp:
             self._terms.popitem(last=False)
         return terms
 
-    def qp_matrices(self, p: FloatArray, relax: bool = False) -> dict[str, Any]:
+    def qp_matrices(self, p: Sequence[float], relax: bool = False) -> dict[str, Any]:
         """Numeric H, g, A and bounds of the condensed QP for parameters p.
 
         With s = V_B0/V*, c₀ = (X1(t0) − (V* − V_B0))/V* and the horizon terms of
         :meth:`_horizon`, the relative tracking error at the quadrature points is
-        e(ū) = c₀ + s S_q c₁ = s S_q F₁ ū + e₀, so the per-step work is a few
-        vector operations and two N×N scalings.
+        e(ū) = c₀ + s S_q c₁ = s S_q F₁ ū + e₀: g is linear in θ = (c₀, s y₂₀, s v̂, u_ss)
+        through one matrix per (horizon, target, urgency) (:meth:`_key_terms`), so the
+        per-step work is one small product and two bound entries.
 
         ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
         with u_prev for this solve; bounds, volume cap and dynamics stay.
         """
-        # Long (50 lines) on purpose: the per-step QP from the horizon terms, term by term as in
+        # Long (43 lines) on purpose: the per-step QP from the horizon terms, term by term as in
         # the docstring's formula.
-        w, vb0 = self.weights, self.model.V_B0_ml
-        x1, x2, u_prev, target, v, horizon, v_left = p.tolist()     # Python floats: cheaper
+        x1, x2, u_prev, target, v, horizon, v_left = p
+        vb0 = self.model.V_B0_ml
         h = horizon / 2.0
         T = self._horizon(h)
         s = vb0 / target
         c0 = (x1 - (target - vb0)) / target
         y20 = x2 / vb0
         key = (h, target, relax)                  # what H depends on (DAQP's workspace key)
-        H, e_end = self._hessian(key, T, s)
+        H, g_map, const_terms = self._key_terms(key, T, s)
         # r_rate weighs the dose above the one that holds the target against the loss v̂
         # (u_ss = v̂, clipped to the bounds): penalising u itself would leave an offset
         # wherever holding the target needs a dose (offset-free MPC).
         u_ss = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min) / self._u_scale
-        z = np.array([c0, s * y20, s * v])               # e₀ = z · (1, S_q a₁, S_q b₁)
-        k = 2.0 * h * w.q_track * s
-        g = np.array([k * c0, k * (s * y20), k * (s * v), -2.0 * h * w.r_rate * u_ss]) @ T.G4
-        const = h * w.q_track * float(z @ T.gram @ z) + 2.0 * h * w.r_rate * u_ss ** 2
-        if e_end is not None:
-            e_end0 = c0 + s * (y20 * T.X_end[-2] + v * T.X_end[-1])
-            g = g + 2.0 * w.q_terminal * e_end0 * e_end
-            const += w.q_terminal * e_end0 ** 2
+        theta = (c0, s * y20, s * v, u_ss)
+        g = np.array(theta) @ g_map
         # bounds of [ū; Aū] in one array each (DAQP's layout and the check's); the CasADi
         # names are views into them
         n = self._lbx.size
@@ -399,33 +413,49 @@ class RbfGalerkinOcp:
         if self._row_vol is not None:       # h·u_max·∫ℓ ū dτ ≤ V_left, A kept constant
             hi[n + self._row_vol] = v_left / (h * self._u_scale)
         return {'h': H, 'g': g, 'a': self._A_base, 'lba': lo[n:], 'uba': hi[n:],
-                'lbx': lo[:n], 'ubx': hi[:n], 'lo': lo, 'hi': hi, 'const': const,
-                'key': key,
+                'lbx': lo[:n], 'ubx': hi[:n], 'lo': lo, 'hi': hi,
+                'const': _quadratic(const_terms, theta), 'key': key,
                 'states': (T.X, y20, v)}
 
-    def _hessian(self, key: tuple[float, float, bool], T: _HorizonTerms,
-                 s: float) -> tuple[FloatArray, FloatArray | None]:
-        """H and the terminal error's ū-row of a (h, V*, relax) key, cached (bounded LRU).
+    def _key_terms(self, key: tuple[float, float, bool], T: _HorizonTerms, s: float
+                   ) -> tuple[FloatArray, FloatArray, tuple[tuple[float, ...], ...]]:
+        """H, g's map and the cost constant's form of a (h, V*, relax) key (bounded LRU).
 
-        H = s² H_track + H_reg (H_relaxed under the urgency rule) + 2 q_T e_end e_endᵀ: the
-        same for every step at the same horizon and target, so only its first step pays.
+        With θ = (c₀, s y₂₀, s v̂, u_ss), k = 2h q s and the terminal error
+        e_T = e_end0 + e_endᵀ ū, e_end0 = c₀ + s y₂₀ X_end,y + s v̂ X_end,v:
+
+            H = s² H_track + H_reg (H_relaxed under the urgency rule) + 2 q_T e_end e_endᵀ
+            g = θᵀ [k G4₀ + 2q_T e_end; k G4₁ + 2q_T X_end,y e_end;
+                    k G4₂ + 2q_T X_end,v e_end; −2h r G4₃]
+            constant = θᵀ C θ,  C = h q gram ⊕ 2h r  +  q_T ε εᵀ,  ε = (1, X_end,y, X_end,v, 0)
+
+        The same for every step at the same horizon and target: only its first step pays.
         """
-        hit = self._hessians.get(key)
+        hit = self._keyed.get(key)
         if hit is not None:
-            self._hessians.move_to_end(key)
+            self._keyed.move_to_end(key)
             return hit
-        w = self.weights
+        w, h = self.weights, key[0]
         H = s * s * T.H_track + (T.H_relaxed if key[2] else T.H_reg)
-        e_end = None
+        k = 2.0 * h * w.q_track * s
+        g_map = np.vstack([k * T.G4[0], k * T.G4[1], k * T.G4[2],
+                           -2.0 * h * w.r_rate * T.G4[3]])
+        C = np.zeros((4, 4))
+        C[:3, :3] = h * w.q_track * T.gram
+        C[3, 3] = 2.0 * h * w.r_rate
         if w.q_terminal > 0.0:
             e_end = s * T.X_end[:-2]
             H = H + 2.0 * w.q_terminal * np.outer(e_end, e_end)
-            e_end.setflags(write=False)
-        H.setflags(write=False)
-        self._hessians[key] = (H, e_end)
-        if len(self._hessians) > HORIZON_CACHE_SIZE:
-            self._hessians.popitem(last=False)
-        return H, e_end
+            eps = np.array([1.0, T.X_end[-2], T.X_end[-1], 0.0])
+            g_map = g_map + 2.0 * w.q_terminal * np.outer(eps, e_end)
+            C = C + w.q_terminal * np.outer(eps, eps)
+        for arr in (H, g_map):
+            arr.setflags(write=False)
+        hit = (H, g_map, tuple(map(tuple, C.tolist())))
+        self._keyed[key] = hit
+        if len(self._keyed) > HORIZON_CACHE_SIZE:
+            self._keyed.popitem(last=False)
+        return hit
 
     def solve(self, t0_min: float, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
               horizon_min: float, v_hat_ml_min: float = 0.0,
@@ -443,11 +473,9 @@ class RbfGalerkinOcp:
         X, y20, v = qp['states']
         elapsed = time.perf_counter() - t_start
         return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
-                    x0=p[:2].copy(), u_nodes_ml_min=ub * self._u_scale,
-                    state_coeffs=(X @ np.concatenate([ub, (y20, v)])).reshape(2, -1),
-                    cost=cost + qp['const'], solve_time_s=elapsed,
-                    solver=solver, _ocp=self,
-                    v_hat_ml_min=float(v_hat_ml_min), relaxed=relax)
+                    x0=np.array(p[:2]), u_nodes_ml_min=ub * self._u_scale,
+                    cost=cost + qp['const'], solve_time_s=elapsed, solver=solver, _ocp=self,
+                    v_hat_ml_min=p[4], relaxed=relax, _state_map=(X, ub, y20, v))
 
     def prepare_horizons(self, horizons_min: ArrayLike, target_bv_ml: float,
                          period_min: float | None = None) -> None:
