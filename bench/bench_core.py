@@ -13,7 +13,8 @@ of them alike. Prints min / median / max over the repetitions of each one's medi
 its p99 over all steps, the ratios of medians, and the machine's load average next to
 the numbers. Then whole runs: an in-process 60-min paper run (controller construction
 and closed loop), PID tuning, and ``fluid-ros simulate --scenario paper`` end to end
-(process start included). Not a test: the numbers vary with load.
+(process start included); last, the DAQP iterations a run takes warm-started and cold
+(counts: they do not vary with load). Not a test: the times vary with load.
 
     python bench/bench_core.py [--reps N]
 """
@@ -166,6 +167,30 @@ def whole_runs(params, reps: int) -> None:
           f'(min {min(wall):.2f}, max {max(wall):.2f}; process start, report and figure included)')
 
 
+def daqp_iterations(scenario: str) -> tuple[int, int]:
+    """Total DAQP iterations of one closed-loop RHC run (shrinking): warm-started, cold.
+
+    Warm is the shipped controller (the previous solve's active set); cold solves every
+    step from no active set (``RbfGalerkinOcp.solve(warm_start=False)``).
+    """
+    totals = []
+    for warm in (True, False):
+        p = scenarios.load(scenario)
+        ctrl = factory.controller('rhc', p)
+        ctrl.keep_plans = False
+        ocp, count = ctrl.ocp, [0]
+        solve = ocp.solve
+
+        def counted(*a, warm=warm, solve=solve, count=count, ocp=ocp, **k):
+            plan = solve(*a, **dict(k, warm_start=warm))
+            count[0] += ocp.qp._fn.stats()['iter_count']
+            return plan
+        ocp.solve = counted
+        sim.run(p, 'rhc', controller=ctrl)
+        totals.append(count[0])
+    return totals[0], totals[1]
+
+
 def main() -> None:
     blas.single_thread()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -190,6 +215,10 @@ def main() -> None:
         med = report(name, times[name], base)
         base = base or med
     whole_runs(params, args.reps)
+    print('DAQP iterations of one closed-loop run (shrinking horizon), warm-started / cold:')
+    for sc in ('paper', 'mismatch-fast-leak'):
+        warm, cold = daqp_iterations(sc)
+        print(f'  {sc:<22} {warm:6d} / {cold:6d}   ({cold / warm:.1f}x as many cold)')
 
 
 if __name__ == '__main__':

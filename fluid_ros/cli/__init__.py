@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Sequence
 
-from fluid_ros.cli.common import EXIT_USAGE
 from fluid_ros.errors import ParameterError
-from fluid_ros.io.bag import BagError
 
 # verb → module under fluid_ros.cli (imported when the parser is built: each is small)
 VERBS: dict[str, str] = {'simulate': 'simulate', 'ocp': 'ocp', 'launch': 'launch',
@@ -38,11 +37,44 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _launch_head_start(argv: Sequence[str]) -> None:
+    """``launch``: the node fork server starts now, its imports alongside this process's.
+
+    Every loop's nodes come from the same modules whichever the controllers; the live view
+    only with ``--live``. Anything else here is decided later, by ``launch`` itself.
+    """
+    from fluid_ros.graph import launcher
+    if {'--spawn', '-h', '--help'} & set(argv) or launcher.DEFAULT_SPAWN != 'fork':
+        return                              # left to the parsed arguments
+    try:
+        env = launcher.ros_env()
+    except ParameterError:
+        return                              # e.g. a bad ROS_DOMAIN_ID: launch reports it
+    launcher.start_fork_server(launcher.executables(('rhc', 'pid'), live='--live' in argv), env)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fluid-ros`` console script."""
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    if args_in[:1] == ['launch']:
+        _launch_head_start(args_in[1:])
     from fluid_ros import blas
     blas.single_thread()
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(args_in)
+    code = _run(args)
+    if argv is None and args.verb == 'launch':
+        # a command-line launch has written and closed everything (its nodes are gone):
+        # skip the interpreter's teardown of numpy, CasADi and matplotlib (0.3 s here)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The verb, with bad input as a one-line error and exit status 2."""
+    from fluid_ros.cli.common import EXIT_USAGE
+    from fluid_ros.io.bag import BagError
     try:
         return int(args.func(args))
     except (ParameterError, BagError) as exc:

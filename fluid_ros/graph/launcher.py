@@ -33,7 +33,6 @@ from typing import Any, Mapping, Sequence
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
-from fluid_ros.run import scenarios, schema
 
 SPAWN_MODES = ('fork', 'exec')
 DEFAULT_SPAWN = 'fork' if 'forkserver' in multiprocessing.get_all_start_methods() else 'exec'
@@ -90,6 +89,26 @@ def _forked_node(exe: str, argv: list[str], env: dict[str, str], log: str) -> No
     sys.exit(graph.entry_point(exe)())
 
 
+def start_fork_server(exes: Sequence[str], env: Mapping[str, str]) -> None:
+    """Start this process's fork server, importing the modules of ``exes``, if not running.
+
+    It imports numpy & co. under the nodes' environment (BLAS threads). Idempotent: the
+    first call decides what the server preloads, so ``fluid-ros launch`` makes it before its
+    own imports (cli/__init__.py), and the server's imports run alongside them.
+    """
+    from multiprocessing import forkserver
+    ctx = multiprocessing.get_context('forkserver')
+    modules = sorted({graph.EXECUTABLES[e].partition(':')[0] for e in exes})
+    ctx.set_forkserver_preload(modules + list(graph.PRELOAD_MODULES))
+    saved = dict(os.environ)
+    os.environ.update(env)
+    try:
+        forkserver.ensure_running()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
 class Spawner:
     """Starts node processes: ``exec`` (a fresh interpreter each) or ``fork`` (fork server)."""
 
@@ -99,18 +118,7 @@ class Spawner:
         self.mode = mode
         if mode == 'fork':
             self._ctx = multiprocessing.get_context('forkserver')
-            modules = sorted({graph.EXECUTABLES[e].partition(':')[0] for e in exes})
-            modules += list(graph.PRELOAD_MODULES)
-            self._ctx.set_forkserver_preload(modules)
-            # the server imports numpy & co. under the nodes' environment (BLAS threads)
-            saved = dict(os.environ)
-            os.environ.update(env)
-            try:
-                from multiprocessing import forkserver
-                forkserver.ensure_running()
-            finally:
-                os.environ.clear()
-                os.environ.update(saved)
+            start_fork_server(exes, env)
 
     def __call__(self, g: Graph, name: str, cmd: list[str], log: Path,
                  env: Mapping[str, str]) -> None:
@@ -210,6 +218,7 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
     out.mkdir(parents=True, exist_ok=True)
     (out / 'logs').mkdir(exist_ok=True)
     params_file = out / 'params.yaml'
+    from fluid_ros.run import scenarios, schema
     params_file.write_text(scenarios.render_yaml(
         schema.validate(dict(params)), header='Effective parameters of this launch.'),
         encoding='utf-8')

@@ -89,6 +89,11 @@ def message_definition(full_type: str) -> str:
     return '\n'.join(parts) + '\n'
 
 
+# libyaml's safe loader where PyYAML has it (the same documents, ~8× faster: a bag's
+# metadata.yaml was 55 ms of every read here), else PyYAML's own
+SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 class _Dumper(yaml.SafeDumper):
     """YAML as rosbag2 writes it: no anchors or aliases for repeated values."""
 
@@ -369,7 +374,7 @@ def info(bag: str | Path) -> dict[str, Any]:
     p = Path(bag)
     meta = (p if p.is_dir() else p.parent) / 'metadata.yaml'
     try:
-        doc = yaml.safe_load(meta.read_text(encoding='utf-8'))
+        doc = yaml.load(meta.read_text(encoding='utf-8'), Loader=SAFE_LOADER)  # noqa: S506
         out = doc['rosbag2_bagfile_information']
         claimed = {t['topic_metadata']['name']: int(t['message_count'])
                    for t in out['topics_with_message_count']}

@@ -46,9 +46,6 @@ class ControllerNode(c.FluidNode):
         super().__init__(graph.CONTROLLER_NODE[kind], GROUPS)
         p = self.params
         self.kind = kind
-        self.ctrl = factory.controller(kind, p)
-        if hasattr(self.ctrl, 'keep_plans'):
-            self.ctrl.keep_plans = False
         self.h_min = p['scenario.control_period_min']
         self.n_steps = int(round(p['scenario.duration_min'] / self.h_min))
         self.lockstep = p['graph.mode'] == 'lockstep'
@@ -73,6 +70,11 @@ class ControllerNode(c.FluidNode):
         self.delivered_msgs = 0
         self.create_subscription(Float64, c.DELIVERED, self.on_delivered, c.QOS_DATA)
         self.meas_sub = None                 # subscribed once the pump is matched
+        # the core controller last: DDS discovery matches the endpoints above in its own
+        # threads meanwhile (building the RHC's horizons is most of this node's start-up)
+        self.ctrl = factory.controller(kind, p)
+        if hasattr(self.ctrl, 'keep_plans'):
+            self.ctrl.keep_plans = False
         self.steady_timer(0.05, self.tick)
 
     def arm(self) -> None:

@@ -65,9 +65,9 @@ class DaqpSolver:
     unless that one has not solved yet (e.g. set up by ``prepare``).
 
     The warm start matters where the active set persists: on the 180-min mismatch
-    scenario it takes 4–5× fewer iterations than cold starts (bench_core.py
-    ``--iterations``); on the paper scenario the active set changes every early step and
-    it makes no difference.
+    scenario cold starts take 3.8× as many iterations (bench/bench_core.py counts both);
+    on the paper scenario the active set changes at every early step and it makes no
+    difference.
     """
 
     ACTIVE, LOWER, EQUALITY = 1, 2, 5
