@@ -30,9 +30,10 @@ EXECUTABLES: dict[str, str] = {
     LIVE: 'fluid_ros.nodes.live:main',
     'pump_standin': 'fluid_ros.pump.standin:main',
 }
-# What a fork server imports besides the node modules: the ROS type supports (loaded once
-# there instead of once per node)
-PRELOAD_MODULES: tuple[str, ...] = ('fluid_ros.nodes.type_supports',)
+# What a fork server imports besides the node modules, once there instead of once per node:
+# the ROS type supports, and the MCAP writer a recorder imports when it opens its bag
+# (0.14 s of each recorder's start-up)
+PRELOAD_MODULES: tuple[str, ...] = ('fluid_ros.nodes.type_supports', 'mcap.writer')
 
 
 def entry_point(exe: str) -> Callable[[], int]:

@@ -205,7 +205,7 @@ def load(name_or_path: str) -> Cohort:
             raise ParameterError(f'unknown cohort {name_or_path!r}; shipped: {shipped}')
     text = scenarios.read_text_file(p, 'cohort file')
     try:
-        tree = yaml.load(text, Loader=scenarios.StrictLoader)  # noqa: S506 - SafeLoader subclass
+        tree = scenarios.strict_load(text)
     except yaml.YAMLError as exc:
         raise ParameterError(f'{p}: not valid YAML ({scenarios.one_line(exc)})') from None
     return parse(tree, str(p))

@@ -71,15 +71,12 @@ def one_line(exc: Exception) -> str:
     return ' '.join(str(exc).split())
 
 
-class StrictLoader(yaml.SafeLoader):
-    """SafeLoader without anchors/aliases (no alias bombs) and without duplicate keys."""
+# libyaml's parser where PyYAML has it (a parameter file loads ~5× faster), else PyYAML's
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        if self.check_event(yaml.AliasEvent):
-            raise yaml.constructor.ConstructorError(
-                None, None, 'YAML aliases are not allowed in parameter files',
-                self.peek_event().start_mark)
-        return super().compose_node(parent, index)
+
+class StrictLoader(_SAFE_LOADER):
+    """Safe loader that refuses duplicate keys; :func:`strict_load` also refuses aliases."""
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         seen = set()
@@ -92,6 +89,20 @@ class StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def strict_load(text: str) -> Any:
+    """YAML without aliases (no alias bombs) and without duplicate keys; yaml.YAMLError else.
+
+    The event stream is checked for aliases before anything is composed, so an alias is
+    refused before it could be expanded.
+    """
+    for event in yaml.parse(text, Loader=_SAFE_LOADER):
+        if isinstance(event, yaml.AliasEvent):
+            raise yaml.constructor.ConstructorError(
+                None, None, 'YAML aliases are not allowed in parameter files',
+                event.start_mark)
+    return yaml.load(text, Loader=StrictLoader)  # noqa: S506 - a safe loader
+
+
 def load_file(path: str | Path) -> dict[str, Any]:
     """Read a ROS 2 parameter YAML file and return validated, flattened parameters.
 
@@ -101,7 +112,7 @@ def load_file(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     text = read_text_file(path, 'scenario file')
     try:
-        doc = yaml.load(text, Loader=StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        doc = strict_load(text)
     except yaml.YAMLError as exc:
         raise ParameterError(f'{path}: not valid YAML ({one_line(exc)})') from None
     if not isinstance(doc, dict) or not doc:
