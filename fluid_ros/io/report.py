@@ -120,7 +120,8 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
     fig.subplots_adjust(left=0.85 / w_in, right=1 - 0.15 / w_in, top=1 - 0.35 / h_in,
                         bottom=0.5 / h_in, hspace=0.08)
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    # zlib level 1: a third of the default's encoding time for a slightly larger file
+    fig.savefig(path, dpi=120, pil_kwargs={'compress_level': 1})
     plt.close(fig)
     return path
 

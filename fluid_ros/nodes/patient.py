@@ -38,6 +38,10 @@ from fluid_ros.patient.body import Patient
 from fluid_ros.run import factory
 
 LINGER_S = 0.5                    # at most this long after the session end [s]
+# after every peer is matched, before the first sample [s]: a margin only, as our writers
+# see each reader matched and are reliable; a reader still matching this writer gets the
+# sample with the next heartbeat (50 ms: graph/loopback.fastdds.xml)
+SETTLE_S = 0.05
 NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they are
 
 
@@ -265,7 +269,7 @@ class PatientNode(c.FluidNode):
             if self._peers_seen is None:     # let endpoint matching settle
                 self._peers_seen = now
                 return
-            if now - self._peers_seen < 0.2:
+            if now - self._peers_seen < SETTLE_S:
                 return
             self._started_at = self._wall0 = now
             self.get_logger().info(f'starting {self.n_steps} steps ({self.mode})')
