@@ -7,11 +7,6 @@
   * No shared-memory transport: a SIGKILLed peer (a crashed controller, a test's kill)
     leaves SHM ports whose health check can block live publishers for seconds
     (eProsima/Fast-DDS#6535); measured here as 2-3 s late liveliness alarms at the pump.
-  * Reliable writers send a heartbeat every 50 ms (Fast DDS: 3 s) while a sample is
-    unacknowledged. Acknowledgements answer heartbeats, so with 3 s a writer learns that
-    its last sample arrived only up to 3 s later: the patient's "until the recorder has
-    the session end" (wait_for_all_acked, nodes/patient.py) always ran into its 0.5 s
-    limit. A lost sample is repaired sooner too. Heartbeats stop once all is acknowledged.
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
@@ -32,10 +27,5 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
-    <data_writer profile_name="fluid_ros_writer" is_default_profile="true">
-      <times>
-        <heartbeat_period><sec>0</sec><nanosec>50000000</nanosec></heartbeat_period>
-      </times>
-    </data_writer>
   </profiles>
 </dds>

@@ -38,10 +38,7 @@ from fluid_ros.patient.body import Patient
 from fluid_ros.run import factory
 
 LINGER_S = 0.5                    # at most this long after the session end [s]
-# after every peer is matched, before the first sample [s]: a margin only, as our writers
-# see each reader matched and are reliable; a reader still matching this writer gets the
-# sample with the next heartbeat (50 ms: graph/loopback.fastdds.xml)
-SETTLE_S = 0.05
+SETTLE_S = 0.2                    # after every peer is matched, before the first sample [s]
 NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they are
 
 
@@ -140,12 +137,15 @@ class PatientNode(c.FluidNode):
         self.exit_code = code
         self.timer.cancel()
         # let the last messages leave before the process ends: until every reliable reader
-        # has acknowledged them (the recorder has the session end), at most LINGER_S
+        # has acknowledged them, or the session end's reader (the recorder) has finished —
+        # it leaves only once it has recorded the session end — at most LINGER_S. (Fast
+        # DDS acknowledges on its heartbeat, every 3 s: all acknowledged is rare this soon.)
         linger_until = time.monotonic() + LINGER_S
 
         def leave() -> None:
-            acked = all(pub.wait_for_all_acked(NO_WAIT) for pub in self.publishers)
-            if (acked or time.monotonic() > linger_until) and not self.done.done():
+            delivered = (self.pub_end.get_subscription_count() == 0
+                         or all(pub.wait_for_all_acked(NO_WAIT) for pub in self.publishers))
+            if (delivered or time.monotonic() > linger_until) and not self.done.done():
                 self.done.set_result(code)
         self.steady_timer(0.02, leave)
 
