@@ -44,7 +44,8 @@ def _launch_head_start(argv: Sequence[str]) -> None:
     only with ``--live``. Anything else here is decided later, by ``launch`` itself.
     """
     from fluid_ros.graph import launcher
-    if {'--spawn', '-h', '--help'} & set(argv) or launcher.DEFAULT_SPAWN != 'fork':
+    given = {a.partition('=')[0] for a in argv}
+    if {'--spawn', '-h', '--help'} & given or launcher.DEFAULT_SPAWN != 'fork':
         return                              # left to the parsed arguments
     try:
         env = launcher.ros_env()

@@ -27,6 +27,8 @@ from typing import Any, Iterator
 
 import yaml
 
+from fluid_ros.run.scenarios import SAFE_LOADER
+
 ROSBAG2_VERSION = 9          # metadata.yaml version written by rosbag2 in Jazzy/Kilted
 SEPARATOR = '=' * 80
 PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -87,11 +89,6 @@ def message_definition(full_type: str) -> str:
     for t, text in seen.items():
         parts.append(f'{SEPARATOR}\nMSG: {t}\n{text.rstrip(chr(10))}')
     return '\n'.join(parts) + '\n'
-
-
-# libyaml's safe loader where PyYAML has it (the same documents, ~8× faster: a bag's
-# metadata.yaml was 55 ms of every read here), else PyYAML's own
-SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 class _Dumper(yaml.SafeDumper):

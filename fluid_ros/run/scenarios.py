@@ -71,11 +71,12 @@ def one_line(exc: Exception) -> str:
     return ' '.join(str(exc).split())
 
 
-# libyaml's parser where PyYAML has it (a parameter file loads ~5× faster), else PyYAML's
-_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+# libyaml's safe loader where PyYAML has it (the same documents, 5-8× faster: 16 ms per
+# parameter file and 55 ms per bag metadata.yaml before), else PyYAML's own
+SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
-class StrictLoader(_SAFE_LOADER):
+class StrictLoader(SAFE_LOADER):
     """Safe loader that refuses duplicate keys; :func:`strict_load` also refuses aliases."""
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
@@ -95,7 +96,7 @@ def strict_load(text: str) -> Any:
     The event stream is checked for aliases before anything is composed, so an alias is
     refused before it could be expanded.
     """
-    for event in yaml.parse(text, Loader=_SAFE_LOADER):
+    for event in yaml.parse(text, Loader=SAFE_LOADER):
         if isinstance(event, yaml.AliasEvent):
             raise yaml.constructor.ConstructorError(
                 None, None, 'YAML aliases are not allowed in parameter files',
