@@ -76,8 +76,12 @@ def one_line(exc: Exception) -> str:
 SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
-class StrictLoader(SAFE_LOADER):
-    """Safe loader that refuses duplicate keys; :func:`strict_load` also refuses aliases."""
+class _NoDuplicateKeysLoader(SAFE_LOADER):
+    """Safe loader that refuses duplicate keys; aliases pass it.
+
+    Not strict on its own: files are read only through :func:`strict_load`, which refuses
+    aliases first.
+    """
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         seen = set()
@@ -101,7 +105,7 @@ def strict_load(text: str) -> Any:
             raise yaml.constructor.ConstructorError(
                 None, None, 'YAML aliases are not allowed in parameter files',
                 event.start_mark)
-    return yaml.load(text, Loader=StrictLoader)  # noqa: S506 - a safe loader
+    return yaml.load(text, Loader=_NoDuplicateKeysLoader)  # noqa: S506 - a safe loader
 
 
 def load_file(path: str | Path) -> dict[str, Any]:
