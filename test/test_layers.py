@@ -8,6 +8,7 @@ importer's. Nothing outside ``fluid_ros.nodes`` imports rclpy or a ROS message p
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -101,15 +102,28 @@ def test_architecture_doc_names_every_layer_and_package():
 
 
 def test_long_functions_say_why():
-    """No function over ~40 lines without a reason stated in it (a ``# Long (`` comment)."""
+    """No function over ~40 lines without a reason stated in it (a ``# Long (`` comment).
+
+    The note's "N lines" must be true: the function's lines without the note's own comment
+    lines (the ``# Long (`` line and the comment lines right after it).
+    """
     bad = []
     for path in modules():
         src = path.read_text(encoding='utf-8')
         lines = src.split('\n')
         for node in ast.walk(ast.parse(src)):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                n = node.end_lineno - node.lineno + 1
-                body = '\n'.join(lines[node.lineno - 1:node.end_lineno])
-                if n > 40 and '# Long (' not in body:
-                    bad.append(f'{dotted(path)}.{node.name}: {n} lines')
+                body = lines[node.lineno - 1:node.end_lineno]
+                notes = [i for i, line in enumerate(body) if '# Long (' in line]
+                if len(body) > 40 and not notes:
+                    bad.append(f'{dotted(path)}.{node.name}: {len(body)} lines')
+                for i in notes:
+                    end = i + 1
+                    while end < len(body) and body[end].lstrip().startswith('#'):
+                        end += 1
+                    stated = re.search(r'# Long \((\d+) lines\)', body[i])
+                    actual = len(body) - (end - i)
+                    if stated is None or int(stated.group(1)) != actual:
+                        bad.append(f'{dotted(path)}.{node.name}: note says '
+                                   f'{stated and stated.group(1)!r} lines, it has {actual}')
     assert not bad, bad

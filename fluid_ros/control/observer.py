@@ -72,14 +72,16 @@ class BloodVolumeObserver:
         P0 = np.diag(p0_diag if p0_diag is not None else default_p0)
         if P0.shape != (n, n):
             raise ValueError(f'p0_diag: expected {n} variances, got {len(p0_diag or ())}')
-        # the recursion's copies: three states, Python floats
-        self._F, self._G, self._Q = (_padded(self.F).tolist(), _padded(self.G).tolist(),
-                                     _padded(self.Q).tolist())
+        # the recursion's copies on Python floats, three states: F's top two rows (its
+        # third is d⁺ = d), G, Q's diagonal, and P's upper triangle (P is symmetric)
+        F3, self._G = _padded(self.F), _padded(self.G).tolist()
+        self._F = (tuple(F3[0]), tuple(F3[1]))
+        self._q = tuple(np.diag(_padded(self.Q)))
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (2,):
             raise ValueError(f'x0: expected (X1, X2), got shape {x0.shape}')
         self._z = _padded(x0).tolist()
-        self._P = _padded(P0).tolist()
+        self._P = tuple(_padded(P0)[np.triu_indices(3)])
 
     @property
     def z(self) -> FloatArray:
@@ -89,7 +91,8 @@ class BloodVolumeObserver:
     @property
     def P(self) -> FloatArray:
         """The state's covariance (n × n), a copy."""
-        return np.array(self._P)[:self.n, :self.n]
+        p00, p01, p02, p11, p12, p22 = self._P
+        return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])[:self.n, :self.n]
 
     @property
     def x(self) -> FloatArray:
@@ -114,39 +117,45 @@ class BloodVolumeObserver:
     @property
     def bv_sigma_ml(self) -> float:
         """Standard deviation of the BV estimate [mL]."""
-        return math.sqrt(self._P[0][0])
+        return math.sqrt(self._P[0])
 
     def predict(self, w_ml_min: float) -> None:
         """Propagate one period under the known net rate w = u − v̂_ff [mL/min].
 
-        z⁺ = F z + G w,  P⁺ = F P Fᵀ + Q.
+        z⁺ = F z + G w,  P⁺ = F P Fᵀ + Q, written out for F's third row (0, 0, 1) (d⁺ = d)
+        and a diagonal Q: six entries of the symmetric P⁺.
         """
         w = float(w_ml_min)
         z0, z1, z2 = self._z
-        F = self._F
-        self._z = [f0 * z0 + f1 * z1 + f2 * z2 + g * w for (f0, f1, f2), g in zip(F, self._G)]
-        p0, p1, p2 = self._P
-        FP = [(f0 * p0[0] + f1 * p1[0] + f2 * p2[0], f0 * p0[1] + f1 * p1[1] + f2 * p2[1],
-               f0 * p0[2] + f1 * p1[2] + f2 * p2[2]) for f0, f1, f2 in F]
-        self._P = [[a0 * f0 + a1 * f1 + a2 * f2 + q for (f0, f1, f2), q in zip(F, q_row)]
-                   for (a0, a1, a2), q_row in zip(FP, self._Q)]
+        (f00, f01, f02), (f10, f11, f12) = self._F
+        g0, g1, g2 = self._G
+        self._z = [f00 * z0 + f01 * z1 + f02 * z2 + g0 * w,
+                   f10 * z0 + f11 * z1 + f12 * z2 + g1 * w, z2 + g2 * w]
+        p00, p01, p02, p11, p12, p22 = self._P
+        q0, q1, q2 = self._q
+        r00, r01, r02 = (f00 * p00 + f01 * p01 + f02 * p02, f00 * p01 + f01 * p11 + f02 * p12,
+                         f00 * p02 + f01 * p12 + f02 * p22)         # row 0 of F P
+        r10, r11, r12 = (f10 * p00 + f11 * p01 + f12 * p02, f10 * p01 + f11 * p11 + f12 * p12,
+                         f10 * p02 + f11 * p12 + f12 * p22)         # row 1 of F P
+        self._P = (r00 * f00 + r01 * f01 + r02 * f02 + q0, r00 * f10 + r01 * f11 + r02 * f12,
+                   r02, r10 * f10 + r11 * f11 + r12 * f12 + q1, r12, p22 + q2)
 
     def update(self, z_ml: float) -> float:
         """Fuse one measured BV [mL]; returns the innovation [mL].
 
-        K = P Hᵀ / (H P Hᵀ + R), then the Joseph form P⁺ = (I − K H) P (I − K H)ᵀ + R K Kᵀ,
-        which stays symmetric positive semidefinite. With H = [1 0 0]: M = P − K P₀ (P₀
-        the first row), P⁺ = M − M_{·0} Kᵀ + R K Kᵀ.
+        K = P Hᵀ / S, S = H P Hᵀ + R, and the Joseph form P⁺ = (I − K H) P (I − K H)ᵀ + R K Kᵀ
+        (valid for any gain K, not only the optimal one). With H = [1 0 0] and p the first
+        row of P it is P⁺ = P − K pᵀ − p Kᵀ + S K Kᵀ: symmetric entry by entry.
         """
-        z, P, R = self._z, self._P, self.R
-        innov = float(z_ml) - self.model.V_B0_ml - z[0]
-        S = P[0][0] + R
-        K = [row[0] / S for row in P]
-        self._z = [a + k * innov for a, k in zip(z, K)]
-        P0 = P[0]
-        M = [[p - k * q for p, q in zip(row, P0)] for row, k in zip(P, K)]
-        self._P = [[m - row[0] * kj + R * ki * kj for m, kj in zip(row, K)]
-                   for row, ki in zip(M, K)]
+        z0, z1, z2 = self._z
+        p00, p01, p02, p11, p12, p22 = self._P
+        innov = float(z_ml) - self.model.V_B0_ml - z0
+        S = p00 + self.R
+        k0, k1, k2 = p00 / S, p01 / S, p02 / S
+        self._z = [z0 + k0 * innov, z1 + k1 * innov, z2 + k2 * innov]
+        self._P = (p00 - 2.0 * k0 * p00 + S * k0 * k0, p01 - k0 * p01 - k1 * p00 + S * k0 * k1,
+                   p02 - k0 * p02 - k2 * p00 + S * k0 * k2, p11 - 2.0 * k1 * p01 + S * k1 * k1,
+                   p12 - k1 * p02 - k2 * p01 + S * k1 * k2, p22 - 2.0 * k2 * p02 + S * k2 * k2)
         return innov
 
 

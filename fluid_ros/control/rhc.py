@@ -97,8 +97,8 @@ class RecedingHorizonController(Controller):
         if g.accepted:
             self.observer.update(g.value_ml)
         horizon = self.horizon_at(t_min)
-        est = self.observer.bv_ml
-        extra = {'estimate_bv_ml': est, 'estimate_loss_ml_min': self.v_hat_ml_min}
+        est, v_hat = self.observer.bv_ml, self.v_hat_ml_min
+        extra = {'estimate_bv_ml': est, 'estimate_loss_ml_min': v_hat}
         if horizon < 1e-6:
             return Decision(t_min, 0.0, OK, ['session over'], **extra)
         vol_left = (self.bounds.volume_cap_ml - infused_volume_ml
@@ -115,7 +115,7 @@ class RecedingHorizonController(Controller):
                'falling: no dose-change penalty, no continuity'] if urgent else []
         try:
             plan = self.ocp.solve(t_min, self.observer.x, u_prev, self.target_bv_ml, horizon,
-                                  self.v_hat_ml_min, vol_left, relax=urgent)
+                                  v_hat, vol_left, relax=urgent)
         except (SolverFailure, ParameterError) as exc:
             self.ocp.reset_warm_start()
             prev = self.plan

@@ -235,9 +235,8 @@ class VerifiedQp:
               ) -> tuple[FloatArray, float, str]:
         """(x, cost without constant, solver that answered) of a verified optimum.
 
-        ``qp`` has h, g, a, lo, hi (stacked bounds of [x; Ax]), lbx/ubx/lba/uba (views
-        of them, for CasADi) and key (what H depends on: DAQP keeps one factorisation
-        per key).
+        ``qp`` has h, g, a, lo, hi (stacked bounds of [x; Ax]) and key (what H depends on:
+        DAQP keeps one factorisation per key).
         """
         warm = warm_start and self._warm is not None
         solver = self.name
@@ -267,7 +266,9 @@ class VerifiedQp:
                 sol = fn.solve_stacked(qp['h'], qp['g'], qp['a'], qp['lo'], qp['hi'],
                                        qp['key'], cold=not warm)
             else:
-                args = {k: qp[k] for k in ('h', 'g', 'a', 'lba', 'uba', 'lbx', 'ubx')}
+                lo, hi, n = qp['lo'], qp['hi'], qp['a'].shape[1]     # CasADi's names
+                args = {'h': qp['h'], 'g': qp['g'], 'a': qp['a'], 'lbx': lo[:n], 'ubx': hi[:n],
+                        'lba': lo[n:], 'uba': hi[n:]}
                 if warm:
                     args.update(x0=self._warm, lam_a0=self._lam_a, lam_x0=self._lam_x)
                 sol = fn(**args)

@@ -253,7 +253,7 @@ class RbfGalerkinOcp:
         ū alone: N unknowns, box bounds at the nodes, linear bounds at the
         inner check points, û(−1) = u_prev and the volume integral.
         """
-        # Long (61 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
+        # Long (64 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
         # its pieces only make sense together.
         n = self.settings.n_nodes
         self._u_scale = self.bounds.u_max_ml_min
@@ -383,7 +383,7 @@ class RbfGalerkinOcp:
         ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
         with u_prev for this solve; bounds, volume cap and dynamics stay.
         """
-        # Long (43 lines) on purpose: the per-step QP from the horizon terms, term by term as in
+        # Long (41 lines) on purpose: the per-step QP from the horizon terms, term by term as in
         # the docstring's formula.
         x1, x2, u_prev, target, v, horizon, v_left = p
         vb0 = self.model.V_B0_ml
@@ -400,8 +400,7 @@ class RbfGalerkinOcp:
         u_ss = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min) / self._u_scale
         theta = (c0, s * y20, s * v, u_ss)
         g = np.array(theta) @ g_map
-        # bounds of [ū; Aū] in one array each (DAQP's layout and the check's); the CasADi
-        # names are views into them
+        # bounds of [ū; Aū] in one array each (DAQP's layout and the check's)
         n = self._lbx.size
         lo, hi = self._lo_base.copy(), self._hi_base.copy()
         if self._row_cont is not None:
@@ -412,8 +411,7 @@ class RbfGalerkinOcp:
                 lo[r] = hi[r] = u_prev / self._u_scale
         if self._row_vol is not None:       # h·u_max·∫ℓ ū dτ ≤ V_left, A kept constant
             hi[n + self._row_vol] = v_left / (h * self._u_scale)
-        return {'h': H, 'g': g, 'a': self._A_base, 'lba': lo[n:], 'uba': hi[n:],
-                'lbx': lo[:n], 'ubx': hi[:n], 'lo': lo, 'hi': hi,
+        return {'h': H, 'g': g, 'a': self._A_base, 'lo': lo, 'hi': hi,
                 'const': _quadratic(const_terms, theta), 'key': key,
                 'states': (T.X, y20, v)}
 
