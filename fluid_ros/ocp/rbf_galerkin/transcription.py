@@ -117,7 +117,11 @@ HORIZON_CACHE_SIZE = 256    # distinct horizons kept (a shrinking session has on
 def _quadratic(C: tuple[tuple[float, ...], ...], z: tuple[float, ...]) -> float:
     """zᵀ C z for 4-vectors on Python floats: numpy's two calls would cost more than the sum."""
     a, b, c, d = z
-    return sum(zi * (r[0] * a + r[1] * b + r[2] * c + r[3] * d) for r, zi in zip(C, z))
+    (c00, c01, c02, c03), (c10, c11, c12, c13), (c20, c21, c22, c23), (c30, c31, c32, c33) = C
+    return (a * (c00 * a + c01 * b + c02 * c + c03 * d)
+            + b * (c10 * a + c11 * b + c12 * c + c13 * d)
+            + c * (c20 * a + c21 * b + c22 * c + c23 * d)
+            + d * (c30 * a + c31 * b + c32 * c + c33 * d))
 
 
 class RbfGalerkinOcp:
@@ -399,7 +403,7 @@ class RbfGalerkinOcp:
         # wherever holding the target needs a dose (offset-free MPC).
         u_ss = min(max(v, self.bounds.u_min_ml_min), self.bounds.u_max_ml_min) / self._u_scale
         theta = (c0, s * y20, s * v, u_ss)
-        g = np.array(theta) @ g_map
+        g = np.dot(theta, g_map)                 # θᵀ g_map (np.dot takes the tuple as is)
         # bounds of [ū; Aū] in one array each (DAQP's layout and the check's)
         n = self._lbx.size
         lo, hi = self._lo_base.copy(), self._hi_base.copy()
