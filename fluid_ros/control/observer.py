@@ -95,9 +95,9 @@ class BloodVolumeObserver:
         return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])[:self.n, :self.n]
 
     @property
-    def x(self) -> FloatArray:
-        """Estimated model state (X1 [mL], X2 [mL/min])."""
-        return np.array(self._z[:2])
+    def x(self) -> tuple[float, float]:
+        """Estimated model state (X1 [mL], X2 [mL/min]), as the OCP takes it (floats)."""
+        return self._z[0], self._z[1]
 
     @property
     def x2_ml_min(self) -> float:
