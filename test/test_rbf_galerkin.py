@@ -131,13 +131,15 @@ class _FakeSolver:
 @pytest.mark.parametrize('x, success, match', [
     (None, False, 'fake'),
     ('nan', True, 'non-finite'),
-    ('big', True, 'constraint violation'),
+    ('big', True, 'constraint violation'),         # above u_max
+    ('negative', True, 'constraint violation'),    # below u_min
 ])
 def test_silent_solver_failures_are_caught(paper, x, success, match):
     """A wrong answer never becomes a plan: the backup solves it, or the solve fails."""
     ocp, good = solve(paper)
     n = ocp.settings.n_nodes
-    vec = {None: np.zeros(n), 'nan': np.full(n, np.nan), 'big': np.full(n, 3.0)}[x]
+    vec = {None: np.zeros(n), 'nan': np.full(n, np.nan), 'big': np.full(n, 3.0),
+           'negative': np.full(n, -0.5)}[x]
     ocp.qp._fn = _FakeSolver(vec, success)
     plan = ocp.solve(0.0, np.zeros(2), 0.0, 5000.0, 60.0)     # qpOASES "failed" twice
     assert plan.solver.startswith('ipopt (after') and match in plan.solver
