@@ -421,3 +421,33 @@ def test_supervisor_tells_a_late_configure_event_from_a_deactivation(tmp_path):
         finally:
             nodes.stop_all()
             ex.shutdown()
+
+
+def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
+    """Escalating past SIGINT, the launcher first sends SIGUSR1, then SIGTERM.
+
+    A node (nodes/common.run registers faulthandler for SIGUSR1) then writes every thread's
+    Python stack into its log, so a hang at shutdown says where it hung.
+    """
+    import signal
+    import sys
+
+    from fluid_ros.graph import launcher
+    log = tmp_path / 'stuck.log'
+    code = ('import faulthandler, signal, time\n'
+            'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+            'faulthandler.register(signal.SIGUSR1, all_threads=True)\n'
+            'print("ready", flush=True)\n'
+            'def stuck_in_shutdown():\n'
+            '    time.sleep(60)\n'
+            'stuck_in_shutdown()\n')
+    with open(log, 'w') as fh:
+        proc = subprocess.Popen([sys.executable, '-c', code], stdout=fh,
+                                stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 30.0
+    while 'ready' not in log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    g = launcher.Graph(tmp_path, [launcher.Proc('rhc/controller', proc, log)])
+    launcher._stop(g, None, grace_s=0.3)
+    assert proc.wait(5.0) == -signal.SIGTERM
+    assert 'stuck_in_shutdown' in log.read_text()

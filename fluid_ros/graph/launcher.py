@@ -277,6 +277,9 @@ def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
         for p in live:
             p.stopped_by_us = True
             try:
+                if sig != signal.SIGINT:    # it ignored SIGINT: its stacks into its log first
+                    p.popen.send_signal(signal.SIGUSR1)     # (faulthandler, nodes/common.py)
+                    time.sleep(0.2)
                 p.popen.send_signal(sig)
             except ProcessLookupError:
                 pass

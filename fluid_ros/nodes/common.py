@@ -296,9 +296,12 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     and return 2.
     """
     import faulthandler
+    import signal
 
     from fluid_ros import blas
     faulthandler.enable()      # a native crash leaves the Python stacks in the node's log
+    # and a hang too: the launcher sends SIGUSR1 before it escalates past SIGINT
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     blas.single_thread()
     node = None
     code = 0
