@@ -286,15 +286,35 @@ def _spin(node: Node, done: Any) -> None:
         executor.shutdown()
 
 
+SHUTDOWN_TIMEOUT_S = 3.0    # for rclpy's own shutdown, once the node's last words are said
+
+
+def _last_words(node: Node | None) -> None:
+    """The node's ``last_words()``, once: :func:`run` calls this on every exit path."""
+    hook = getattr(node, 'last_words', None)
+    if hook is None or getattr(node, '_last_words_said', False):
+        return
+    node._last_words_said = True
+    try:
+        hook()
+    except Exception as exc:  # noqa: BLE001 - last words must not mask the exit
+        print(f'fluid_ros: shutdown hook failed: {exc}', file=sys.stderr)
+
+
 def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until it finishes, SIGINT or SIGTERM; clean shutdown; exit status.
 
     A node may set ``node.done`` (an rclpy Future) to end on its own, with
-    ``node.exit_code``. ``node.last_words()`` runs on every exit path; it must not
-    use ROS (the context may already be shut down by a signal) — it is for
-    hardware last words such as stopping a pump. Parameter errors print one line
-    and return 2.
+    ``node.exit_code``. ``node.last_words()`` runs once on every exit path, before the
+    context's shutdown where it can: for a recorder's bag, a pump's stop. It must not need
+    ROS (a signal may have shut the context down already). Then rclpy shuts down: if that
+    has not returned within ``SHUTDOWN_TIMEOUT_S`` (destroying a node can hang inside the
+    middleware: seen once, a recorder in ``destroy_node``), every thread's stack goes to the
+    log and the process exits with status 1, its last words said. Parameter errors print
+    one line and return 2.
     """
+    # Long (50 lines) on purpose: every exit path of a node in one place, with the order
+    # that keeps its output safe.
     import faulthandler
     import signal
 
@@ -313,19 +333,23 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     try:
         with ctx:
             try:
-                node = factory()
-            except ParameterError as exc:
-                print(f'fluid_ros: parameter error: {exc}', file=sys.stderr)
-                return EXIT_BAD_PARAMETERS
-            _spin(node, getattr(node, 'done', None))
-            code = int(getattr(node, 'exit_code', 0))
+                try:
+                    node = factory()
+                except ParameterError as exc:
+                    print(f'fluid_ros: parameter error: {exc}', file=sys.stderr)
+                    return EXIT_BAD_PARAMETERS
+                _spin(node, getattr(node, 'done', None))
+                code = int(getattr(node, 'exit_code', 0))
+            except (KeyboardInterrupt, ExternalShutdownException):
+                code = int(getattr(node, 'exit_code', 0))
+            finally:
+                _last_words(node)
+                sys.stdout.flush()
+                sys.stderr.flush()
+                faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT_S, exit=True)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(getattr(node, 'exit_code', 0)) if node is not None else 0
     finally:
-        hook = getattr(node, 'last_words', None)
-        if hook is not None:
-            try:
-                hook()
-            except Exception as exc:  # noqa: BLE001 - last words must not mask the exit
-                print(f'fluid_ros: shutdown hook failed: {exc}', file=sys.stderr)
+        faulthandler.cancel_dump_traceback_later()
+        _last_words(node)
     return code
