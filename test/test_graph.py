@@ -453,6 +453,30 @@ def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
     assert 'stuck_in_shutdown' in log.read_text()
 
 
+def _run_node_process(last_words: str, exit_code: int = 0, extra: str = ''
+                      ) -> subprocess.CompletedProcess:
+    """``nodes.common.run`` of a node that is done at once, in a fresh process.
+
+    ``last_words``: the body of its ``last_words()``; ``extra``: more methods (source).
+    """
+    import sys
+    code = ('import sys, time\n'
+            'from rclpy.node import Node\n'
+            'from rclpy.task import Future\n'
+            'from fluid_ros.nodes import common\n'
+            'class Quick(Node):\n'
+            '    def __init__(self):\n'
+            '        super().__init__("quick")\n'
+            f'        self.done, self.exit_code = Future(), {exit_code}\n'
+            '        self.done.set_result(True)\n'
+            '    def last_words(self):\n'
+            f'        {last_words}\n'
+            f'{extra}'
+            'sys.exit(common.run(Quick, ["quick"]))\n')
+    return subprocess.run([sys.executable, '-c', code], env=env_for(fresh_domain()),
+                          capture_output=True, text=True, timeout=60)
+
+
 def test_last_words_come_before_rclpy_shuts_down():
     """A node's last words (a recorder's bag, a pump's stop) do not wait on rclpy's shutdown.
 
@@ -460,21 +484,8 @@ def test_last_words_come_before_rclpy_shuts_down():
     ``destroy_node``), so ``nodes.common.run`` says them while the context is still up; in
     a fresh process, as a node runs.
     """
-    import sys
-    code = ('import sys\n'
-            'from rclpy.node import Node\n'
-            'from rclpy.task import Future\n'
-            'from fluid_ros.nodes import common\n'
-            'class Quick(Node):\n'
-            '    def __init__(self):\n'
-            '        super().__init__("quick")\n'
-            '        self.done, self.exit_code = Future(), 7\n'
-            '        self.done.set_result(True)\n'
-            '    def last_words(self):\n'
-            '        print("last words; context up:", self.context.ok(), flush=True)\n'
-            'sys.exit(common.run(Quick, ["quick"]))\n')
-    r = subprocess.run([sys.executable, '-c', code], env=env_for(fresh_domain()),
-                       capture_output=True, text=True, timeout=60)
+    r = _run_node_process('print("last words; context up:", self.context.ok(), flush=True)',
+                          exit_code=7)
     assert r.returncode == 7, r.stdout + r.stderr
     assert r.stdout.count('last words; context up: True') == 1, r.stdout + r.stderr
 
@@ -485,24 +496,9 @@ def test_a_hung_rclpy_shutdown_ends_the_node_with_its_stacks():
     Its log gets every thread's stack, and the last words have been said. The hang is
     simulated with a ``destroy_node`` that never returns.
     """
-    import sys
-    code = ('import sys, time\n'
-            'from rclpy.node import Node\n'
-            'from rclpy.task import Future\n'
-            'from fluid_ros.nodes import common\n'
-            'class Stuck(Node):\n'
-            '    def __init__(self):\n'
-            '        super().__init__("stuck")\n'
-            '        self.done, self.exit_code = Future(), 0\n'
-            '        self.done.set_result(True)\n'
-            '    def last_words(self):\n'
-            '        print("last words said", flush=True)\n'
-            '    def destroy_node(self):\n'
-            '        time.sleep(120)\n'
-            'sys.exit(common.run(Stuck, ["stuck"]))\n')
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, '-c', code], env=env_for(fresh_domain()),
-                       capture_output=True, text=True, timeout=60)
+    r = _run_node_process('print("last words said", flush=True)',
+                          extra='    def destroy_node(self):\n        time.sleep(120)\n')
     assert r.returncode == 1, r.stdout + r.stderr
     assert time.monotonic() - t0 < 30.0
     assert 'last words said' in r.stdout

@@ -274,18 +274,22 @@ def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
         live = g.alive(names)
         if not live:
             return
-        for p in live:
-            p.stopped_by_us = True
-            try:
-                if sig != signal.SIGINT:    # it ignored SIGINT: its stacks into its log first
-                    p.popen.send_signal(signal.SIGUSR1)     # (faulthandler, nodes/common.py)
-                    time.sleep(0.2)
-                p.popen.send_signal(sig)
-            except ProcessLookupError:
-                pass
+        if sig != signal.SIGINT:    # they ignored SIGINT: their stacks into their logs first
+            _signal(live, signal.SIGUSR1)           # (faulthandler, nodes/common.py)
+            time.sleep(0.2)
+        _signal(live, sig)
         deadline = time.monotonic() + wait
         while g.alive(names) and time.monotonic() < deadline:
             time.sleep(0.05)
+
+
+def _signal(procs: Sequence[Proc], sig: int) -> None:
+    for p in procs:
+        p.stopped_by_us = True
+        try:
+            p.popen.send_signal(sig)
+        except ProcessLookupError:
+            pass
 
 
 class Progress:
