@@ -543,3 +543,70 @@ def test_compare_diffs_the_typed_records_field_by_field():
         assert rep[f'{rel}.{field}']['count_a'] == len(ra[rel]) == 60
     assert rep['patient/step.t_min']['first_divergence_min'] is None
     assert rep['patient/step.measured_bv_ml']['first_divergence_min'] == 0.0
+
+
+
+# Every writer of a loop's own nodes (nodes/patient.py, pump.py, controller.py), written out:
+# node → [(topic, is a record (Float64MultiArray))].
+LOOP_WRITERS = {
+    'patient': [('patient/blood_volume', False), ('patient/blood_volume_true', False),
+                ('patient/hemorrhage_rate', False), ('patient/step', True),
+                ('patient/session_end', True)],
+    'pump': [('pump/infusion_rate', False), ('pump/infused_volume', False)],
+    'controller': [('infusion_rate/command', False), ('controller/plan', True),
+                   ('controller/estimate', True), ('controller/decision', True)],
+}
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('late', ['controller/decision', 'patient/step', 'controller/plan'])
+def test_the_recorder_arms_only_once_every_loop_writer_is_matched(tmp_path, late):
+    """The recorder waits for every writer of the loop before the chain's last link.
+
+    CI lost a session's first 3 of 180 decisions: the recorder had armed (subscribed the true
+    BV, on which the patient starts) before it matched the controller's decision writer (DDS
+    discovers each writer on its own). Here one writer of the loop comes late.
+    """
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    from fluid_ros.nodes import common as c
+    d = fresh_domain()
+    nodes = Nodes(tmp_path, d)
+    nodes.start('recorder', params_file(tmp_path),
+                extra=('-p', f'recorder.output_dir:={tmp_path / "bag"}'))
+    try:
+        with ros_context(d, 'patient', '/t') as (patient, ex):
+            peers = {'patient': patient}
+            for name in ('pump', 'controller'):
+                peers[name] = rclpy.create_node(name, namespace='/t', context=patient.context)
+                ex.add_node(peers[name])
+
+            def writers(only_late: bool) -> list:
+                return [peers[name].create_publisher(
+                    Float64MultiArray if record else Float64, topic,
+                    c.QOS_COMMAND if topic == 'infusion_rate/command' else c.QOS_DATA)
+                    for name, ts in LOOP_WRITERS.items() for topic, record in ts
+                    if (topic == late) == only_late]
+
+            def armed() -> bool:
+                return any(i.node_name == 'recorder' for i in
+                           patient.get_subscriptions_info_by_topic('/t/patient/blood_volume_true'))
+
+            pubs = writers(only_late=False)
+            pubs += [node.create_publisher(DiagnosticArray, '/diagnostics', c.QOS_DIAG)
+                     for node in peers.values()]
+            # the recorder has matched every writer but the late one (the writers' own view)
+            assert spin_until(ex, lambda: all(p.get_subscription_count() >= 1 for p in pubs
+                                              if not p.topic_name.endswith('_true')), 30), \
+                nodes.log('recorder')
+            spin_until(ex, lambda: False, 2.0)         # its 20 Hz check had 40 chances
+            assert not armed(), f'armed without {late}'
+            pubs += writers(only_late=True)
+            assert spin_until(ex, armed, 30), nodes.log('recorder')
+            for node in (peers['pump'], peers['controller']):
+                node.destroy_node()
+    finally:
+        nodes.stop_all()
+    assert nodes.procs['recorder'].returncode == 0, nodes.log('recorder')

@@ -49,7 +49,8 @@ from fluid_ros.run import schema
 # pump/infusion_rate → the pump, once the patient is matched, subscribes the command → the
 # controller, once the pump is matched on its command, subscribes the measurement → the
 # patient, once the controller (and, with a recorder, the recorder) is matched, starts.
-# The recorder subscribes the true BV last, once it has matched the loop's publishers.
+# The recorder subscribes the true BV last, once it has matched every writer of the loop's
+# nodes (each topic's own: DDS discovers each writer on its own, nodes/recorder.py).
 
 # Topic contract (msg_docs/topics.md), from the one table in fluid_ros.graph.
 MEASURED_BV, TRUE_BV, HEMORRHAGE = graph.MEASURED_BV, graph.TRUE_BV, graph.HEMORRHAGE

@@ -39,6 +39,15 @@ _CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray,
 TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
                                              for t in graph.TOPICS)
 
+# (topic, its writer nodes) of every topic the loop's own nodes write, bar the true BV (the
+# recorder subscribes it last: the chain's signal). Each controller writes every controller
+# topic (nodes/controller.py), so the loop's one controller, whichever it is, must match.
+LOOP_WRITERS: tuple[tuple[str, tuple[str, ...]], ...] = tuple(
+    (t.name, graph.CONTROLLER_NODES if set(t.publishers) & set(graph.CONTROLLER_NODES)
+     else t.publishers) for t in graph.TOPICS
+    if t.name != c.TRUE_BV and t.publishers
+    and set(t.publishers) <= {graph.PATIENT, graph.PUMP, *graph.CONTROLLER_NODES})
+
 DRAIN_S = 0.5      # quiet time on the loop topics after the session end, then finish
 DRAIN_COMPLETE_S = 0.1   # ... or this, once every per-period record is in (complete())
 DRAIN_MAX_S = 3.0  # ... or this long after it, whatever traffic goes on (a rogue's flood)
@@ -112,10 +121,14 @@ class RecorderNode(Node):
             cls, name, lambda data, n=name: self.on_message(n, data), qos, raw=True)
 
     def arm(self) -> None:
-        """Subscribe the true BV once the loop's writers are matched (common.py chain)."""
-        needed = ((c.COMMAND, graph.CONTROLLER_NODES), (c.DELIVERED, (graph.PUMP,)),
-                  (c.INFUSED, (graph.PUMP,)), (c.MEASURED_BV, (graph.PATIENT,)))
-        if all(c.peer_matched(self, self._subs[t], t, who) for t, who in needed) \
+        """Subscribe the true BV once the loop's writers are matched (common.py chain).
+
+        Every topic a loop node writes, not only those the chain's nodes act on: DDS
+        discovers each writer on its own, and one matched after the session started has
+        lost what it wrote before (seen in CI under a rogue's flood: a bag with the first
+        3 of 180 decisions missing).
+        """
+        if all(c.peer_matched(self, self._subs[t], t, who) for t, who in LOOP_WRITERS) \
                 and self._subs[c.DIAGNOSTICS].get_publisher_count() >= 3:
             self.subscribe(c.TRUE_BV, Float64)
             self.armed = True
