@@ -405,6 +405,10 @@ def test_launch_with_a_missing_serial_device_fails_and_never_simulates(tmp_path)
                                 or 'rhc/supervisor: exit status 3' in out), out
     pump_log = (tmp_path / 'run' / 'logs' / 'rhc_pump.log').read_text()
     assert 'cannot configure the serial pump' in pump_log and 'refusing to start' in pump_log
+    # the failed node's log tail is in the launcher's own output (CI keeps only that)
+    tails = [line for line in out.splitlines() if line.startswith('    | ')]
+    assert any('cannot configure the serial pump' in line for line in tails) \
+        or any('pump not active' in line or 'pump refused' in line for line in tails), out
 
 
 def test_use_sim_time_with_a_serial_backend_in_the_file_drives_the_serial_backend(tmp_path):

@@ -429,8 +429,23 @@ def failures(g: Graph) -> list[str]:
         if rc is None:
             bad.append(f'{p.name}: still running')
         elif rc not in (0, -signal.SIGINT) and not (p.stopped_by_us and rc == 0):
-            bad.append(f'{p.name}: exit status {rc} (log: {p.log})')
+            bad.append(f'{p.name}: exit status {rc} (log: {p.log})' + log_tail(p.log))
     return bad
+
+
+LOG_TAIL_LINES = 60     # a failed node's stacks (faulthandler) fit, so CI output shows them
+
+
+def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
+    """The last ``lines`` of a node's log, each on its own indented line ('' if none)."""
+    try:
+        with open(path, 'rb') as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 200 * lines))
+            tail = f.read().decode('utf-8', 'replace').splitlines()[-lines:]
+    except OSError:
+        return ''
+    return ''.join(f'\n    | {line}' for line in tail)
 
 
 def session_timeout_s(params: Mapping[str, Any]) -> float:
