@@ -173,3 +173,35 @@ def test_bad_solve_parameters_rejected(paper, kwargs):
             'horizon_min': 60.0, **kwargs}
     with pytest.raises(ParameterError):
         ocp.solve(0.0, **args)
+
+
+def test_the_warm_start_hands_daqp_the_solved_active_set():
+    """A fresh workspace handed the previous solve's active set solves the same QP at once.
+
+    DAQP is its own oracle: told the optimal active set (lower and upper bounds, general
+    rows, an equality row), it needs at most one iteration; started cold it needs several.
+    A wrong warm start (a sign or an equality lost) costs iterations or changes nothing.
+    """
+    from fluid_ros.ocp.qp import DaqpSolver
+    rng = np.random.default_rng(3)
+    n, m = 8, 6
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + np.eye(n)
+    g = 5.0 * rng.normal(size=n)
+    A = rng.normal(size=(m, n))
+    lo = np.r_[-0.3 * np.ones(n), -0.5 * np.ones(m)]
+    hi = np.r_[0.3 * np.ones(n), 0.5 * np.ones(m)]
+    lo[n] = hi[n] = 0.1                                    # one equality row
+    solver = DaqpSolver(n)
+    first = solver.solve_stacked(H, g, A, lo, hi, key='first', cold=True)
+    cold_iters = solver.stats()['iter_count']
+    lam = np.r_[first['lam_x'], first['lam_a']]
+    assert (lam > 0).any() and (lam < 0).any()             # both sides active
+    # DAQP's documented constraint types: 1 active, +2 at the lower bound, 5 equality
+    expected = np.where(lam > 0, 1, np.where(lam < 0, 3, 0))
+    expected[n] = 5
+    eq = lo == hi
+    assert np.array_equal(solver._warm(*solver._types(eq)), expected)
+    again = solver.solve_stacked(H, g, A, lo, hi, key='second')      # fresh workspace, warm
+    assert solver.stats()['success'] and solver.stats()['iter_count'] <= 1 < cold_iters
+    assert np.allclose(again['x'], first['x'], atol=1e-9)

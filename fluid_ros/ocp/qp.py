@@ -72,12 +72,18 @@ class DaqpSolver:
 
     ACTIVE, LOWER, EQUALITY = 1, 2, 5
     MAX_MODELS = 256
+    # The warm start's constraint types in two table look-ups: a multiplier's sign class
+    # (0: < 0, 1: 0 or −0, 2: > 0 or NaN; searchsorted on these edges) plus 3 on equality rows
+    # indexes ``_SENSE``: inactive, active, active at the lower bound, or an equality.
+    _SIGN_EDGES = np.array([0.0, np.nextafter(0.0, 1.0)])
+    _SENSE = np.array([ACTIVE + LOWER, 0, ACTIVE] + [EQUALITY] * 3, dtype=np.int32)
 
     def __init__(self, n: int) -> None:
         self.n = n
-        # key → (workspace, which rows are equalities, DAQP's constraint types)
-        self._models: OrderedDict[Any, tuple[Any, NDArray[np.bool_], NDArray[np.int32]]] = \
-            OrderedDict()
+        # key → (workspace, which rows are equalities (bytes), DAQP's constraint types,
+        # 3 on the equality rows (``_SENSE``'s offset))
+        self._models: OrderedDict[Any, tuple[Any, bytes, NDArray[np.int32],
+                                             NDArray[np.intp]]] = OrderedDict()
         self._solved: set[Any] = set()       # keys whose workspace has solved since set-up
         self._a: FloatArray | None = None
         self._lam: FloatArray | None = None         # the last solve's multipliers
@@ -109,18 +115,19 @@ class DaqpSolver:
                 self._models.pop(key, None)
                 self._solved.discard(key)
         entry = self._models.get(key) if key is not None else None
-        if entry is None or entry[1].tobytes() != eq.tobytes():
-            sense = eq.astype(np.int32) * self.EQUALITY
-            model = self._setup(h, g, a, hi, lo, eq, sense, self._warm(sense), key)
+        if entry is None or entry[1] != eq.tobytes():
+            sense, offset = self._types(eq)
+            model = self._setup(h, g, a, hi, lo, eq, (sense, offset), self._warm(sense, offset),
+                                key)
         else:
-            model, _, sense = entry
+            model, _, sense, offset = entry
             self._models.move_to_end(key)
             # g, lo and hi are fresh arrays per solve: DAQP may keep them (no copies)
             if key == self._last_key and self._lam is not None:
                 # the same workspace solved last: it still holds that working set
                 model.update(f=g, bupper=hi, blower=lo)
             else:
-                model.update(f=g, bupper=hi, blower=lo, sense=self._warm(sense))
+                model.update(f=g, bupper=hi, blower=lo, sense=self._warm(sense, offset))
         x, fval, flag, info = model.solve()
         if key is not None:
             self._solved.add(key)
@@ -130,28 +137,32 @@ class DaqpSolver:
                        'iter_count': info['iterations']}
         return {'x': x, 'cost': fval, 'lam_x': lam[:self.n], 'lam_a': lam[self.n:]}
 
-    def _warm(self, sense: NDArray[np.int32]) -> NDArray[np.int32]:
+    def _types(self, eq: NDArray[np.bool_]) -> tuple[NDArray[np.int32], NDArray[np.intp]]:
+        """DAQP's constraint types without an active set, and ``_SENSE``'s row offsets."""
+        return eq.astype(np.int32) * self.EQUALITY, eq.astype(np.intp) * 3
+
+    def _warm(self, sense: NDArray[np.int32], offset: NDArray[np.intp]) -> NDArray[np.int32]:
         """The constraint types with the previous solve's active set marked (warm start).
 
-        Active: a nonzero multiplier; at its lower bound: a negative one.
+        Active: a nonzero multiplier; at its lower bound: a negative one; equality rows stay
+        equalities.
         """
         lam = self._lam
         if lam is None:
             return sense
-        active = (lam != 0.0).astype(np.int32)          # ACTIVE
-        active[lam < 0.0] = self.ACTIVE + self.LOWER
-        return np.maximum(sense, active)
+        return self._SENSE.take(self._SIGN_EDGES.searchsorted(lam, 'right') + offset)
 
     def _setup(self, h: FloatArray, g: FloatArray, a: FloatArray, bu: FloatArray,
-               bl: FloatArray, eq: NDArray[np.bool_], sense: NDArray[np.int32],
-               warm: NDArray[np.int32], key: Any) -> Any:
+               bl: FloatArray, eq: NDArray[np.bool_],
+               types: tuple[NDArray[np.int32], NDArray[np.intp]], warm: NDArray[np.int32],
+               key: Any) -> Any:
         model = daqp.Model()
         model.settings = {'primal_tol': 1e-9}
         # DAQP takes writable C buffers; the transcription's H and A are read-only
         model.setup(np.array(h, dtype=np.float64, order='C'), np.array(g, dtype=np.float64),
                     np.array(a, dtype=np.float64, order='C'), bu, bl, warm)
         if key is not None:
-            self._models[key] = (model, eq, sense)
+            self._models[key] = (model, eq.tobytes(), *types)
             self._solved.discard(key)
             if len(self._models) > self.MAX_MODELS:
                 self._solved.discard(self._models.popitem(last=False)[0])
@@ -170,8 +181,9 @@ class DaqpSolver:
             return
         self._adopt(qp['a'])
         eq = qp['lo'] == qp['hi']
-        sense = eq.astype(np.int32) * self.EQUALITY
-        self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], eq, sense, sense, qp['key'])
+        types = self._types(eq)
+        self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], eq, types, types[0],
+                    qp['key'])
 
     def stats(self) -> dict[str, Any]:
         """As ``casadi.Function.stats()``: success, return_status, iter_count."""

@@ -40,6 +40,9 @@ class Plan:
     _state_map: tuple[FloatArray, FloatArray, float, float] | None = field(default=None,
                                                                            repr=False)
     _state_coeffs: FloatArray | None = field(default=None, repr=False)
+    # (t_end − t0, û(t_end) held within the bounds) of the last mean_rate_ml_min: the next
+    # step's û(t0 + Δ) (rate_at_ml_min), from the same product
+    _rate_end: tuple[float, float] | None = field(default=None, repr=False)
 
     @property
     def state_coeffs(self) -> FloatArray:
@@ -94,15 +97,23 @@ class Plan:
         """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min].
 
         16-point Gauss–Legendre of û held within the bounds, the basis cached per
-        (T, t_start − t0, t_end − t0): every RHC step asks for its first period.
+        (T, t_start − t0, t_end − t0): every RHC step asks for its first period. The basis
+        has one more row, ℓ_j(t_end) (weight 0): û(t_end) comes from the same product and
+        is kept for :meth:`rate_at_ml_min` (the next step asks for it).
         """
-        B, w = self._ocp.gauss_basis(self.horizon_min, t_start_min - self.t0_min,
-                                     t_end_min - self.t0_min)
-        return float(w @ self._clipped(B @ self.u_nodes_ml_min))
+        b = t_end_min - self.t0_min
+        B, w = self._ocp.gauss_basis(self.horizon_min, t_start_min - self.t0_min, b)
+        u = self._clipped(B @ self.u_nodes_ml_min)
+        self._rate_end = (b, float(u[-1]))
+        return float(w @ u)
 
     def rate_at_ml_min(self, t_min: float) -> float:
         """û(t) held within the bounds at one instant [mL/min] (cached basis, as above)."""
-        B, _ = self._ocp.gauss_basis(self.horizon_min, t_min - self.t0_min)
+        t_rel = t_min - self.t0_min
+        end = self._rate_end
+        if end is not None and end[0] == t_rel:
+            return end[1]
+        B, _ = self._ocp.gauss_basis(self.horizon_min, t_rel)
         b = self._ocp.bounds          # one value: Python's min/max, no array round trip
         return min(max(float(B[0] @ self.u_nodes_ml_min), b.u_min_ml_min), b.u_max_ml_min)
 

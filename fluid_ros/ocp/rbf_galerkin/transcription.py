@@ -183,10 +183,11 @@ class RbfGalerkinOcp:
 
     def gauss_basis(self, horizon_min: float, a_min: float,
                     b_min: float | None = None) -> tuple[FloatArray, FloatArray]:
-        """ℓ_j at the 16 Gauss–Legendre points of [t0 + a, t0 + b] of a horizon T.
+        """ℓ_j at the 16 Gauss–Legendre points of [t0 + a, t0 + b] of a horizon T, and at b.
 
-        With the weights of the mean over that interval; without b, ℓ_j at t0 + a alone
-        (weight 1). Cached, LRU-bounded: every RHC step asks for the same few.
+        With the weights of the mean over that interval (0 for t0 + b, the last row);
+        without b, ℓ_j at t0 + a alone (weight 1). Cached, LRU-bounded: every RHC step asks
+        for the same few.
         """
         key = (horizon_min, a_min, b_min)
         hit = self._gauss.get(key)
@@ -195,7 +196,8 @@ class RbfGalerkinOcp:
                 t_rel, w = np.array([a_min]), np.ones(1)
             else:
                 s, w = gauss_legendre(MEAN_RATE_GAUSS_POINTS)
-                t_rel, w = 0.5 * (b_min - a_min) * (s + 1.0) + a_min, 0.5 * w
+                t_rel = np.append(0.5 * (b_min - a_min) * (s + 1.0) + a_min, b_min)
+                w = np.append(0.5 * w, 0.0)
             hit = (self.control_basis(2.0 * t_rel / horizon_min - 1.0), w)
             for arr in hit:
                 arr.setflags(write=False)
@@ -484,16 +486,15 @@ class RbfGalerkinOcp:
         """Compute the terms of these horizons T [min] and target V* [mL] now.
 
         E.g. every step of a shrinking session: the horizon terms, DAQP's factorisation
-        and (given the control period Δ) the bases of the first dose and of û(t0 + Δ), so
-        that no step pays for them; other horizons and targets stay lazy.
+        and (given the control period Δ) the basis of the first dose and of û(t0 + Δ)
+        (Plan.mean_rate_ml_min), so that no step pays for them; other horizons and targets
+        stay lazy.
         """
         for T in np.atleast_1d(np.asarray(horizons_min, dtype=float)):
             if T > 0.0:
                 self._horizon(float(T) / 2.0)
                 if period_min is not None:
                     self.gauss_basis(float(T), 0.0, min(period_min, float(T)))
-                    if period_min <= T:
-                        self.gauss_basis(float(T), period_min)
                 p = self.parameters(np.zeros(2), 0.0, target_bv_ml, float(T))
                 self.qp.prepare(self.qp_matrices(p))
 
