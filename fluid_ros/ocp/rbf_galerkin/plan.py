@@ -26,7 +26,7 @@ class Plan:
 
     t0_min: float
     horizon_min: float
-    x0: FloatArray
+    x0: tuple[float, float]             # (X1 [mL], X2 [mL/min]) at t0, as solved from
     u_nodes_ml_min: FloatArray
     cost: float
     solve_time_s: float
@@ -86,7 +86,7 @@ class Plan:
         """Planned state (X1 [mL], X2 [mL/min]) at t, shape (n, 2)."""
         tau = np.atleast_1d(self.tau(t_min))
         S = self._ocp.state_basis(tau)
-        y = self.x0[None, :] / self._ocp.model.V_B0_ml + (S @ self.state_coeffs.T)
+        y = np.asarray(self.x0)[None, :] / self._ocp.model.V_B0_ml + (S @ self.state_coeffs.T)
         return y * self._ocp.model.V_B0_ml
 
     def bv_ml(self, t_min: ArrayLike) -> FloatArray:

@@ -477,7 +477,7 @@ class RbfGalerkinOcp:
         X, y20, v = qp['states']
         elapsed = time.perf_counter() - t_start
         return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
-                    x0=np.array(p[:2]), u_nodes_ml_min=ub * self._u_scale,
+                    x0=p[:2], u_nodes_ml_min=ub * self._u_scale,
                     cost=cost + qp['const'], solve_time_s=elapsed, solver=solver, _ocp=self,
                     v_hat_ml_min=p[4], relaxed=relax, _state_map=(X, ub, y20, v))
 
