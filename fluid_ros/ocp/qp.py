@@ -131,7 +131,7 @@ class DaqpSolver:
         x, fval, flag, info = model.solve()
         if key is not None:
             self._solved.add(key)
-        lam = self._lam = np.asarray(info['lam'])
+        lam = self._lam = info['lam']
         self._last_key = key
         self._stats = {'success': flag >= 1, 'return_status': _DAQP_EXIT.get(flag, str(flag)),
                        'iter_count': info['iterations']}
@@ -277,6 +277,7 @@ class VerifiedQp:
             if isinstance(fn, DaqpSolver):      # its own layout: no argument dict to build
                 sol = fn.solve_stacked(qp['h'], qp['g'], qp['a'], qp['lo'], qp['hi'],
                                        qp['key'], cold=not warm)
+                x = sol['x']                    # DAQP's own 1-D float64 array
             else:
                 lo, hi, n = qp['lo'], qp['hi'], qp['a'].shape[1]     # CasADi's names
                 args = {'h': qp['h'], 'g': qp['g'], 'a': qp['a'], 'lbx': lo[:n], 'ubx': hi[:n],
@@ -284,9 +285,9 @@ class VerifiedQp:
                 if warm:
                     args.update(x0=self._warm, lam_a0=self._lam_a, lam_x0=self._lam_x)
                 sol = fn(**args)
+                x = np.asarray(sol['x']).ravel()        # CasADi's DM column
         except (RuntimeError, ValueError) as exc:   # some raise instead of flagging
             raise SolverFailure(f'{self.name}: {exc}') from exc
-        x = np.asarray(sol['x']).ravel()
         self.verify(fn.stats(), x, qp)
         return sol, x
 
