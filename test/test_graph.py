@@ -490,22 +490,6 @@ def test_last_words_come_before_rclpy_shuts_down():
     assert r.stdout.count('last words; context up: True') == 1, r.stdout + r.stderr
 
 
-def test_a_node_ends_without_the_interpreters_teardown():
-    """Once rclpy has shut down, a node's process ends at once with its status.
-
-    Seen twice with ``--spawn exec``: a node that had shut rclpy down hung in the
-    interpreter's teardown, ignored SIGINT and died of SIGTERM (a failed launch). Here the
-    teardown would wait 120 s for a non-daemon thread; the node must not.
-    """
-    t0 = time.monotonic()
-    r = _run_node_process('import threading; threading.Thread(target=time.sleep, '
-                          'args=(120,)).start(); print("last words said", flush=True)',
-                          exit_code=5)
-    assert r.returncode == 5, r.stdout + r.stderr
-    assert 'last words said' in r.stdout
-    assert time.monotonic() - t0 < 30.0
-
-
 def test_a_hung_rclpy_shutdown_ends_the_node_with_its_stacks():
     """If rclpy's shutdown hangs after the last words, the node exits (status 1) in bounded time.
 

@@ -9,9 +9,8 @@ through ``controller/target_request`` from the authorised source (graph.TARGET_S
 
 from __future__ import annotations
 
-import os
 import sys
-from typing import Any, Callable, Iterable, NoReturn
+from typing import Any, Callable, Iterable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -303,8 +302,7 @@ def _last_words(node: Node | None) -> None:
         print(f'fluid_ros: shutdown hook failed: {exc}', file=sys.stderr)
 
 
-def run(factory: Callable[[], Node], args: list[str] | None = None,
-        end_process: bool = True) -> int:
+def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until it finishes, SIGINT or SIGTERM; clean shutdown; exit status.
 
     A node may set ``node.done`` (an rclpy Future) to end on its own, with
@@ -314,19 +312,11 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
     has not returned within ``SHUTDOWN_TIMEOUT_S`` (destroying a node can hang inside the
     middleware: seen once, a recorder in ``destroy_node``), every thread's stack goes to the
     log and the process exits with status 1, its last words said. Parameter errors print
-    one line and return 2. With ``end_process`` (every node's entry point), the process then
-    ends with that status at once (:func:`end_process_now`), without the interpreter's
-    teardown.
+    one line and return 2. The process then exits through the interpreter's teardown: an
+    ``os._exit`` here was tried and left Fast DDS's shared-memory port locks held (its
+    threads still run until the teardown), which blocked another process's publish for good.
     """
-    code = _run_node(factory, args)
-    if end_process:
-        end_process_now(code)
-    return code
-
-
-def _run_node(factory: Callable[[], Node], args: list[str] | None) -> int:
-    """:func:`run` up to the exit status."""
-    # Long (40 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (52 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import signal
@@ -366,18 +356,3 @@ def _run_node(factory: Callable[[], Node], args: list[str] | None) -> int:
         faulthandler.cancel_dump_traceback_later()
         _last_words(node)
     return code
-
-
-def end_process_now(code: int) -> NoReturn:
-    """Flush stdout and stderr and end the process with ``code``: ``os._exit``.
-
-    Called once the node's last words are said and rclpy has shut down, so nothing is left
-    to write. The interpreter's own teardown (atexit, non-daemon threads, the native
-    libraries' destructors) is skipped: seen twice with fresh-interpreter nodes (``--spawn
-    exec``; forked ones end this way already), a node that had shut rclpy down (its signal
-    handlers were gone: it died of SIGTERM's default action) hung there for 5 s and more,
-    ignoring SIGINT.
-    """
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
