@@ -545,7 +545,6 @@ def test_compare_diffs_the_typed_records_field_by_field():
     assert rep['patient/step.measured_bv_ml']['first_divergence_min'] == 0.0
 
 
-
 # Every writer of a loop's own nodes (nodes/patient.py, pump.py, controller.py), written out:
 # node → [(topic, is a record (Float64MultiArray))].
 LOOP_WRITERS = {
