@@ -225,6 +225,9 @@ def test_rogue_publisher_paced(tmp_path, payload, period_s):
         tmp = tmp_path / f'attempt{attempt}'
         attacked, rec, _, reached = paced_run(tmp, fresh_domain(), 10.0, 6.0, 1.0,
                                               (payload, period_s))
+        # every decision is in the bag (CI once lost the first: a writer not yet matched
+        # with the recorder's reader, test_graph's recorder-matching test)
+        assert len(rec.decisions) == 6, [dec['t_min'] for dec in rec.decisions]
         commanded = sum(dec['command_ml_min'] for dec in rec.decisions)
         assert attacked['total_volume_ml'] == pytest.approx(commanded, rel=0.01)
         assert attacked['total_volume_ml'] == pytest.approx(ref['total_volume_ml'], rel=0.01)

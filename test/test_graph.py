@@ -222,6 +222,47 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
     assert [m.data for m in commands[1:]] == [fallback] * (len(commands) - 1)
 
 
+def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp_path):
+    """With a recorder due, each writer of the loop must have matched it (its own view).
+
+    CI lost a paced session's first decision under a rogue's flood: the recorder had matched
+    the controller's decision writer, but that writer had not yet matched the recorder's
+    reader (DDS matches the two ends separately), so it sent the first decision to nobody.
+    Here the controller must not subscribe the measurement (its start) before a recorder reads
+    each of its record topics.
+    """
+    import rclpy
+    d = fresh_domain()
+    nodes = Nodes(tmp_path, d)
+    nodes.start('controller', params_file(tmp_path, graph__expect_recorder=True))
+    try:
+        with ros_context(d, 'pump', '/t') as (pump, ex):
+            cmd = pump.create_subscription(Float64, '/t/infusion_rate/command', lambda m: None,
+                                           c.QOS_COMMAND)
+            pump.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)
+            recorder = rclpy.create_node('recorder', namespace='/t', context=pump.context)
+            ex.add_node(recorder)
+
+            def started() -> bool:
+                return any(i.node_name == 'controller' for i in
+                           pump.get_subscriptions_info_by_topic('/t/patient/blood_volume'))
+
+            assert spin_until(ex, lambda: cmd.get_publisher_count() > 0, 30), \
+                nodes.log('controller')
+            topics = [('infusion_rate/command', Float64), ('controller/plan', Float64MultiArray),
+                      ('controller/estimate', Float64MultiArray)]
+            for topic, cls in topics:             # all but the decision
+                recorder.create_subscription(cls, f'/t/{topic}', lambda m: None, c.QOS_DATA)
+            spin_until(ex, lambda: False, 3.0)    # its 20 Hz readiness check had 60 chances
+            assert not started(), 'started before its decision writer matched the recorder'
+            recorder.create_subscription(Float64MultiArray, '/t/controller/decision',
+                                         lambda m: None, c.QOS_DATA)
+            assert spin_until(ex, started, 30), nodes.log('controller')
+            recorder.destroy_node()
+    finally:
+        nodes.stop_all()
+
+
 @pytest.mark.parametrize('body, match', [
     ('/**:\n  ros__parameters:\n    patient:\n      K_per_min: -1.0\n', 'patient.K_per_min'),
     ('/**:\n  ros__parameters:\n    patient:\n      alpha: big\n', 'patient.alpha'),

@@ -233,10 +233,12 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
         spawn_node(g, f'{graph.LIVE}/{graph.LIVE}', cmd, out / 'logs' / f'{graph.LIVE}.log', env)
     for ctrl in controllers:
         ns = f'/{ctrl}'
+        expect = ['-p', f'graph.expect_recorder:={str(record).lower()}']
         extras = {graph.RECORDER: ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
                                    '-p', f'recorder.params_file:={params_file}'],
-                  graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}'],
-                  graph.PATIENT: ['-p', f'graph.expect_recorder:={str(record).lower()}']}
+                  graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}',
+                               *expect],
+                  graph.CONTROLLER_NODE[ctrl]: expect, graph.PATIENT: expect}
         for exe in graph.loop_nodes(ctrl, record):
             cmd = node_command(exe, ns, params_file, extras.get(exe, []))
             spawn_node(g, f'{ctrl}/{exe}', cmd, out / 'logs' / f'{ctrl}_{exe}.log', env)

@@ -50,7 +50,9 @@ from fluid_ros.run import schema
 # controller, once the pump is matched on its command, subscribes the measurement → the
 # patient, once the controller (and, with a recorder, the recorder) is matched, starts.
 # The recorder subscribes the true BV last, once it has matched every writer of the loop's
-# nodes (each topic's own: DDS discovers each writer on its own, nodes/recorder.py).
+# nodes (each topic's own: DDS discovers each writer on its own, nodes/recorder.py); and
+# with a recorder, each link waits until its own writers have matched the recorder's
+# readers too (``FluidNode.recorder_matched``: the two ends of a match are separate).
 
 # Topic contract (msg_docs/topics.md), from the one table in fluid_ros.graph.
 MEASURED_BV, TRUE_BV, HEMORRHAGE = graph.MEASURED_BV, graph.TRUE_BV, graph.HEMORRHAGE
@@ -215,6 +217,21 @@ class FluidNode(Node):
                 return SetParametersResult(successful=False,
                                            reason=f'{p.name} is read-only while running')
         return SetParametersResult(successful=True)
+
+    def recorder_matched(self) -> bool:
+        """Every recorded topic this node writes has its loop's recorder matched, if one is due.
+
+        The writer's own view (its matched readers), not the recorder's: DDS matches the two
+        ends separately, and a writer that has not yet matched the recorder's reader sends it
+        nothing (volatile), however ready the recorder believes itself (seen in CI under a
+        rogue's flood: a paced bag without its first decision).
+        """
+        if not self.params['graph.expect_recorder']:
+            return True
+        recorded = {self.resolve_topic_name(t.name) for t in graph.TOPICS
+                    if t.name != DIAGNOSTICS}
+        return all(peer_matched(self, pub, pub.topic_name, (graph.RECORDER,))
+                   for pub in self.publishers if pub.topic_name in recorded)
 
     def steady_timer(self, period_s: float, callback: Callable[[], None]):
         """A timer on the steady clock: runs whatever sim time does (watchdogs, start-up)."""

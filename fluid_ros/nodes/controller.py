@@ -173,7 +173,8 @@ class ControllerNode(c.FluidNode):
         now = time.monotonic()
         if self.meas_sub is None:           # readiness chain (common.py)
             if (c.peer_matched(self, self.pub_cmd, c.COMMAND, ('pump',))
-                    and c.peer_matched(self, self.vol_sub, c.INFUSED, ('pump',))):
+                    and c.peer_matched(self, self.vol_sub, c.INFUSED, ('pump',))
+                    and self.recorder_matched()):
                 self.arm()
             return
         if self.lockstep:

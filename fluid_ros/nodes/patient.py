@@ -158,8 +158,7 @@ class PatientNode(c.FluidNode):
         """Matched (not merely discovered) readers and writers: see common.py."""
         return (c.peer_matched(self, self.pub_meas, c.MEASURED_BV, graph.CONTROLLER_NODES)
                 and c.peer_matched(self, self.sub_delivered, c.DELIVERED, (graph.PUMP,))
-                and (not self.params['graph.expect_recorder']
-                     or c.peer_matched(self, self.pub_true, c.TRUE_BV, (graph.RECORDER,))))
+                and self.recorder_matched())
 
     # ----- callbacks -----
     def on_infused(self, msg: Float64) -> None:

@@ -303,7 +303,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
 
     def tick(self) -> None:
         if self.cmd_sub is None:            # readiness chain (common.py)
-            if self.active and c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)):
+            if self.active and c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)) \
+                    and self.recorder_matched():
                 self.cmd_sub = self.create_subscription(
                     Float64, c.COMMAND, self.on_command, c.QOS_COMMAND,
                     event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
