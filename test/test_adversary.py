@@ -192,10 +192,11 @@ def test_paced_runs_never_trip_the_watchdog_and_deliver_what_was_commanded(
     commanded = sum(dec['command_ml_min'] for dec in rec.decisions) * period_min
     assert commanded > 10.0
     # Paced, nothing flows before the first command reaches the pump, so the first period
-    # falls short by that latency: 0.6-0.8 sim-s here (4 % of a 15 s PID period), and once
-    # in CI it made this PID run 1.1 % short in all. It is bounded here, from the patient's
-    # own record of the period; every later period must deliver what was commanded (a
-    # watchdog trip costs a third of a period or more).
+    # falls short by that latency (measured from the bag: the pump starts 60-65 ms wall
+    # after t = 0, with the RHC at x10 as with the PID at x1) and by the pump's 0.1 mL/min
+    # resolution; once in CI (loaded) it made this PID run 1.1 % short in all. It is
+    # bounded here, from the patient's own record of the period; every later period must
+    # deliver what was commanded (a watchdog trip costs a third of a period or more).
     cmd0, got0 = rec.decisions[0]['command_ml_min'], rec.steps[0]['delivered_ml_min']
     start_latency_min = period_min * (1.0 - got0 / cmd0)
     assert -1e-9 <= start_latency_min < 0.1 * period_min
