@@ -42,6 +42,23 @@ def test_filters_bounded_noise():
     assert np.sqrt(np.mean(e[30:, 1] ** 2)) < 5.0
 
 
+@pytest.mark.parametrize('sigma_d', [0.0, 2.0])
+def test_estimates_are_python_floats(sigma_d):
+    """The recursion's state stays on Python floats (the OCP takes them as they are).
+
+    Its copies of F and Q were once numpy scalars: every operation of the recursion was then
+    numpy scalar arithmetic, and the estimates numpy scalars all the way into the OCP (16 %
+    of the RHC step's instructions, bench/bench_instructions.py).
+    """
+    obs = BloodVolumeObserver(MODEL, 1.0, np.array([0.0, 0.0]), 2.0, 0.5, 50.0,
+                              sigma_d_ml_min=sigma_d)
+    for k in range(3):
+        obs.predict(np.float64(20.0))
+        obs.update(np.float64(3900.0 + k))
+        values = [*obs.x, obs.x2_ml_min, obs.d_ml_min, obs.bv_ml, obs.bv_sigma_ml]
+        assert [type(v) for v in values] == [float] * len(values)
+
+
 def test_covariance_stays_symmetric_positive():
     obs = BloodVolumeObserver(MODEL, 1.0, [0, 0], 2.0, 0.5, 144.0)
     for k in range(200):

@@ -74,14 +74,16 @@ class BloodVolumeObserver:
             raise ValueError(f'p0_diag: expected {n} variances, got {len(p0_diag or ())}')
         # the recursion's copies on Python floats, three states: F's top two rows (its
         # third is d⁺ = d), G, Q's diagonal, and P's upper triangle (P is symmetric)
-        F3, self._G = _padded(self.F), _padded(self.G).tolist()
+        # (.tolist(): Python floats; numpy scalars would make every operation below a
+        # numpy call, and their results numpy scalars all the way into the OCP)
+        F3, self._G = _padded(self.F).tolist(), _padded(self.G).tolist()
         self._F = (tuple(F3[0]), tuple(F3[1]))
-        self._q = tuple(np.diag(_padded(self.Q)))
+        self._q = tuple(np.diag(_padded(self.Q)).tolist())
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (2,):
             raise ValueError(f'x0: expected (X1, X2), got shape {x0.shape}')
         self._z = _padded(x0).tolist()
-        self._P = tuple(_padded(P0)[np.triu_indices(3)])
+        self._P = tuple(_padded(P0)[np.triu_indices(3)].tolist())
 
     @property
     def z(self) -> FloatArray:
