@@ -125,7 +125,7 @@ TARGET_SOURCE = 'clinician'
 TARGET_RANGE_ML = (3500.0, 6300.0)
 
 # Fast DDS profile used unless the user names one (FASTDDS_DEFAULT_PROFILES_FILE): UDPv4 on
-# 127.0.0.1 only, no shared memory (see the file for why).
+# 127.0.0.1 only, no shared memory (see the file: why, and when rmw_fastrtps overrides it).
 FASTDDS_PROFILE = Path(__file__).with_name('loopback.fastdds.xml')
 
 # ROS domain ids usable with Fast DDS's default port mapping on one host.

@@ -7,6 +7,12 @@
   * No shared-memory transport: a SIGKILLed peer (a crashed controller, a test's kill)
     leaves SHM ports whose health check can block live publishers for seconds
     (eProsima/Fast-DDS#6535); measured here as 2-3 s late liveliness alarms at the pump.
+
+  Caveat (measured, rmw_fastrtps_cpp 9.3.3): with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST,
+  which every fluid_ros launch and test sets, rmw_fastrtps replaces these transports with
+  its own pair, shared memory and UDPv4 on loopback (a node's threads then include
+  dds.shm.*). Traffic still stays on 127.0.0.1; the shared-memory part of this profile
+  only holds under SUBNET or SYSTEM_DEFAULT.
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>

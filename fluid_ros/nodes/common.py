@@ -325,20 +325,30 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     A node may set ``node.done`` (an rclpy Future) to end on its own, with
     ``node.exit_code``. ``node.last_words()`` runs once on every exit path, before the
     context's shutdown where it can: for a recorder's bag, a pump's stop. It must not need
-    ROS (a signal may have shut the context down already). Then rclpy shuts down: if that
-    has not returned within ``SHUTDOWN_TIMEOUT_S`` (destroying a node can hang inside the
-    middleware: seen once, a recorder in ``destroy_node``), every thread's stack goes to the
-    log and the process exits with status 1, its last words said. Parameter errors print
-    one line and return 2. The process then exits through the interpreter's teardown: an
+    ROS (a signal may have shut the context down already). Then rclpy shuts down and its
+    context (the DDS participant) is destroyed: if that has not returned within
+    ``SHUTDOWN_TIMEOUT_S`` (destroying a node can hang inside the middleware: seen once, a
+    recorder in ``destroy_node``), every thread's stack goes to the log and the process exits
+    with status 1, its last words said. Parameter errors print one line and return 2; a node
+    stopped while it is being built returns 0. The process then exits through the
+    interpreter's teardown: an
     ``os._exit`` here was tried and left Fast DDS's shared-memory port locks held (its
     threads still run until the teardown), which blocked another process's publish for good.
     """
-    # Long (52 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (71 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
+    import gc
     import signal
 
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    # type_supports: the type supports (and, with the first, rosidl_generator_py, lark and
+    # hashlib) load now, before rclpy starts DDS threads: loaded beside them, a node
+    # segfaulted in hashlib's OpenSSL import (2 of 30 exec-spawned launches here; the ROS
+    # wheels bring their own OpenSSL 1.1). Forked nodes have them from the fork server.
     from fluid_ros import blas
+    from fluid_ros.nodes import type_supports  # noqa: F401
     faulthandler.enable()      # a native crash leaves the Python stacks in the node's log
     # and a hang too: the launcher sends SIGUSR1 before it escalates past SIGINT
     faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -358,6 +368,12 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
                 except ParameterError as exc:
                     print(f'fluid_ros: parameter error: {exc}', file=sys.stderr)
                     return EXIT_BAD_PARAMETERS
+                except rclpy_implementation.RCLError as exc:
+                    if ctx.context.ok():
+                        raise
+                    # stopped while starting (e.g. the launcher ends a failed loop)
+                    print(f'fluid_ros: stopped while starting ({exc})', file=sys.stderr)
+                    return 0
                 _spin(node, getattr(node, 'done', None))
                 code = int(getattr(node, 'exit_code', 0))
             except (KeyboardInterrupt, ExternalShutdownException):
@@ -367,6 +383,11 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
                 sys.stdout.flush()
                 sys.stderr.flush()
                 faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT_S, exit=True)
+        # The DDS participant goes now, under that timer, not in the interpreter's teardown:
+        # its garbage collection is where nodes hung after a clean shutdown (stack:
+        # "Garbage-collecting", then SIGTERM from the launcher).
+        ctx.context.destroy()
+        gc.collect()
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(getattr(node, 'exit_code', 0)) if node is not None else 0
     finally:
