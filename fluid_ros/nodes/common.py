@@ -335,7 +335,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     ``os._exit`` here was tried and left Fast DDS's shared-memory port locks held (its
     threads still run until the teardown), which blocked another process's publish for good.
     """
-    # Long (71 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (73 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import gc
