@@ -183,6 +183,9 @@ class FluidNode(Node):
         self._diag_name = f'{self.get_namespace().rstrip("/")}/{name}'.lstrip('/') + \
             f': {self.task}'
         self.hardware_id = self.get_fully_qualified_name()
+        # what this loop's recorder records (all but the shared /diagnostics), resolved once
+        self._recorded = frozenset(self.resolve_topic_name(t.name) for t in graph.TOPICS
+                                   if t.name != DIAGNOSTICS)
         self._worst: tuple[bytes, str] | None = None        # worst event since the heartbeat
         self._events = 0
         self._standing: tuple[bytes, str] | None = None
@@ -228,10 +231,8 @@ class FluidNode(Node):
         """
         if not self.params['graph.expect_recorder']:
             return True
-        recorded = {self.resolve_topic_name(t.name) for t in graph.TOPICS
-                    if t.name != DIAGNOSTICS}
         return all(peer_matched(self, pub, pub.topic_name, (graph.RECORDER,))
-                   for pub in self.publishers if pub.topic_name in recorded)
+                   for pub in self.publishers if pub.topic_name in self._recorded)
 
     def steady_timer(self, period_s: float, callback: Callable[[], None]):
         """A timer on the steady clock: runs whatever sim time does (watchdogs, start-up)."""
@@ -331,9 +332,9 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     recorder in ``destroy_node``), every thread's stack goes to the log and the process exits
     with status 1, its last words said. Parameter errors print one line and return 2; a node
     stopped while it is being built returns 0. The process then exits through the
-    interpreter's teardown: an
-    ``os._exit`` here was tried and left Fast DDS's shared-memory port locks held (its
-    threads still run until the teardown), which blocked another process's publish for good.
+    interpreter's teardown: an ``os._exit`` here was tried and left Fast DDS's shared-memory
+    port locks held (its threads still run until the teardown), which blocked another
+    process's publish for good.
     """
     # Long (73 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
