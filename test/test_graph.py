@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,6 +78,39 @@ def test_exec_spawned_nodes_run_the_loop_as_forked_ones(lockstep_run, tmp_path):
     b = records.from_bag(forked / 'pid' / 'bag')['pid'].series()
     for k in ('t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min', 'command_ml_min'):
         assert np.array_equal(a[k], b[k]), k
+
+
+def _shm_segments() -> set[str]:
+    """Fast DDS shared-memory segments in /dev/shm (its port files are reused, not these)."""
+    return {f for f in os.listdir('/dev/shm')
+            if f.startswith('fastdds_') and not f.startswith('fastdds_port')}
+
+
+@pytest.mark.skipif(not os.path.isdir('/dev/shm'), reason='no /dev/shm')
+def test_forked_nodes_leave_no_shared_memory_segment_behind(tmp_path):
+    """Every participant of a forked loop is destroyed before its process ends.
+
+    Under LOCALHOST rmw_fastrtps gives each participant a shared-memory segment; one never
+    destroyed (a forked node ends in os._exit, without the interpreter's teardown) stays in
+    /dev/shm for good: 6 of 10 per launch accumulated here before the fix.
+    """
+    d = fresh_domain()
+    before = _shm_segments()
+    exe = Path(sys.executable).parent / 'fluid-ros'
+    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
+    proc = subprocess.Popen(cmd + ['launch', '--scenario', 'paper', '--controllers', 'pid',
+                                   '--mode', 'lockstep', '--out', str(tmp_path),
+                                   '--domain-id', str(d), '--spawn', 'fork'],
+                            env=env_for(d), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    seen: set[str] = set()
+    while proc.poll() is None:          # the loop's segments, while it runs
+        seen |= _shm_segments() - before
+        time.sleep(0.05)
+    out = proc.communicate()[0]
+    assert proc.returncode == 0, out
+    assert len(seen) >= 5, f'expected a segment per node of the loop, saw {sorted(seen)}'
+    assert not seen & _shm_segments(), 'left in /dev/shm after the launch ended'
 
 
 def _collect(node, topic_type, topic, into, qos=c.QOS_DATA):

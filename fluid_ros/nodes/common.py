@@ -336,7 +336,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     port locks held (its threads still run until the teardown), which blocked another
     process's publish for good.
     """
-    # Long (73 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (78 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import gc
@@ -384,9 +384,14 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
                 sys.stdout.flush()
                 sys.stderr.flush()
                 faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT_S, exit=True)
-        # The DDS participant goes now, under that timer, not in the interpreter's teardown:
-        # its garbage collection is where nodes hung after a clean shutdown (stack:
-        # "Garbage-collecting", then SIGTERM from the launcher).
+        # The node, then the DDS participant go now, under that timer, not in the
+        # interpreter's teardown: its garbage collection is where nodes hung after a clean
+        # shutdown (stack: "Garbage-collecting", then SIGTERM from the launcher). The node
+        # first: while it lives, rclpy defers the context's destruction, and a forked node
+        # ends in os._exit without any teardown, so its participant was never destroyed and
+        # left its shared-memory segment in /dev/shm (6 of 10 per launch, measured).
+        if node is not None:
+            node.destroy_node()
         ctx.context.destroy()
         gc.collect()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -359,6 +359,15 @@ class PumpNode(c.FluidNode, LifecycleNode):
             self.apply(0.0)
         self.publish_report(reading.rate_ml_min)
 
+    def destroy_node(self) -> None:
+        """Destroy the lifecycle state machine too, then the node.
+
+        rclpy's LifecycleNode leaves its state machine holding the node, and with it the DDS
+        participant, until the interpreter's teardown, which a forked node never has.
+        """
+        self._state_machine.destroy_when_not_in_use()
+        super().destroy_node()
+
     def last_words(self) -> None:
         if self.backend is not None:
             self.backend.stop()
