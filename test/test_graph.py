@@ -24,6 +24,7 @@ from rosutil import (
 )
 from std_msgs.msg import Float64, Float64MultiArray
 
+from fluid_ros import graph
 from fluid_ros.io import records
 from fluid_ros.nodes import common as c
 from fluid_ros.run import scenarios, schema, sim
@@ -567,16 +568,40 @@ def test_last_words_come_before_rclpy_shuts_down():
     assert r.stdout.count('last words; context up: True') == 1, r.stdout + r.stderr
 
 
-def test_a_hung_rclpy_shutdown_ends_the_node_with_its_stacks():
-    """If rclpy's shutdown hangs after the last words, the node exits (status 1) in bounded time.
+@pytest.mark.parametrize('exit_code, ends_by', [
+    (0, -graph.TEARDOWN_HUNG_SIGNAL),      # a clean run: the launcher warns, does not fail
+    (7, 1),                                # a failed run stays a failure
+])
+def test_a_hung_rclpy_shutdown_ends_the_node_with_its_stacks(exit_code, ends_by):
+    """If rclpy's teardown hangs after the last words, the node ends in bounded time.
 
     Its log gets every thread's stack, and the last words have been said. The hang is
-    simulated with a ``destroy_node`` that never returns.
+    simulated with a ``destroy_node`` that never returns; the process must end by the
+    teardown signal after a clean run and with status 1 after a failed one.
     """
     t0 = time.monotonic()
-    r = _run_node_process('print("last words said", flush=True)',
+    r = _run_node_process('print("last words said", flush=True)', exit_code=exit_code,
                           extra='    def destroy_node(self):\n        time.sleep(120)\n')
-    assert r.returncode == 1, r.stdout + r.stderr
+    assert r.returncode == ends_by, r.stdout + r.stderr
     assert time.monotonic() - t0 < 30.0
     assert 'last words said' in r.stdout
     assert 'destroy_node' in r.stderr        # faulthandler's dump says where it hung
+
+
+def test_the_launcher_warns_of_a_hung_teardown_and_fails_a_failed_node(tmp_path):
+    """``launcher.failures`` / ``warnings`` read the exit status of each node process."""
+    from fluid_ros.graph import launcher
+
+    class Done:
+        def __init__(self, rc):
+            self.returncode = rc
+
+        def poll(self):
+            return self.returncode
+
+    g = launcher.Graph(tmp_path, [launcher.Proc('rhc/recorder', Done(-graph.TEARDOWN_HUNG_SIGNAL),
+                                                tmp_path / 'a.log'),
+                                  launcher.Proc('rhc/pump', Done(1), tmp_path / 'b.log'),
+                                  launcher.Proc('rhc/patient', Done(0), tmp_path / 'c.log')])
+    assert [f.split(':')[0] for f in launcher.failures(g)] == ['rhc/pump']
+    assert [w.split(':')[0] for w in launcher.warnings(g)] == ['rhc/recorder']

@@ -92,6 +92,8 @@ def _run_graph(args: argparse.Namespace, params: dict[str, Any], names: list[str
     except KeyboardInterrupt:
         finished = False
     launcher.stop(g)
+    for w in launcher.warnings(g):
+        print(f'fluid-ros launch: WARNING {w}', file=sys.stderr)
     bad = launcher.failures(g) + ([] if finished else ['session did not finish'])
     return time.monotonic() - t0, bad
 

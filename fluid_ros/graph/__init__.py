@@ -8,6 +8,7 @@ cannot drift apart. msg_docs/topics.md documents the same table for people.
 from __future__ import annotations
 
 import importlib
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -34,6 +35,11 @@ EXECUTABLES: dict[str, str] = {
 # the ROS type supports, and the MCAP writer a recorder imports when it opens its bag
 # (0.14 s of each recorder's start-up)
 PRELOAD_MODULES: tuple[str, ...] = ('fluid_ros.nodes.type_supports', 'mcap.writer')
+
+
+# A node that finished cleanly (status 0, last words said) but whose DDS teardown then hung
+# ends itself by this signal (nodes/common.run): the launcher reports it, not as a failure.
+TEARDOWN_HUNG_SIGNAL = signal.SIGALRM
 
 
 def entry_point(exe: str) -> Callable[[], int]:

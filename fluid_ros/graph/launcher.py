@@ -430,9 +430,17 @@ def failures(g: Graph) -> list[str]:
         rc = p.popen.returncode
         if rc is None:
             bad.append(f'{p.name}: still running')
-        elif rc not in (0, -signal.SIGINT) and not (p.stopped_by_us and rc == 0):
+        elif rc not in (0, -signal.SIGINT, -graph.TEARDOWN_HUNG_SIGNAL) \
+                and not (p.stopped_by_us and rc == 0):
             bad.append(f'{p.name}: exit status {rc} (log: {p.log})' + log_tail(p.log))
     return bad
+
+
+def warnings(g: Graph) -> list[str]:
+    """Nodes whose work ended cleanly but whose DDS teardown hung (nodes/common.run)."""
+    return [f'{p.name}: its DDS teardown hung after a clean finish; ended without it '
+            f'(stacks in {p.log})' for p in g.procs
+            if p.popen.returncode == -graph.TEARDOWN_HUNG_SIGNAL]
 
 
 LOG_TAIL_LINES = 60     # a failed node's stacks (faulthandler) fit, so CI output shows them

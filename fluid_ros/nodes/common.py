@@ -326,17 +326,19 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     A node may set ``node.done`` (an rclpy Future) to end on its own, with
     ``node.exit_code``. ``node.last_words()`` runs once on every exit path, before the
     context's shutdown where it can: for a recorder's bag, a pump's stop. It must not need
-    ROS (a signal may have shut the context down already). Then rclpy shuts down and its
-    context (the DDS participant) is destroyed: if that has not returned within
-    ``SHUTDOWN_TIMEOUT_S`` (destroying a node can hang inside the middleware: seen once, a
-    recorder in ``destroy_node``), every thread's stack goes to the log and the process exits
-    with status 1, its last words said. Parameter errors print one line and return 2; a node
-    stopped while it is being built returns 0. The process then exits through the
+    ROS (a signal may have shut the context down already). Then rclpy shuts down, and the
+    node and its context (the DDS participant) are destroyed: if that has not returned
+    within ``SHUTDOWN_TIMEOUT_S`` (destroying a node can hang inside the middleware: seen in
+    ``destroy_publisher`` and ``destroy_node``), every thread's stack goes to the log and the
+    process ends, its last words said: by ``graph.TEARDOWN_HUNG_SIGNAL`` after a clean run
+    (the launcher reports it as a warning: the node's work is done), with status 1 after a
+    failed one. Parameter errors print one line and return 2; a node stopped while it is
+    being built returns 0. The process then exits through the
     interpreter's teardown: an ``os._exit`` here was tried and left Fast DDS's shared-memory
     port locks held (its threads still run until the teardown), which blocked another
     process's publish for good.
     """
-    # Long (78 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (81 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import gc
@@ -383,7 +385,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
                 _last_words(node)
                 sys.stdout.flush()
                 sys.stderr.flush()
-                faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT_S, exit=True)
+                _teardown_deadline(code)
         # The node, then the DDS participant go now, under that timer, not in the
         # interpreter's teardown: its garbage collection is where nodes hung after a clean
         # shutdown (stack: "Garbage-collecting", then SIGTERM from the launcher). The node
@@ -398,5 +400,22 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         code = int(getattr(node, 'exit_code', 0)) if node is not None else 0
     finally:
         faulthandler.cancel_dump_traceback_later()
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
         _last_words(node)
     return code
+
+
+def _teardown_deadline(code: int) -> None:
+    """Bound the DDS teardown to come: stacks at ``SHUTDOWN_TIMEOUT_S``, then the end.
+
+    Both act from outside the interpreter (faulthandler's own thread, the kernel's timer):
+    a hang inside a middleware call need not give the GIL back. After a clean run the
+    process ends by ``graph.TEARDOWN_HUNG_SIGNAL`` (default action), after a failed one
+    with faulthandler's status 1, so the failure is not hidden behind the hang.
+    """
+    import faulthandler
+    import signal
+    faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT_S, exit=code != 0)
+    if code == 0:
+        signal.signal(graph.TEARDOWN_HUNG_SIGNAL, signal.SIG_DFL)
+        signal.setitimer(signal.ITIMER_REAL, SHUTDOWN_TIMEOUT_S + 0.2)
