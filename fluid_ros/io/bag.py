@@ -91,7 +91,7 @@ def message_definition(full_type: str) -> str:
     return '\n'.join(parts) + '\n'
 
 
-class _Dumper(yaml.SafeDumper):
+class _Dumper(getattr(yaml, 'CSafeDumper', yaml.SafeDumper)):   # libyaml: 6x the speed
     """YAML as rosbag2 writes it: no anchors or aliases for repeated values."""
 
     def ignore_aliases(self, data: Any) -> bool:

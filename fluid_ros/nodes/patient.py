@@ -39,6 +39,11 @@ from fluid_ros.run import factory
 
 LINGER_S = 0.5                    # at most this long after the session end [s]
 SETTLE_S = 0.2                    # after every peer is matched, before the first sample [s]
+# The tick: the start-up chain's poll, and paced integration. A lockstep session is driven by
+# the pump's reports; its tick only watches the handshake timeout, so it slows down then
+# (every executor wake costs ~1 ms of CPU in rclpy, on a 2-core machine shared by 10 nodes).
+TICK_S = 0.02
+LOCKSTEP_TICK_S = 0.1
 NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they are
 
 
@@ -80,7 +85,7 @@ class PatientNode(c.FluidNode):
         self._created = time.monotonic()
         self._peers_seen: float | None = None
         self._wall0 = 0.0
-        self.timer = self.steady_timer(0.005 if self.mode == 'lockstep' else 0.02, self.tick)
+        self.timer = self.steady_timer(TICK_S, self.tick)
 
     # ----- helpers -----
     def publish_clock(self, t_min: float) -> None:
@@ -271,6 +276,8 @@ class PatientNode(c.FluidNode):
             if now - self._peers_seen < SETTLE_S:
                 return
             self._started_at = self._wall0 = now
+            if self.mode == 'lockstep':
+                self.timer.timer_period_ns = int(LOCKSTEP_TICK_S * 1e9)
             self.get_logger().info(f'starting {self.n_steps} steps ({self.mode})')
             self.sample()
             self._awaiting, self._t_wait = True, now

@@ -2,13 +2,14 @@
 
 In the style of nav2's lifecycle manager: at start-up ``configure`` then ``activate`` the
 ``pump`` of its namespace (``pump/change_state``), within
-``supervisor.activate_timeout_s``; a request left without an answer for 2 s is settled
-by asking the pump's state (``pump/get_state``). It watches ``pump/transition_event``; a pump that
-deactivated itself (a device fault) is re-activated every second while
-``supervisor.resume_after_fault`` — the pump accepts ``activate`` only when the device is
-healthy, and doses again only at the next valid command. Exit status: 3 if the pump
-never became active, left the lifecycle (unconfigured / finalized), or faulted at any
-time during the run (so ``fluid-ros launch`` fails the run), else 0.
+``supervisor.activate_timeout_s``, each step as soon as the last one is answered; a request
+left without an answer for 0.5 s is settled by asking the pump's state (``pump/get_state``).
+It watches ``pump/transition_event``; a pump that deactivated itself (a device fault) is
+re-activated every second while ``supervisor.resume_after_fault`` — the pump accepts
+``activate`` only when the device is healthy, and doses again only at the next valid
+command. Exit status: 3 if the pump never became active, left the lifecycle (unconfigured /
+finalized), or faulted at any time during the run (so ``fluid-ros launch`` fails the run),
+else 0.
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ RETRY_S = 1.0
 # A request with neither a response nor the pump's transition event after this long is
 # checked against the pump's own state (get_state). Seen under load: the pump's response
 # was lost ("failed to send response (timeout)": the reply path not yet matched) *and* its
-# transition event was missed, and the loop never started.
-RESPONSE_TIMEOUT_S = 2.0
+# transition event was missed, and the loop never started. Asking is idempotent, so the
+# wait is short: a lost answer costs the loop's start-up no more than this.
+RESPONSE_TIMEOUT_S = 0.5
 
 
 class SupervisorNode(c.FluidNode):
@@ -54,12 +56,18 @@ class SupervisorNode(c.FluidNode):
     def request(self, transition: int) -> None:
         self.pending = self.client.call_async(ChangeState.Request(
             transition=Transition(id=transition)))
+        self.pending.add_done_callback(self._answered)
         self.asked_at = time.monotonic()
+
+    def _answered(self, _future: Future) -> None:
+        """An answer (or the pump's event) moves the start-up on now, not at the next tick."""
+        self.tick()
 
     def ask_state(self) -> None:
         """No answer in time: ask the pump where it is (idempotent, so safe to repeat)."""
         self.pending = None
         self.query = self.state_client.call_async(GetState.Request())
+        self.query.add_done_callback(self._answered)
         self.asked_at = time.monotonic()
 
     def on_state(self, state_id: int) -> None:
@@ -86,6 +94,7 @@ class SupervisorNode(c.FluidNode):
         # the request pending for ever.
         if self.state == 'configuring' and goal == State.PRIMARY_STATE_INACTIVE:
             self.pending, self.state = None, 'activating'
+            self.tick()
             return
         if self.state == 'activating' and goal == State.PRIMARY_STATE_ACTIVE:
             self.pending, self.state = None, 'active'
