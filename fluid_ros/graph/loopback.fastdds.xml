@@ -15,18 +15,17 @@
   only holds under SUBNET or SYSTEM_DEFAULT.
 
   Discovery timing (applies under LOCALHOST too: rmw_fastrtps starts from this profile's
-  participant and writer QoS and replaces only the transports and locators). A launch starts
-  ten participants within about 1.5 s on two busy cores; with Fast DDS's defaults (5
-  announcements 100 ms apart, then one every 3 s; reliable writers' heartbeat every 3 s) a
-  missed announcement or a lost discovery sample held a loop's start-up chain for up to 3 s
-  (measured with node-side timestamps: a recorder that did not see its controller's
-  participant for 3 s; endpoints known only as _NODE_NAME_UNKNOWN_ for 1 s).
-  * 30 initial announcements 100 ms apart: every participant of a launch still announces
-    itself while the others come up.
-  * One announcement a second after that (lease duration unchanged, 20 s).
-  * Reliable writers' heartbeat every 100 ms (a lost sample, including rmw's own
-    ros_discovery_info, is repaired within that; it is sent only while samples are unacked).
-  bench/bench_graph.py measures the launch; the README gives the numbers.
+  participant QoS and replaces only the transports and locators). A launch starts ten
+  participants within about 1.5 s on two busy cores; with Fast DDS's default of 5
+  announcements 100 ms apart, then one every 3 s, a participant that missed them was found
+  only by the next periodic one (measured with node-side timestamps: a recorder that did not
+  see its controller's participant for 3 s, holding the loop's start-up chain). Here: 15
+  announcements 100 ms apart, so every participant of a launch announces itself while the
+  others come up. The periodic announcement and the writers' heartbeat keep their defaults
+  (3 s): a participant sends both to peers that may have been SIGKILLed, and a send to a
+  dead peer's shared-memory port can block the sender's event thread (above). With 1 s
+  announcements and a 100 ms heartbeat, one CI run's pump raised a killed controller's
+  liveliness alarm after 3.3 s (limit 3 s); not shown to be the cause, but not worth the risk.
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
@@ -44,10 +43,9 @@
         <builtin>
           <discovery_config>
             <initialAnnouncements>
-              <count>30</count>
+              <count>15</count>
               <period><nanosec>100000000</nanosec></period>
             </initialAnnouncements>
-            <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
           </discovery_config>
         </builtin>
         <userTransports>
@@ -56,10 +54,5 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
-    <data_writer profile_name="fluid_ros_writer" is_default_profile="true">
-      <times>
-        <heartbeat_period><sec>0</sec><nanosec>100000000</nanosec></heartbeat_period>
-      </times>
-    </data_writer>
   </profiles>
 </dds>
