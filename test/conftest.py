@@ -27,13 +27,17 @@ def model(paper):
     return factory.controller_model(paper)
 
 
+def fluid_ros_command() -> list[str]:
+    """The ``fluid-ros`` console script of this interpreter, or the module if not installed."""
+    exe = Path(sys.executable).parent / 'fluid-ros'
+    return [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
+
+
 def fluid_ros_cli(args, env=None, timeout=300):
     """Run the ``fluid-ros`` console script (or the module) and capture its output."""
     import subprocess
-    exe = Path(sys.executable).parent / 'fluid-ros'
-    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
-    return subprocess.run(cmd + list(args), env=env, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(fluid_ros_command() + list(args), env=env, capture_output=True,
+                          text=True, timeout=timeout)
 
 
 @pytest.fixture(scope='session')

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import fluid_ros_command
 
 from fluid_ros import cli
 
@@ -16,9 +17,8 @@ SUMMARY_KEYS = {'target_bv_ml', 'final_bv_ml', 'final_error_pct', 'overshoot_pct
 
 
 def fluid_ros(*args, check=True):
-    exe = Path(sys.executable).parent / 'fluid-ros'
-    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
-    r = subprocess.run(cmd + list(args), capture_output=True, text=True, timeout=300)
+    r = subprocess.run(fluid_ros_command() + list(args), capture_output=True, text=True,
+                       timeout=300)
     if check:
         assert r.returncode == 0, r.stderr
     return r

@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,15 +94,13 @@ def test_forked_nodes_leave_no_shared_memory_segment_behind(tmp_path):
     destroyed (a forked node ends in os._exit, without the interpreter's teardown) stays in
     /dev/shm for good: 6 of 10 per launch accumulated here before the fix.
     """
+    from conftest import fluid_ros_command
     d = fresh_domain()
     before = _shm_segments()
-    exe = Path(sys.executable).parent / 'fluid-ros'
-    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'fluid_ros.cli']
-    proc = subprocess.Popen(cmd + ['launch', '--scenario', 'paper', '--controllers', 'pid',
-                                   '--mode', 'lockstep', '--out', str(tmp_path),
-                                   '--domain-id', str(d), '--spawn', 'fork'],
-                            env=env_for(d), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    args = ['launch', '--scenario', 'paper', '--controllers', 'pid', '--mode', 'lockstep',
+            '--out', str(tmp_path), '--domain-id', str(d), '--spawn', 'fork']
+    proc = subprocess.Popen(fluid_ros_command() + args, env=env_for(d),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     seen: set[str] = set()
     while proc.poll() is None:          # the loop's segments, while it runs
         seen |= _shm_segments() - before
@@ -508,7 +505,6 @@ def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
     Python stack into its log, so a hang at shutdown says where it hung.
     """
     import signal
-    import sys
 
     from fluid_ros.graph import launcher
     log = tmp_path / 'stuck.log'
@@ -537,7 +533,6 @@ def _run_node_process(last_words: str, exit_code: int = 0, extra: str = ''
 
     ``last_words``: the body of its ``last_words()``; ``extra``: more methods (source).
     """
-    import sys
     code = ('import sys, time\n'
             'from rclpy.node import Node\n'
             'from rclpy.task import Future\n'

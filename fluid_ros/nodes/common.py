@@ -338,7 +338,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     port locks held (its threads still run until the teardown), which blocked another
     process's publish for good.
     """
-    # Long (81 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (83 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import gc
@@ -386,14 +386,16 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
                 sys.stdout.flush()
                 sys.stderr.flush()
                 _teardown_deadline(code)
-        # The node, then the DDS participant go now, under that timer, not in the
-        # interpreter's teardown: its garbage collection is where nodes hung after a clean
-        # shutdown (stack: "Garbage-collecting", then SIGTERM from the launcher). The node
-        # first: while it lives, rclpy defers the context's destruction, and a forked node
-        # ends in os._exit without any teardown, so its participant was never destroyed and
-        # left its shared-memory segment in /dev/shm (6 of 10 per launch, measured).
-        if node is not None:
-            node.destroy_node()
+                # The node goes here, before rclpy's shutdown, as rclpy's own shutdown would
+                # destroy it, but on every path: rclpy does so only while the context is
+                # still up, not after a SIGINT. A node left alive defers the context's
+                # destruction, and a forked node ends in os._exit without any teardown: its
+                # participant's shared-memory segment stayed in /dev/shm (6 of 10 per launch).
+                if node is not None:
+                    node.destroy_node()
+        # The DDS participant goes now, under that timer, not in the interpreter's teardown:
+        # its garbage collection is where nodes hung after a clean shutdown (stack:
+        # "Garbage-collecting", then SIGTERM from the launcher).
         ctx.context.destroy()
         gc.collect()
     except (KeyboardInterrupt, ExternalShutdownException):
