@@ -3,8 +3,8 @@
 Further arguments: ``out:=DIR`` (the bags), ``live_port:=8765``.
 
 The same graph as ``fluid-ros launch`` (the node table is ``fluid_ros.graph``): per
-controller one loop (recorder, pump, supervisor, controller, patient) in its own
-namespace with its own sim clock, all nodes reading
+controller one loop (recorder, pump with its supervisor in one process, controller,
+patient) in its own namespace with its own sim clock, all nodes reading
 ``share/fluid_ros/config/<scenario>.yaml``. DDS stays on this machine unless the user
 set ROS_AUTOMATIC_DISCOVERY_RANGE (and UDP on 127.0.0.1 only unless they named a Fast DDS
 profile: fluid_ros/graph/loopback.fastdds.xml). The launch ends when every patient has ended its
@@ -43,12 +43,12 @@ def _loops(context, *args, **kwargs):
                                    'recorder.params_file': params.perform(context)}],
                  graph.PUMP: [params, {'pump.command_source': graph.CONTROLLER_NODE[ns]}],
                  graph.PATIENT: [params, {'graph.expect_recorder': True}]}
-        for exe in graph.loop_nodes(ns, record=True):
+        for name, exe in graph.loop_processes(ns, record=True):
             node = Node(package='fluid_ros', executable=exe, namespace=ns, remappings=remap,
-                        parameters=extra.get(exe, [params]) + ([] if exe == graph.PATIENT
-                                                               else [sim]))
+                        parameters=extra.get(name, [params]) + ([] if name == graph.PATIENT
+                                                                else [sim]))
             actions.append(node)
-            if exe == graph.PATIENT:
+            if name == graph.PATIENT:
                 patients.append(node)
     loops = [ns for ns in graph.CONTROLLER_NODE
              if LaunchConfiguration(ns).perform(context).lower() in ('true', '1')]

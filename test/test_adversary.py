@@ -415,10 +415,9 @@ def test_launch_with_a_missing_serial_device_fails_and_never_simulates(tmp_path)
                    '--port', '/nonexistent/tty', '--out', str(tmp_path / 'run')], d)
     out = proc.communicate(timeout=120)[0]
     assert proc.returncode != 0, out
-    # the pump refuses to configure (exit 3) and its supervisor reports it (exit 3): which
-    # of the two the launcher sees first is a race, both mean "no pump"
-    assert 'FAILED' in out and ('rhc/pump: exit status 3' in out
-                                or 'rhc/supervisor: exit status 3' in out), out
+    # the pump refuses to configure (exit 3) and its supervisor, in the same process,
+    # reports it: the process exits 3
+    assert 'FAILED' in out and 'rhc/pump: exit status 3' in out, out
     pump_log = (tmp_path / 'run' / 'logs' / 'rhc_pump.log').read_text()
     assert 'cannot configure the serial pump' in pump_log and 'refusing to start' in pump_log
     # the failed node's log tail is in the launcher's own output (CI keeps only that)

@@ -44,7 +44,14 @@ def test_launch_runs_the_paper_scenario_through_the_graph(lockstep_run):
         # each loop's recorder finished on its own after draining its queue (the PID loop
         # ends first; cutting its recorder off lost 6 step records under load)
         assert 'queue drained' in (out / 'logs' / f'{ctrl}_recorder.log').read_text()
+        # the pump and its supervisor share a process: both nodes' health lines in its log
+        pump_log = (out / 'logs' / f'{ctrl}_pump.log').read_text()
+        assert 'health pump 0 ' in pump_log and 'health supervisor 0 ' in pump_log, pump_log
     assert s['controllers']['rhc']['plan_fidelity_ml'] <= 1.0
+    # four processes a loop, no supervisor of its own
+    assert sorted(f.name for f in (out / 'logs').iterdir()) == [
+        'pid_patient.log', 'pid_pid_controller.log', 'pid_pump.log', 'pid_recorder.log',
+        'rhc_controller.log', 'rhc_patient.log', 'rhc_pump.log', 'rhc_recorder.log']
 
 
 @pytest.mark.parametrize('ctrl', ['rhc', 'pid'])
@@ -561,6 +568,44 @@ def test_last_words_come_before_rclpy_shuts_down():
                           exit_code=7)
     assert r.returncode == 7, r.stdout + r.stderr
     assert r.stdout.count('last words; context up: True') == 1, r.stdout + r.stderr
+
+
+def test_composed_nodes_share_a_process_and_end_together():
+    """``common.run`` of two nodes (the managed pump's way): one ends, both end.
+
+    The status is the worse of the two, and each says its last words once, in the order
+    the nodes were given (the pump's device stop first).
+    """
+    code = ('import sys\n'
+            'from rclpy.node import Node\n'
+            'from rclpy.task import Future\n'
+            'from fluid_ros.nodes import common\n'
+            'class First(Node):\n'
+            '    def __init__(self):\n'
+            '        super().__init__("first")\n'
+            '        self.done, self.exit_code = Future(), 0\n'
+            '    def last_words(self):\n'
+            '        print("last words first", flush=True)\n'
+            'class Second(Node):\n'
+            '    def __init__(self):\n'
+            '        super().__init__("second")\n'
+            '        self.exit_code = 3\n'
+            '        self.create_timer(0.2, lambda: self.done.set_result(True))\n'
+            '        self.done = Future()\n'
+            '        print("same context:", self.context is first[0].context, flush=True)\n'
+            '    def last_words(self):\n'
+            '        print("last words second", flush=True)\n'
+            'first = []\n'
+            'def make_first():\n'
+            '    first.append(First())\n'
+            '    return first[0]\n'
+            'sys.exit(common.run((make_first, Second), ["two"]))\n')
+    r = subprocess.run([sys.executable, '-c', code], env=env_for(fresh_domain()),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 3, r.stdout + r.stderr
+    assert 'same context: True' in r.stdout, r.stdout
+    words = [line for line in r.stdout.splitlines() if line.startswith('last words')]
+    assert words == ['last words first', 'last words second'], r.stdout + r.stderr
 
 
 @pytest.mark.parametrize('exit_code, ends_by', [

@@ -88,7 +88,7 @@ def test_launch_file_compiles_and_names_real_things():
                 node.value.id == 'graph':
             graph_names.add(node.attr)
     # node names, executables and topics come from the one table, not from literals
-    assert {'loop_nodes', 'CONTROLLER_NODE', 'PATIENT', 'PUMP', 'RECORDER'} <= graph_names
+    assert {'loop_processes', 'CONTROLLER_NODE', 'PATIENT', 'PUMP', 'RECORDER'} <= graph_names
     assert not any(isinstance(n, ast.keyword) and n.arg == 'executable' and
                    isinstance(n.value, ast.Constant) for n in ast.walk(tree))
     known = set(schema.SPEC_BY_NAME) | {'use_sim_time', 'recorder.output_dir',

@@ -69,8 +69,12 @@ def _params(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
 
 
 def _run_graph(args: argparse.Namespace, params: dict[str, Any], names: list[str],
-               out: Path) -> tuple[float, list[str]]:
-    """Start the graph, wait for every loop's session, stop it: (wall [s], failures)."""
+               out: Path) -> tuple[launcher.Graph, float, bool]:
+    """Start the graph and wait for every loop's session: (graph, wall [s], finished).
+
+    On return every bag is closed (or the session did not finish); the nodes of loops that
+    finished are still being stopped, in the background, while the caller reads the bags.
+    """
     env = launcher.ros_env(args.domain_id)
     # the fork server's imports run in its own process while the pre-flight runs here
     spawner = launcher.Spawner(args.spawn, launcher.executables(names, live=args.live), env)
@@ -89,13 +93,13 @@ def _run_graph(args: argparse.Namespace, params: dict[str, Any], names: list[str
     try:
         finished = launcher.wait_for_patients(g, launcher.session_timeout_s(params),
                                               launcher.Progress(g, params))
+        if finished:
+            launcher.wait_for_bags(g)
     except KeyboardInterrupt:
         finished = False
-    launcher.stop(g)
-    for w in launcher.warnings(g):
-        print(f'fluid-ros launch: WARNING {w}', file=sys.stderr)
-    bad = launcher.failures(g) + ([] if finished else ['session did not finish'])
-    return time.monotonic() - t0, bad
+    if not finished:
+        launcher.stop(g)            # an unfinished loop's bag is closed by stopping its recorder
+    return g, time.monotonic() - t0, finished
 
 
 def _summarise(params: dict[str, Any], names: list[str], out: Path, wall: float,
@@ -129,8 +133,15 @@ def run(args: argparse.Namespace) -> int:
     """Run the node graph (one loop per controller), wait for the session, summarise."""
     params, names = _params(args)
     out = common.out_dir(args.out)
-    wall, bad = _run_graph(args, params, names, out)
-    summary = _summarise(params, names, out, wall, bad)
+    g, wall, finished = _run_graph(args, params, names, out)
+    bad: list[str] = []
+    try:
+        summary = _summarise(params, names, out, wall, bad)    # while the nodes tear down
+    finally:
+        launcher.stop(g)
+    for w in launcher.warnings(g):
+        print(f'fluid-ros launch: WARNING {w}', file=sys.stderr)
+    bad[:0] = launcher.failures(g) + ([] if finished else ['session did not finish'])
     if summary['controllers']:
         common.print_summary(summary)
     print(f'wall time {wall:.2f} s; wrote {out}/summary.json, trajectory.csv, figure.png; '

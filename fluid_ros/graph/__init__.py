@@ -18,6 +18,8 @@ CONTROLLER_NODE: dict[str, str] = {'rhc': 'controller', 'pid': 'pid_controller'}
 CONTROLLER_NODES: tuple[str, ...] = tuple(CONTROLLER_NODE.values())
 PATIENT, PUMP, RECORDER, SUPERVISOR, REPLAY = 'patient', 'pump', 'recorder', 'supervisor', 'replay'
 LIVE = 'live'         # the Foxglove live view of every loop (nodes/live.py), outside the loops
+# The pump and its supervisor composed in one process (nodes/pump.py: main_managed).
+MANAGED_PUMP = 'managed_pump'
 
 # Node name → executable (``ros2 run fluid_ros EXE``); the node name equals the executable.
 EXECUTABLES: dict[str, str] = {
@@ -25,6 +27,7 @@ EXECUTABLES: dict[str, str] = {
     CONTROLLER_NODE['rhc']: 'fluid_ros.nodes.controller:main_rhc',
     CONTROLLER_NODE['pid']: 'fluid_ros.nodes.controller:main_pid',
     PUMP: 'fluid_ros.nodes.pump:main',
+    MANAGED_PUMP: 'fluid_ros.nodes.pump:main_managed',
     SUPERVISOR: 'fluid_ros.nodes.supervisor:main',
     RECORDER: 'fluid_ros.nodes.recorder:main',
     REPLAY: 'fluid_ros.nodes.replay:main',
@@ -52,6 +55,21 @@ def loop_nodes(controller: str, record: bool = True) -> tuple[str, ...]:
     """The nodes of one loop in start order (the readiness chain's order, common.py)."""
     nodes = (PUMP, SUPERVISOR, CONTROLLER_NODE[controller], PATIENT)
     return ((RECORDER,) + nodes) if record else nodes
+
+
+def loop_processes(controller: str, record: bool = True) -> tuple[tuple[str, str], ...]:
+    """The processes a launch starts for one loop, in start order: (name, executable).
+
+    The nodes of :func:`loop_nodes`, each in its own process, except that the pump and its
+    supervisor share one (``MANAGED_PUMP``, named after the pump): a supervisor exists only
+    for its pump, and a DDS participant fewer per loop is less discovery work for every
+    other one (measured: bench/bench_graph.py). The controller, the patient and the
+    recorder stay apart: the pump must outlive a controller that dies (its liveliness
+    watchdog), and the bag must outlive any node that crashes.
+    """
+    procs = [(PUMP, MANAGED_PUMP) if n == PUMP else (n, n)
+             for n in loop_nodes(controller, record) if n != SUPERVISOR]
+    return tuple(procs)
 
 
 # ----- QoS (plain data; nodes/common.py builds rclpy profiles from it) -----

@@ -1,8 +1,8 @@
 """``fluid-ros launch``: the node graph as separate OS processes (no rclpy here).
 
 For each controller a complete loop — patient, controller, pump (managed; its
-``supervisor`` configures and activates it), recorder — runs
-in its own namespace (``/rhc``, ``/pid``) with its own sim clock
+``supervisor``, in the pump's process, configures and activates it: graph.loop_processes),
+recorder — runs in its own namespace (``/rhc``, ``/pid``) with its own sim clock
 (``/clock`` remapped to ``/<ns>/clock``), all from one effective parameter file
 written to ``OUT/params.yaml``. When a loop's patient ends its session the
 launcher stops the rest of that loop at once (its pump first; SIGINT, then
@@ -26,6 +26,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,37 +36,48 @@ from fluid_ros import graph
 from fluid_ros.errors import ParameterError
 
 SPAWN_MODES = ('fork', 'exec')
+POLL_S = 0.01     # how often the launcher looks at its processes while it waits for them [s]
 DEFAULT_SPAWN = 'fork' if 'forkserver' in multiprocessing.get_all_start_methods() else 'exec'
 
 
 class Forked:
-    """A node forked by the fork server: the part of ``subprocess.Popen`` the launcher uses."""
+    """A node forked by the fork server: the part of ``subprocess.Popen`` the launcher uses.
+
+    Thread-safe, as ``subprocess.Popen`` is: the loops are stopped from threads of their own
+    (:func:`stop_in_background`), and multiprocessing reads a child's exit status from the
+    fork server's pipe, where two concurrent readers could each get part of it.
+    """
 
     def __init__(self, process: multiprocessing.process.BaseProcess) -> None:
         self._process = process
+        self._lock = threading.Lock()
         self.pid = process.pid
 
     @property
     def returncode(self) -> int | None:
         """Exit status; -N if killed by signal N; None while it runs (like Popen)."""
-        return self._process.exitcode
+        with self._lock:
+            return self._process.exitcode
 
     def poll(self) -> int | None:
-        return self._process.exitcode
+        return self.returncode
 
     def wait(self, timeout: float | None = None) -> int | None:
-        self._process.join(timeout)
-        return self._process.exitcode
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None and (deadline is None or time.monotonic() < deadline):
+            time.sleep(POLL_S)
+        return self.poll()
 
     def send_signal(self, sig: int) -> None:
-        if self._process.exitcode is None:       # never signal a pid that may be reused
-            os.kill(self.pid, sig)
+        with self._lock:
+            if self._process.exitcode is None:       # never signal a pid that may be reused
+                os.kill(self.pid, sig)
 
 
 def executables(controllers: Sequence[str], record: bool = True,
                 live: bool = False) -> list[str]:
     """The executables a launch of these loops starts (the fork server preloads them)."""
-    exes = [e for c in controllers for e in graph.loop_nodes(c, record)]
+    exes = [e for c in controllers for _, e in graph.loop_processes(c, record)]
     return exes + ([graph.LIVE] if live else [])
 
 
@@ -161,10 +173,11 @@ class Graph:
 
     out: Path
     procs: list[Proc] = field(default_factory=list)
+    stoppers: list[threading.Thread] = field(default_factory=list)   # stop_in_background
 
     def alive(self, names: Sequence[str] | None = None) -> list[Proc]:
-        return [p for p in self.procs if p.popen.poll() is None
-                and (names is None or p.name in names)]
+        return [p for p in self.procs if (names is None or p.name in names)
+                and p.popen.poll() is None]
 
     def loops(self) -> list[str]:
         """The control loops (a live view is not one: it ends with the last loop)."""
@@ -239,9 +252,9 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
                   graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}',
                                *expect],
                   graph.CONTROLLER_NODE[ctrl]: expect, graph.PATIENT: expect}
-        for exe in graph.loop_nodes(ctrl, record):
-            cmd = node_command(exe, ns, params_file, extras.get(exe, []))
-            spawn_node(g, f'{ctrl}/{exe}', cmd, out / 'logs' / f'{ctrl}_{exe}.log', env)
+        for name, exe in graph.loop_processes(ctrl, record):
+            cmd = node_command(exe, ns, params_file, extras.get(name, []))
+            spawn_node(g, f'{ctrl}/{name}', cmd, out / 'logs' / f'{ctrl}_{name}.log', env)
     return g
 
 
@@ -255,8 +268,12 @@ def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None,
     The actuator stops first (its last words are STP), so nothing after the session —
     e.g. the pump's safe state when its controller exits — is dosed or recorded. The
     recorders go last; with ``drain`` (the session ended) each is first given time to
-    finish on its own, once its queue is drained.
+    finish on its own, once its queue is drained. Stopping the whole graph first waits for
+    the loops already being stopped (:func:`stop_in_background`).
     """
+    if loop is None:
+        for t in g.stoppers:
+            t.join()
     mine = [p for p in g.procs if loop is None or p.loop == loop]
     pumps = [p.name for p in mine if p.name.endswith('/' + graph.PUMP)]
     recorders = [p.name for p in mine if p.name.endswith('/' + graph.RECORDER)]
@@ -267,8 +284,30 @@ def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None,
     # (nodes/recorder.py); only one that does not is stopped
     deadline = time.monotonic() + (RECORDER_DRAIN_TIMEOUT_S if drain else 0.0)
     while g.alive(recorders) and time.monotonic() < deadline:
-        time.sleep(0.05)
+        time.sleep(POLL_S)
     _stop(g, recorders, grace_s)
+
+
+def stop_in_background(g: Graph, loop: str) -> None:
+    """Stop one loop whose session ended (drained, :func:`stop`) in a thread of its own.
+
+    Its nodes' teardown takes a few tenths of a second; meanwhile the launcher goes on
+    watching the other loops, and reads the finished bags.
+    """
+    t = threading.Thread(target=stop, args=(g,), kwargs={'loop': loop, 'drain': True},
+                         name=f'stop {loop}')
+    t.start()
+    g.stoppers.append(t)
+
+
+def wait_for_bags(g: Graph) -> None:
+    """Wait until every loop's recorder has ended: its bag is then finished.
+
+    Each ends itself once its session end is recorded; :func:`stop` ends one that does not.
+    """
+    recorders = [p.name for p in g.procs if p.name.endswith('/' + graph.RECORDER)]
+    while g.alive(recorders) and any(t.is_alive() for t in g.stoppers):
+        time.sleep(POLL_S)
 
 
 def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
@@ -282,7 +321,7 @@ def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
         _signal(live, sig)
         deadline = time.monotonic() + wait
         while g.alive(names) and time.monotonic() < deadline:
-            time.sleep(0.05)
+            time.sleep(POLL_S)
 
 
 def _signal(procs: Sequence[Proc], sig: int) -> None:
@@ -298,7 +337,7 @@ class Progress:
     """A live line per loop while the graph runs, read from the nodes' own output.
 
     The patient prints ``progress t_min=… true_bv_ml=… measured_bv_ml=… dose_ml_min=…`` per
-    control period and every node ``health <level> <message>`` when its health changes
+    control period and every node ``health <node> <level> <message>`` when its health changes
     (nodes/common.py); this reads the new lines of the patient's and the pump's logs. On a
     terminal: one tqdm bar per loop; otherwise a plain line per loop every ``every_s``.
     """
@@ -345,8 +384,9 @@ class Progress:
                     continue
                 self._t0.setdefault(loop, time.monotonic())
         for line in self._new_lines(logs / f'{loop}_{graph.PUMP}.log'):
-            if line.startswith('health '):
-                st['pump'] = line.split(' ', 2)[2] if line.count(' ') >= 2 else line
+            words = line.split(' ', 3)     # the pump's own, not its supervisor's (same log)
+            if words[:2] == ['health', graph.PUMP] and len(words) == 4:
+                st['pump'] = words[3]
 
     def line(self, loop: str) -> str:
         """``rhc  t 12/60 min  BV 4123 true / 4101 measured mL  dose 58.3 mL/min  pump …``."""
@@ -394,16 +434,17 @@ class Progress:
 def wait_for_patients(g: Graph, timeout_s: float, progress: Progress | None = None) -> bool:
     """True if every patient ended the session before the timeout.
 
-    Each loop is stopped as soon as its own patient has ended: its controller would
-    otherwise miss the samples that no longer come and command its fallback, and
-    the recorder would keep that post-session traffic.
+    Each loop is stopped as soon as its own patient has ended (in the background:
+    :func:`stop_in_background`): its controller would otherwise miss the samples that no
+    longer come and command its fallback, and the recorder would keep that post-session
+    traffic.
     """
     pending = g.loops()
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         for loop in list(pending):
             if not g.alive([f'{loop}/{graph.PATIENT}']):
-                stop(g, loop=loop, drain=True)
+                stop_in_background(g, loop)
                 pending.remove(loop)
         if progress is not None:
             progress.update()
@@ -413,11 +454,11 @@ def wait_for_patients(g: Graph, timeout_s: float, progress: Progress | None = No
             return True
         # a failed node of the loop ends the wait (the loop cannot go on); a failed recorder
         # does not: the patient is kept safe by its loop, the launch reports the failure
-        others_dead = [p for p in g.procs if p.popen.poll() not in (None, 0)
-                       and p.loop in pending and not p.name.endswith('/' + graph.RECORDER)]
+        others_dead = [p for p in g.procs if p.loop in pending and not
+                       p.name.endswith('/' + graph.RECORDER) and p.popen.poll() not in (None, 0)]
         if others_dead:
             break
-        time.sleep(0.05)
+        time.sleep(2 * POLL_S)
     if progress is not None:
         progress.close()
     return False

@@ -10,7 +10,7 @@ through ``controller/target_request`` from the authorised source (graph.TARGET_S
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -251,7 +251,7 @@ class FluidNode(Node):
         standing = (level, message.split(':')[0])
         if standing != self._standing:     # stdout: the launcher's progress line (launcher.py)
             self._standing = standing
-            print(f'health {int(level[0])} {message}', flush=True)
+            print(f'health {self.get_name()} {int(level[0])} {message}', flush=True)
 
     def _publish_status(self, level: bytes, message: str, values: dict[str, Any]) -> None:
         st = DiagnosticStatus(level=level, name=self._diag_name, message=message[:500],
@@ -279,30 +279,39 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 MAX_TAKE_ERRORS = 10      # in a row: then the middleware is broken, not one message
 
 
-def _spin(node: Node, done: Any) -> None:
-    """Spin until ``done`` (or forever), surviving a failed take inside rclpy.
+def _spin(nodes: Sequence[Node]) -> int:
+    """Spin until one node is ``done`` (or forever), surviving a failed take inside rclpy.
 
     rclpy can raise RuntimeError while *taking* a message (seen: a pybind11 conversion
     error under a 100 Hz flood): one lost message is what the watchdogs are for, while a
-    dead pump driver ends the therapy. Repeated errors end the node (exit 3).
+    dead pump driver ends the therapy. Repeated errors end the process: returns 3 then,
+    else 0.
     """
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+    context = nodes[0].context
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    done = [d for d in (getattr(n, 'done', None) for n in nodes) if d is not None]
     errors = 0
     try:
-        while rclpy.ok(context=node.context) and not (done is not None and done.done()):
+        while rclpy.ok(context=context) and not any(d.done() for d in done):
             try:
                 executor.spin_once(timeout_sec=0.1)
                 errors = 0
             except RuntimeError as exc:
                 errors += 1
-                node.get_logger().error(f'rclpy failed to deliver a message ({exc}); '
-                                        f'{errors} in a row')
+                nodes[0].get_logger().error(f'rclpy failed to deliver a message ({exc}); '
+                                            f'{errors} in a row')
                 if errors >= MAX_TAKE_ERRORS:
-                    node.exit_code = EXIT_FAULT
-                    return
+                    return EXIT_FAULT
     finally:
         executor.shutdown()
+    return 0
+
+
+def _exit_code(nodes: Sequence[Node]) -> int:
+    """The process's status: the worst (highest) of its nodes' ``exit_code``."""
+    return max((int(getattr(n, 'exit_code', 0)) for n in nodes), default=0)
 
 
 SHUTDOWN_TIMEOUT_S = 3.0    # for rclpy's own shutdown, once the node's last words are said
@@ -320,14 +329,19 @@ def _last_words(node: Node | None) -> None:
         print(f'fluid_ros: shutdown hook failed: {exc}', file=sys.stderr)
 
 
-def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def run(factory: Callable[[], Node] | Sequence[Callable[[], Node]],
+        args: list[str] | None = None) -> int:
     """Spin a node until it finishes, SIGINT or SIGTERM; clean shutdown; exit status.
 
+    ``factory``: one node's, or several, built in that order and composed in this process
+    (one executor, one context: one DDS participant), in the manner of ros2/examples'
+    ``composed.py``; the process ends when any of them is done, its status the worst of
+    theirs, and each says its last words in the order given.
     A node may set ``node.done`` (an rclpy Future) to end on its own, with
     ``node.exit_code``. ``node.last_words()`` runs once on every exit path, before the
     context's shutdown where it can: for a recorder's bag, a pump's stop. It must not need
     ROS (a signal may have shut the context down already). Then rclpy shuts down, and the
-    node and its context (the DDS participant) are destroyed: if that has not returned
+    nodes and the context (the DDS participant) are destroyed: if that has not returned
     within ``SHUTDOWN_TIMEOUT_S`` (destroying a node can hang inside the middleware: seen in
     ``destroy_publisher`` and ``destroy_node``), every thread's stack goes to the log and the
     process ends, its last words said: by ``graph.TEARDOWN_HUNG_SIGNAL`` after a clean run
@@ -338,7 +352,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     port locks held (its threads still run until the teardown), which blocked another
     process's publish for good.
     """
-    # Long (83 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (91 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import gc
@@ -356,7 +370,8 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     # and a hang too: the launcher sends SIGUSR1 before it escalates past SIGINT
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     blas.single_thread()
-    node = None
+    factories = [factory] if callable(factory) else list(factory)
+    nodes: list[Node] = []
     code = 0
     try:
         ctx = rclpy.init(args=args if args is not None else sys.argv)
@@ -367,7 +382,8 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         with ctx:
             try:
                 try:
-                    node = factory()
+                    for make in factories:
+                        nodes.append(make())
                 except ParameterError as exc:
                     print(f'fluid_ros: parameter error: {exc}', file=sys.stderr)
                     return EXIT_BAD_PARAMETERS
@@ -377,21 +393,21 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
                     # stopped while starting (e.g. the launcher ends a failed loop)
                     print(f'fluid_ros: stopped while starting ({exc})', file=sys.stderr)
                     return 0
-                _spin(node, getattr(node, 'done', None))
-                code = int(getattr(node, 'exit_code', 0))
+                code = max(_spin(nodes), _exit_code(nodes))
             except (KeyboardInterrupt, ExternalShutdownException):
-                code = int(getattr(node, 'exit_code', 0))
+                code = _exit_code(nodes)
             finally:
-                _last_words(node)
+                for node in nodes:
+                    _last_words(node)
                 sys.stdout.flush()
                 sys.stderr.flush()
                 _teardown_deadline(code)
-                # The node goes here, before rclpy's shutdown, as rclpy's own shutdown would
-                # destroy it, but on every path: rclpy does so only while the context is
+                # The nodes go here, before rclpy's shutdown, as rclpy's own shutdown would
+                # destroy them, but on every path: rclpy does so only while the context is
                 # still up, not after a SIGINT. A node left alive defers the context's
                 # destruction, and a forked node ends in os._exit without any teardown: its
                 # participant's shared-memory segment stayed in /dev/shm (6 of 10 per launch).
-                if node is not None:
+                for node in reversed(nodes):
                     node.destroy_node()
         # The DDS participant goes now, under that timer, not in the interpreter's teardown:
         # its garbage collection is where nodes hung after a clean shutdown (stack:
@@ -399,11 +415,12 @@ def run(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         ctx.context.destroy()
         gc.collect()
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = int(getattr(node, 'exit_code', 0)) if node is not None else 0
+        code = _exit_code(nodes)
     finally:
         faulthandler.cancel_dump_traceback_later()
         signal.setitimer(signal.ITIMER_REAL, 0.0)
-        _last_words(node)
+        for node in nodes:
+            _last_words(node)
     return code
 
 

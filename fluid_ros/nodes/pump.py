@@ -23,6 +23,9 @@ from the locked controller resumes.
 Accounting: lockstep — per control period of sim time (a second rate in the same period
 replaces the first); paced — the delivered rate integrated over sim time; serial — the
 device's own dispensed volume.
+
+Processes: ``ros2 run fluid_ros pump`` runs the pump alone; ``managed_pump`` (what the
+launchers start) runs it with its supervisor in the same process (:func:`main_managed`).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from std_msgs.msg import Float64
 
 from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes.supervisor import SupervisorNode
 from fluid_ros.pump import ne1000 as ne
 from fluid_ros.pump.authority import UNKNOWN_NODE, CommandAuthority
 from fluid_ros.pump.safety import PumpBackend, PumpSafety, SimulatedPumpBackend
@@ -379,6 +383,16 @@ class PumpNode(c.FluidNode, LifecycleNode):
 def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros pump`` (backend from the declared ``pump.backend``)."""
     return c.run(PumpNode, args)
+
+
+def main_managed(args: list[str] | None = None) -> int:
+    """Entry point: ``ros2 run fluid_ros managed_pump``: the pump and its supervisor.
+
+    Two nodes composed in one process (common.run): what ``fluid-ros launch`` and the
+    launch file start (graph.loop_processes). The pump is built first and says its last
+    words (the device's stop) first; the process's status is the worse of the two.
+    """
+    return c.run((PumpNode, SupervisorNode), args)
 
 
 if __name__ == '__main__':
