@@ -45,6 +45,26 @@ def test_simulate_writes_contract(tmp_path):
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10000
 
 
+def test_trajectory_csv_keeps_a_run_that_ended_early(tmp_path):
+    """A launch whose first loop's bag is incomplete still writes every row.
+
+    Seen: a traceback and the CSV cut off, when the first run was the shorter one.
+    """
+    from fluid_ros.io import report
+
+    def run(n: int, bv: float) -> dict:
+        return {'t_min': [float(k) for k in range(n + 1)], 'true_bv_ml': [bv] * (n + 1),
+                'measured_bv_ml': [bv] * n, 'command_ml_min': [1.0] * n,
+                'delivered_ml_min': [1.0] * n, 'infused_ml': [float(k) for k in range(n + 1)]}
+    report.write_trajectory_csv({'rhc': run(3, 4000.0), 'pid': run(5, 4500.0)},
+                                tmp_path / 'trajectory.csv')
+    rows = list(csv.DictReader((tmp_path / 'trajectory.csv').open()))
+    assert [r['t_min'] for r in rows] == ['0', '1', '2', '3', '4', '5']
+    assert [r['rhc_true_bv_ml'] for r in rows] == ['4000.000000'] * 4 + ['', '']
+    assert [r['rhc_delivered_ml_min'] for r in rows] == ['1.000000'] * 3 + ['', '', '']
+    assert [r['pid_infused_ml'] for r in rows] == [f'{k}.000000' for k in range(6)]
+
+
 def test_ocp_json_contract():
     out = json.loads(fluid_ros('ocp', '--scenario', 'paper', '--json').stdout)
     assert len(out['t_min']) >= 500 and len(out['u_ml_min']) == len(out['t_min'])

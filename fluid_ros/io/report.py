@@ -143,16 +143,18 @@ def write_trajectory_csv(series: Mapping[str, Mapping[str, Sequence[float]]],
                          path: str | Path) -> Path:
     """One row per control instant: t_min, then per controller the TRAJECTORY_FIELDS.
 
-    The last row is the end of the session: true BV only (no decision there).
+    The last row is the end of the session: true BV only (no decision there). A run that
+    ended early (a loop's incomplete bag) has empty cells after its last instant; the
+    times are the longest run's (every run of a launch shares the one grid t = k·h).
     """
     names = list(series)
-    n = max(len(series[c]['t_min']) for c in names)
+    t_ref = max((series[c]['t_min'] for c in names), key=len)
+    n = len(t_ref)
     header = ['t_min'] + [f'{c}_{f}' for c in names for f in TRAJECTORY_FIELDS]
     path = Path(path)
     with path.open('w', newline='', encoding='utf-8') as fh:
         w = csv.writer(fh)
         w.writerow(header)
-        t_ref = series[names[0]]['t_min']
         for i in range(n):
             row: list[str] = [f'{t_ref[i]:.6g}']
             for c in names:

@@ -37,7 +37,15 @@ from fluid_ros.nodes import common as c
 from fluid_ros.patient.body import Patient
 from fluid_ros.run import factory
 
-LINGER_S = 0.5                    # at most this long after the session end [s]
+# After the session end the patient stays until its messages are delivered [s]: for the
+# loop's recorder until it has finished (it leaves only once it has recorded the session
+# end), at most LINGER_RECORDER_S, since a reliable sample lost on its way (a datagram
+# dropped while the machine is starved) is repaired only at the writer's next heartbeat,
+# every 3 s in Fast DDS: a patient gone by then left its recorder without the last step
+# records and the session end (seen once in about 100 launches: an incomplete bag). For
+# any other reader (e.g. the live view) until it acknowledged, at most LINGER_S.
+LINGER_S = 0.5
+LINGER_RECORDER_S = 3.5
 SETTLE_S = 0.2                    # after every peer is matched, before the first sample [s]
 # The tick: the start-up chain's poll, and paced integration. A lockstep session is driven by
 # the pump's reports; its tick only watches the handshake timeout, so it slows down then
@@ -141,16 +149,24 @@ class PatientNode(c.FluidNode):
             self.diagnose(c.ERROR, f'session ended early at t={t:g} min (exit {code})')
         self.exit_code = code
         self.timer.cancel()
-        # let the last messages leave before the process ends: until every reliable reader
-        # has acknowledged them, or the session end's reader (the recorder) has finished —
-        # it leaves only once it has recorded the session end — at most LINGER_S. (Fast
-        # DDS acknowledges on its heartbeat, every 3 s: all acknowledged is rare this soon.)
-        linger_until = time.monotonic() + LINGER_S
+        # let the last messages leave before the process ends (LINGER_S, LINGER_RECORDER_S;
+        # Fast DDS acknowledges on its heartbeat, every 3 s: all acknowledged is rare soon)
+        t_end = time.monotonic()
+        end_topic = self.resolve_topic_name(c.SESSION_END)
 
         def leave() -> None:
-            delivered = (self.pub_end.get_subscription_count() == 0
-                         or all(pub.wait_for_all_acked(NO_WAIT) for pub in self.publishers))
-            if (delivered or time.monotonic() > linger_until) and not self.done.done():
+            if self.done.done():
+                return
+            late = time.monotonic() - t_end
+            recording = self.params['graph.expect_recorder'] and any(
+                i.node_name == graph.RECORDER and i.node_namespace == self.get_namespace()
+                for i in self.get_subscriptions_info_by_topic(end_topic))
+            if recording:
+                go = late > LINGER_RECORDER_S
+            else:
+                go = (late > LINGER_S or self.pub_end.get_subscription_count() == 0
+                      or all(p.wait_for_all_acked(NO_WAIT) for p in self.publishers))
+            if go:
                 self.done.set_result(code)
         self.steady_timer(0.02, leave)
 
