@@ -570,6 +570,29 @@ def test_last_words_come_before_rclpy_shuts_down():
     assert r.stdout.count('last words; context up: True') == 1, r.stdout + r.stderr
 
 
+def test_a_dead_fork_server_is_one_clear_error(tmp_path):
+    """Its preload raising (a broken install) ends the launch: status 2, one line, no node.
+
+    Seen: multiprocessing's EOFError traceback from the launcher itself.
+    """
+    (tmp_path / 'boom_preload.py').write_text('raise RuntimeError("broken install")\n')
+    code = ('import sys\n'
+            'from fluid_ros import cli, graph\n'
+            'graph.PRELOAD_MODULES += ("boom_preload",)\n'
+            'sys.exit(cli.main(["launch", "--scenario", "paper", "--controllers", "pid",'
+            f' "--out", {str(tmp_path / "run")!r}]))\n')
+    env = env_for(fresh_domain())
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(tmp_path), env.get('PYTHONPATH')]))
+    r = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert 'fluid-ros launch: error: the node fork server is gone' in r.stderr, r.stderr
+    # the only traceback is the server's own, naming the failed import
+    assert r.stderr.count('Traceback') >= 1 and 'broken install' in r.stderr
+    assert 'unexpected EOF' not in r.stderr and 'popen_forkserver' not in r.stderr, r.stderr
+    assert not list((tmp_path / 'run' / 'logs').glob('*.log'))      # no node started
+
+
 def test_composed_nodes_share_a_process_and_end_together():
     """``common.run`` of two nodes (the managed pump's way): one ends, both end.
 

@@ -147,7 +147,14 @@ class Spawner:
             exe, argv = cmd[3], [cmd[0]] + cmd[4:]
             process = self._ctx.Process(target=_forked_node, name=name,
                                         args=(exe, argv, dict(env), str(log)))
-            process.start()
+            try:
+                process.start()
+            except (EOFError, ConnectionError) as exc:
+                # the server died, e.g. an import of its preload raised (its traceback is
+                # on stderr above): one clear error, not a traceback from multiprocessing
+                raise OSError(f'the node fork server is gone ({type(exc).__name__}: its '
+                              'imports may have failed, see above); --spawn exec starts '
+                              'each node on its own') from None
             popen = Forked(process)
         g.procs.append(Proc(name, popen, log))
 
@@ -238,6 +245,18 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
     g = Graph(out)
     spawn_node = spawn if isinstance(spawn, Spawner) else \
         Spawner(spawn, executables(controllers, record, live is not None), env)
+    try:
+        _start_nodes(g, spawn_node, params_file, controllers, out, env, record, live)
+    except BaseException:
+        stop(g)                 # never half a graph left running: what started is stopped
+        raise
+    return g
+
+
+def _start_nodes(g: Graph, spawn_node: Spawner, params_file: Path, controllers: Sequence[str],
+                 out: Path, env: Mapping[str, str], record: bool,
+                 live: tuple[str, int] | None) -> None:
+    """Start the live view (if any), then every loop's processes (graph.loop_processes)."""
     if live is not None:
         loops = ','.join(controllers)
         cmd = [sys.executable, '-m', 'fluid_ros.nodes', graph.LIVE, '--ros-args',
@@ -255,7 +274,6 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
         for name, exe in graph.loop_processes(ctrl, record):
             cmd = node_command(exe, ns, params_file, extras.get(name, []))
             spawn_node(g, f'{ctrl}/{name}', cmd, out / 'logs' / f'{ctrl}_{name}.log', env)
-    return g
 
 
 RECORDER_DRAIN_TIMEOUT_S = 15.0
