@@ -21,7 +21,8 @@ LIVE = 'live'         # the Foxglove live view of every loop (nodes/live.py), ou
 # The pump and its supervisor composed in one process (nodes/pump.py: main_managed).
 MANAGED_PUMP = 'managed_pump'
 
-# Node name → executable (``ros2 run fluid_ros EXE``); the node name equals the executable.
+# Executable (``ros2 run fluid_ros EXE``) → entry point. Each runs the node of its name, except
+# MANAGED_PUMP, which runs two: the pump and its supervisor.
 EXECUTABLES: dict[str, str] = {
     PATIENT: 'fluid_ros.nodes.patient:main',
     CONTROLLER_NODE['rhc']: 'fluid_ros.nodes.controller:main_rhc',
