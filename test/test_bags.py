@@ -609,3 +609,42 @@ def test_the_recorder_arms_only_once_every_loop_writer_is_matched(tmp_path, late
     finally:
         nodes.stop_all()
     assert nodes.procs['recorder'].returncode == 0, nodes.log('recorder')
+
+
+@pytest.mark.ros
+def test_the_patient_waits_for_its_recorder_before_it_leaves(tmp_path):
+    """After the session end the patient stays while its recorder has not finished.
+
+    Up to nodes/patient.LINGER_RECORDER_S (3.5 s), one Fast DDS heartbeat period: a lost
+    sample is repaired only at the writer's next heartbeat, and a patient that left after
+    0.5 s lost a bag's last step records and session end (seen once). The recorder is
+    frozen (SIGSTOP) mid-session here, as a starved one; any other reader is waited for at
+    most LINGER_S (0.5 s), which is what the patient gave every reader before.
+    """
+    from std_msgs.msg import Float64MultiArray
+
+    from fluid_ros.nodes import common as c
+    d = fresh_domain()
+    p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=60.0,
+                    scenario__duration_min=6.0, graph__expect_recorder=True)
+    nodes = Nodes(tmp_path, d)
+    nodes.start('recorder', p, extra=('-p', f'recorder.output_dir:={tmp_path / "bag"}'))
+    nodes.start_loop(p)
+    try:
+        with ros_context(d) as (node, ex):
+            seen = timed(node, '/t/patient/blood_volume')
+            ends: list[float] = []
+            node.create_subscription(Float64MultiArray, '/t/patient/session_end',
+                                     lambda m: ends.append(time.monotonic()), c.QOS_DATA)
+            assert spin_until(ex, lambda: len(seen) >= 2, 60), nodes.log('patient')
+            nodes.procs['recorder'].send_signal(signal.SIGSTOP)
+            try:
+                assert spin_until(ex, lambda: bool(ends), 30), nodes.log('patient')
+                assert spin_until(ex, lambda: nodes.procs['patient'].poll() is not None, 20)
+                left_after_s = time.monotonic() - ends[0]
+            finally:
+                nodes.procs['recorder'].send_signal(signal.SIGCONT)
+    finally:
+        nodes.stop_all()
+    assert nodes.procs['patient'].returncode == 0, nodes.log('patient')
+    assert 3.0 <= left_after_s <= 8.0, left_after_s
