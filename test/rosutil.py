@@ -17,17 +17,21 @@ from fluid_ros import graph
 from fluid_ros.graph import launcher
 from fluid_ros.run import scenarios, schema
 
-_used: set[int] = set()
+_used: dict[int, None] = {}      # the domains this run gave out, oldest first
 
 
 def fresh_domain() -> int:
-    """A domain id no other test of this run used (and unlikely for a parallel run)."""
-    rng = random.SystemRandom()
-    while True:
-        d = rng.randint(1, graph.DOMAIN_ID_RANGE[1])
-        if d not in _used:
-            _used.add(d)
-            return d
+    """A domain id no other test of this run used (and unlikely for a parallel run).
+
+    Once every id of graph.DOMAIN_ID_RANGE (1 on) has been given out, the one given out
+    longest ago, whose test has long ended: the suite starts more than 101 graphs, and
+    waiting for an unused id then looped for ever (seen: a clean-clone run hung).
+    """
+    free = [d for d in range(1, graph.DOMAIN_ID_RANGE[1] + 1) if d not in _used]
+    d = random.SystemRandom().choice(free) if free else next(iter(_used))
+    _used.pop(d, None)
+    _used[d] = None
+    return d
 
 
 def env_for(domain: int) -> dict[str, str]:
