@@ -173,6 +173,11 @@ class Proc:
         """The loop (controller name) this node belongs to."""
         return self.name.split('/', 1)[0]
 
+    @property
+    def role(self) -> str:
+        """The process's name in its loop (graph.loop_processes), e.g. ``pump``."""
+        return self.name.split('/', 1)[-1]
+
 
 @dataclass
 class Graph:
@@ -189,7 +194,7 @@ class Graph:
     def loops(self) -> list[str]:
         """The control loops (a live view is not one: it ends with the last loop)."""
         return list(dict.fromkeys(p.loop for p in self.procs
-                                  if p.name == f'{p.loop}/{graph.PATIENT}'))
+                                  if p.role == graph.PATIENT))
 
 
 def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -293,8 +298,8 @@ def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None,
         for t in g.stoppers:
             t.join()
     mine = [p for p in g.procs if loop is None or p.loop == loop]
-    pumps = [p.name for p in mine if p.name.endswith('/' + graph.PUMP)]
-    recorders = [p.name for p in mine if p.name.endswith('/' + graph.RECORDER)]
+    pumps = [p.name for p in mine if p.role == graph.PUMP]
+    recorders = [p.name for p in mine if p.role == graph.RECORDER]
     others = [p.name for p in mine if p.name not in pumps and p.name not in recorders]
     _stop(g, pumps, grace_s)
     _stop(g, others, grace_s)
@@ -323,7 +328,7 @@ def wait_for_bags(g: Graph) -> None:
 
     Each ends itself once its session end is recorded; :func:`stop` ends one that does not.
     """
-    recorders = [p.name for p in g.procs if p.name.endswith('/' + graph.RECORDER)]
+    recorders = [p.name for p in g.procs if p.role == graph.RECORDER]
     while g.alive(recorders) and any(t.is_alive() for t in g.stoppers):
         time.sleep(POLL_S)
 
@@ -472,8 +477,8 @@ def wait_for_patients(g: Graph, timeout_s: float, progress: Progress | None = No
             return True
         # a failed node of the loop ends the wait (the loop cannot go on); a failed recorder
         # does not: the patient is kept safe by its loop, the launch reports the failure
-        others_dead = [p for p in g.procs if p.loop in pending and not
-                       p.name.endswith('/' + graph.RECORDER) and p.popen.poll() not in (None, 0)]
+        others_dead = [p for p in g.procs if p.loop in pending and p.role != graph.RECORDER
+                       and p.popen.poll() not in (None, 0)]
         if others_dead:
             break
         time.sleep(2 * POLL_S)
