@@ -82,10 +82,12 @@ async def foxglove_client(port: int, topics: list[str], want: int,
 def test_live_view_serves_the_values_the_bag_records(tmp_path):
     port, d = free_port(), fresh_domain()
     out = tmp_path / 'run'
+    # 600 periods: a 60-period lockstep session is over in about 0.5 s, and a client that
+    # connected a little late under load found the server closing (CI, stop 21)
     proc = subprocess.Popen(
         [sys.executable, '-m', 'fluid_ros.cli', 'launch', '--scenario', 'paper-noise',
-         '--controllers', 'rhc', '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d),
-         '--live', '--live-port', str(port)],
+         '--set', 'scenario.duration_min=600', '--controllers', 'rhc', '--mode', 'lockstep',
+         '--out', str(out), '--domain-id', str(d), '--live', '--live-port', str(port)],
         env=env_for(d), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     topics = ['/rhc/patient/blood_volume', '/rhc/pump/infusion_rate']
     try:
