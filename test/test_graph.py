@@ -593,6 +593,26 @@ def test_a_dead_fork_server_is_one_clear_error(tmp_path):
     assert not list((tmp_path / 'run' / 'logs').glob('*.log'))      # no node started
 
 
+def test_a_launch_into_a_recorded_directory_refuses_before_any_node(tmp_path):
+    """A second launch into the same --out: status 2 at once, the first recording untouched.
+
+    Before: every node started, the recorder refused its bag directory, and the patient
+    waited for its recorder until the discovery timeout (30 s), then failed.
+    """
+    bag = tmp_path / 'run' / 'pid' / 'bag'
+    bag.mkdir(parents=True)
+    (bag / 'bag_0.mcap').write_bytes(b'first run')
+    r = subprocess.run([sys.executable, '-m', 'fluid_ros.cli', 'launch', '--scenario', 'paper',
+                        '--controllers', 'pid', '--out', str(tmp_path / 'run')],
+                       env=env_for(fresh_domain()), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f'{bag}: holds a recording already' in r.stderr, r.stderr
+    assert 'Traceback' not in r.stderr
+    assert (bag / 'bag_0.mcap').read_bytes() == b'first run'
+    assert not (tmp_path / 'run' / 'logs').exists() and not (tmp_path / 'run' / 'params.yaml'
+                                                             ).exists()
+
+
 def test_composed_nodes_share_a_process_and_end_together():
     """``common.run`` of two nodes (the managed pump's way): one ends, both end.
 

@@ -240,6 +240,13 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
     (``fluid-ros launch`` starts its fork server before its pre-flight checks, so that the
     server's imports overlap them).
     """
+    for ctrl in controllers if record else ():
+        bag = out / ctrl / 'bag'
+        # the recorder would refuse it, and the loop wait for its recorder until the
+        # discovery timeout: say so now
+        if bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
+            raise ParameterError(f'{bag}: holds a recording already (a bag is never '
+                                 'overwritten): choose another output directory')
     out.mkdir(parents=True, exist_ok=True)
     (out / 'logs').mkdir(exist_ok=True)
     params_file = out / 'params.yaml'

@@ -175,11 +175,14 @@ class PatientNode(c.FluidNode):
                  else f'step {self.k} of {self.n_steps}')
         return c.OK, state, {'t_min': f'{self.k * self.h_min:g}'}
 
-    def peers_ready(self) -> bool:
-        """Matched (not merely discovered) readers and writers: see common.py."""
-        return (c.peer_matched(self, self.pub_meas, c.MEASURED_BV, graph.CONTROLLER_NODES)
-                and c.peer_matched(self, self.sub_delivered, c.DELIVERED, (graph.PUMP,))
-                and self.recorder_matched())
+    def missing_peers(self) -> list[str]:
+        """The peers the session waits for: matched (not merely discovered), see common.py."""
+        need = [('a controller', lambda: c.peer_matched(self, self.pub_meas, c.MEASURED_BV,
+                                                        graph.CONTROLLER_NODES)),
+                ('a pump', lambda: c.peer_matched(self, self.sub_delivered, c.DELIVERED,
+                                                  (graph.PUMP,))),
+                ('its recorder', self.recorder_matched)]
+        return [what for what, matched in need if not matched()]
 
     # ----- callbacks -----
     def on_infused(self, msg: Float64) -> None:
@@ -280,10 +283,11 @@ class PatientNode(c.FluidNode):
         now = time.monotonic()
         p = self.params
         if self._started_at is None:
-            if not self.peers_ready():
+            missing = self.missing_peers()
+            if missing:
                 self._peers_seen = None
                 if now - self._created > p['graph.discovery_timeout_s']:
-                    self.diagnose(c.ERROR, 'peers not found: need a controller and a pump')
+                    self.diagnose(c.ERROR, f'peers not found: no {", no ".join(missing)}')
                     self.finish(c.EXIT_FAULT)
                 return
             if self._peers_seen is None:     # let endpoint matching settle
