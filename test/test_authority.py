@@ -57,3 +57,31 @@ def test_undiscovered_writers_are_judged_once_their_node_is_known():
     assert a.locked is None
     a.observe([CTRL])
     assert a.locked == CTRL.gid
+
+
+def test_a_command_from_a_writer_not_named_yet_is_pending_until_the_graph_names_it():
+    """The controller's first command can beat its node's name to the pump.
+
+    Seen in a launch: the command was refused, and the lockstep loop waited 15 s for it.
+    """
+    a = CommandAuthority('controller', '/rhc')
+    a.observe([Writer(UNKNOWN_NODE, '/', CTRL.gid)])
+    v = a.check(CTRL.gid, 1)
+    assert v.pending and not v.accepted and not v.alarm and a.ignored == 0
+    a.observe([CTRL])
+    v = a.check(CTRL.gid, 1)                     # judged again: the locked controller's
+    assert v.accepted and not v.pending and a.last_seq == 1
+
+
+def test_a_pending_writer_named_as_a_stranger_is_refused_and_one_never_named_gives_up():
+    a = CommandAuthority('controller', '/rhc')
+    a.observe([CTRL])
+    assert a.check(ROGUE.gid, 1).pending         # not named yet: no verdict
+    assert a.observe([CTRL, ROGUE])              # now it is: a second publisher, alarmed
+    v = a.check(ROGUE.gid, 2)
+    assert not v.accepted and not v.pending
+    v = a.give_up(IMPOSTOR.gid, 2.0)             # never named within the hold
+    assert not v.accepted and v.alarm and 'within 2 s' in v.reason
+    assert a.check(CTRL.gid, 3).accepted         # the lock is untouched by either
+    a.observe([])                                # the controller's node left the graph:
+    assert a.check(CTRL.gid, 4).accepted         # its late message is still its own

@@ -14,6 +14,15 @@
   dds.shm.*). Traffic still stays on 127.0.0.1; the shared-memory part of this profile
   only holds under SUBNET or SYSTEM_DEFAULT.
 
+  Receive buffers: 1 MiB per UDP socket (the kernel doubles it, capped at net.core.rmem_max;
+  Linux's default is 208 KiB). rmw_fastrtps keeps this descriptor's buffer size under
+  LOCALHOST (measured with `ss -uam`: every 127.0.0.1 socket then has rb 2 MiB). With the
+  default, the discovery bursts of a launch (every participant sends all its endpoints to
+  every other at once, while two busy cores leave a receive thread unscheduled) overflowed
+  the metatraffic sockets: 900-2800 datagrams dropped per two-loop launch (/proc/net/snmp
+  RcvbufErrors), each a discovery step repaired only at the next heartbeat (1 s for
+  endpoints) or announcement. With 1 MiB: none dropped.
+
   Discovery timing (applies under LOCALHOST too: rmw_fastrtps starts from this profile's
   participant QoS and replaces only the transports and locators). A launch starts ten
   participants within about 1.5 s on two busy cores; with Fast DDS's default of 5
@@ -33,6 +42,7 @@
       <transport_descriptor>
         <transport_id>fluid_ros_udp_loopback</transport_id>
         <type>UDPv4</type>
+        <receiveBufferSize>1048576</receiveBufferSize>
         <interfaceWhiteList>
           <address>127.0.0.1</address>
         </interfaceWhiteList>

@@ -287,7 +287,7 @@ class PatientNode(c.FluidNode):
             if missing:
                 self._peers_seen = None
                 if now - self._created > p['graph.discovery_timeout_s']:
-                    self.diagnose(c.ERROR, f'peers not found: no {", no ".join(missing)}')
+                    self.diagnose(c.ERROR, f'peers not found: {", ".join(missing)}')
                     self.finish(c.EXIT_FAULT)
                 return
             if self._peers_seen is None:     # let endpoint matching settle

@@ -51,6 +51,11 @@ LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
 # live controller's lease can lapse and come back within tens of ms (seen on a loaded
 # 2-core machine), while a dead one never comes back. Lease + this stays under 1 s.
 LIVELINESS_CONFIRM_S = 0.2
+# How long a command from a writer the graph has not named yet is held for its verdict
+# (authority.py) [s, steady clock]: naming lags DDS matching by ~0.1 s, by 1 s and more on
+# a loaded 2-core machine. Paced, at most one control period of wall time as well: a held
+# command is never older than the controller's next one.
+COMMAND_HOLD_S = 2.0
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -78,6 +83,10 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.liveliness_lost_at: float | None = None   # steady time of an unconfirmed loss
         self.safe_reason: str | None = None  # set while in the safe state
         self.commanded_once = False
+        # pending commands (authority.py), the latest per writer: (message, seq, arrival)
+        self.held: dict[bytes | None, tuple[Float64, int | None, float]] = {}
+        self.hold_s = COMMAND_HOLD_S if self.lockstep else min(
+            COMMAND_HOLD_S, self.h_min * 60.0 / p['graph.real_time_factor'])
         self.faults = 0
         self.done, self.exit_code = Future(), 0
         self._t_last = self.sim_s()
@@ -157,6 +166,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         """Stop delivering and ignore commands until the next activation."""
         self.active = False
         self.authority.release()
+        self.held.clear()                   # a pending command dies with the activation
         if self.backend is not None:
             try:
                 self.backend.set_rate(0.0, self.sim_s())
@@ -226,7 +236,21 @@ class PumpNode(c.FluidNode, LifecycleNode):
         if self.authority.locked is None:
             self.observe_writers()              # the controller's first command may beat the tick
         gid, seq = c.sender(info)
+        self.judge(msg, gid, seq, time.monotonic())
+
+    def judge(self, msg: Float64, gid: bytes | None, seq: int | None, t_arrived: float) -> None:
+        """The authority's verdict on one command, then the safety limits; held while pending.
+
+        One held command per writer (its newest): another writer's message never displaces
+        the controller's.
+        """
         verdict = self.authority.check(gid, seq)
+        self.held.pop(gid, None)
+        if verdict.pending:
+            if time.monotonic() - t_arrived < self.hold_s:
+                self.held[gid] = (msg, seq, t_arrived)      # tick() asks again
+                return
+            verdict = self.authority.give_up(gid, self.hold_s)
         if not verdict.accepted:
             if verdict.alarm:
                 self.diagnose(c.ERROR, f'command authority: {verdict.reason} '
@@ -320,6 +344,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
             self.liveliness_lost_at = None
             self.enter_safe_state(LIVELINESS_LOST)
         self.observe_writers()
+        for gid, (msg, seq, t_arrived) in list(self.held.items()):
+            self.judge(msg, gid, seq, t_arrived)
         if self.commanded_once and self.watchdog.tripped(None if self.lockstep else self.sim_s()):
             self.enter_safe_state(f'no valid command for {self.watchdog.silence_s:.2f} s wall '
                                   f'/ {self.watchdog.timeout_periods:g} periods')

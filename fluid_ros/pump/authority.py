@@ -12,6 +12,13 @@ such writer the pump sees while active is **locked**; from then on
 * the lock is released only by the pump's lifecycle (deactivate → activate), never by
   a message: a restarted controller is a new writer and must be admitted on purpose.
 
+A message can arrive before the graph names its writer (DDS matches writer and reader
+before the writer's node information reaches the pump): its verdict is *pending* — not
+obeyed, judged again once the graph has named the writer (:meth:`CommandAuthority.check`),
+for at most a short hold (the pump node's); then it is ignored with an alarm
+(:meth:`CommandAuthority.give_up`). Without this, the loop's first command could be lost
+to that race, and a lockstep loop would wait for it until its timeout.
+
 Without DDS security anyone can *claim* a name; what this catches is every publisher
 that is not the one locked, and every impostor that exists when the lock is taken (two
 writers with the expected name → no lock, alarm, the pump stays safe).
@@ -42,6 +49,7 @@ class Verdict:
     accepted: bool
     reason: str = ''
     alarm: bool = False
+    pending: bool = False       # the graph has not named the writer yet: judge it again
 
 
 class CommandAuthority:
@@ -55,6 +63,7 @@ class CommandAuthority:
         self.locked: bytes | None = None
         self.last_seq: int | None = None
         self.ignored = 0
+        self.named: set[bytes] = set()      # the writers the graph named at the last observe
         self._alarmed: set[tuple[bytes, str]] = set()
 
     @property
@@ -74,6 +83,7 @@ class CommandAuthority:
         # a writer whose node is not discovered yet is judged once it is (its messages are
         # ignored meanwhile: they cannot be from the locked writer)
         writers = [w for w in writers if w.node_name != UNKNOWN_NODE]
+        self.named = {w.gid for w in writers}
         expected = [w for w in writers
                     if w.node_name == self.expected_node and w.namespace == self.namespace]
         alarms = []
@@ -92,7 +102,12 @@ class CommandAuthority:
         return alarms
 
     def check(self, gid: bytes | None, seq: int | None) -> Verdict:
-        """Whether a command from writer ``gid`` with sequence number ``seq`` is obeyed."""
+        """Whether a command from writer ``gid`` with sequence number ``seq`` is obeyed.
+
+        Pending (not obeyed, not counted, no alarm) while the graph has not named ``gid``.
+        """
+        if gid is not None and gid != self.locked and gid not in self.named:
+            return Verdict(False, 'writer not named by the ROS graph yet', pending=True)
         if self.locked is None:
             return self._ignore(gid, 'unlocked', f'no controller locked yet ({self.who} '
                                 'not seen alone on the topic)')
@@ -104,6 +119,11 @@ class CommandAuthority:
                                     f'(sequence {seq} after {self.last_seq})', always=True)
             self.last_seq = seq
         return Verdict(True)
+
+    def give_up(self, gid: bytes | None, held_s: float) -> Verdict:
+        """A pending command whose writer the graph did not name within ``held_s``: ignored."""
+        return self._ignore(gid, 'unnamed', f'writer not named by the ROS graph within '
+                            f'{held_s:g} s')
 
     def _ignore(self, gid: bytes | None, kind: str, reason: str,
                 always: bool = False) -> Verdict:
