@@ -1,4 +1,8 @@
-"""Command authority (core, no ROS): one locked writer, in-order messages."""
+"""Command authority (core, no ROS): one locked writer, in-order messages; the pump node's hold."""
+
+import time
+
+import pytest
 
 from fluid_ros.pump.authority import UNKNOWN_NODE, CommandAuthority, Writer
 
@@ -85,3 +89,49 @@ def test_a_pending_writer_named_as_a_stranger_is_refused_and_one_never_named_giv
     assert a.check(CTRL.gid, 3).accepted         # the lock is untouched by either
     a.observe([])                                # the controller's node left the graph:
     assert a.check(CTRL.gid, 4).accepted         # its late message is still its own
+
+
+@pytest.mark.ros
+def test_the_pump_node_holds_a_command_until_the_graph_names_its_writer(tmp_path, monkeypatch):
+    """The node around the authority: held, then obeyed once named; given up after its hold.
+
+    The ROS graph's view of the command topic is played by the test (``common.writers``).
+    """
+    import rclpy
+    from rosutil import fresh_domain, params_file
+    from std_msgs.msg import Float64
+
+    from fluid_ros.nodes import common as c
+    from fluid_ros.nodes import pump as pump_node
+    view = [Writer(UNKNOWN_NODE, '/', CTRL.gid)]
+    monkeypatch.setattr(c, 'writers', lambda node, topic: list(view))
+    pf = params_file(tmp_path, pump__command_source='controller', graph__mode='paced')
+    rclpy.init(args=['--ros-args', '--params-file', str(pf), '-r', '__ns:=/rhc'],
+               domain_id=fresh_domain())       # the default context: the node's own
+    try:
+        node = pump_node.PumpNode()
+        node.trigger_configure()
+        node.trigger_activate()
+
+        def command(rate: float, seq: int, gid: bytes = CTRL.gid) -> None:
+            node.on_command(Float64(data=rate), {'publisher_gid': {'data': list(gid)},
+                                                 'publication_sequence_number': seq})
+
+        command(12.0, 1)
+        assert CTRL.gid in node.held and not node.commanded_once and node.rate == 0.0
+        assert node.authority.ignored == 0
+        view[:] = [CTRL]                                     # the graph names it now
+        node.observe_writers()
+        node.judge_held()
+        assert node.held == {} and node.commanded_rate == pytest.approx(12.0, abs=0.1)
+        assert node.rate == node.commanded_rate
+        command(30.0, 2, ROGUE.gid)                          # a stranger, not named yet
+        assert ROGUE.gid in node.held
+        msg, seq, _ = node.held[ROGUE.gid]
+        node.judge(msg, ROGUE.gid, seq, time.monotonic() - node.hold_s)    # its hold is over
+        assert node.held == {} and node.authority.ignored == 1
+        assert node.rate == pytest.approx(12.0, abs=0.1)     # still the controller's dose
+        node.trigger_deactivate()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()

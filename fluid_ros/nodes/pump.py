@@ -271,6 +271,11 @@ class PumpNode(c.FluidNode, LifecycleNode):
                 self.diagnose(c.WARN, acc.reason, command=repr(msg.data))
         self.apply(acc.rate_ml_min)
 
+    def judge_held(self) -> None:
+        """Judge the held commands again (after :meth:`observe_writers`)."""
+        for gid, (msg, seq, t_arrived) in list(self.held.items()):
+            self.judge(msg, gid, seq, t_arrived)
+
     def writer_name(self, gid: bytes | None) -> str:
         """The graph's name for a command writer (it may not be discovered yet)."""
         for w in c.writers(self, c.COMMAND):
@@ -344,8 +349,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
             self.liveliness_lost_at = None
             self.enter_safe_state(LIVELINESS_LOST)
         self.observe_writers()
-        for gid, (msg, seq, t_arrived) in list(self.held.items()):
-            self.judge(msg, gid, seq, t_arrived)
+        self.judge_held()
         if self.commanded_once and self.watchdog.tripped(None if self.lockstep else self.sim_s()):
             self.enter_safe_state(f'no valid command for {self.watchdog.silence_s:.2f} s wall '
                                   f'/ {self.watchdog.timeout_periods:g} periods')
