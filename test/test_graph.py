@@ -93,6 +93,45 @@ def _shm_segments() -> set[str]:
             if f.startswith('fastdds_') and not f.startswith('fastdds_port')}
 
 
+def _loopback_udp_receive_buffers(fds: set[str], domain: int) -> list[int]:
+    """SO_RCVBUF [bytes] of the DDS listening sockets among this process's ``fds``.
+
+    Those bound to 127.0.0.1 on the domain's well-known ports (RTPS: 7400 + 250·domain
+    onwards); the output sockets (ephemeral ports) never receive.
+    """
+    import socket
+    base = 7400 + 250 * domain
+    sizes = []
+    for fd in fds:
+        try:
+            s = socket.socket(fileno=os.dup(int(fd)))
+        except OSError:                 # not a socket
+            continue
+        with s:
+            if s.family == socket.AF_INET and s.type == socket.SOCK_DGRAM \
+                    and s.getsockname()[0] == '127.0.0.1' \
+                    and base <= s.getsockname()[1] < base + 250:
+                sizes.append(s.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+    return sizes
+
+
+@pytest.mark.ros
+def test_a_participants_loopback_receive_sockets_hold_the_profiles_buffer():
+    """The Fast DDS profile's 1 MiB receive buffer reaches every listening socket.
+
+    Read back from the kernel (it reports twice what was set, capped at net.core.rmem_max).
+    With Linux's default (208 KiB) a two-loop launch dropped 546-2818 discovery datagrams
+    (/proc/net/snmp RcvbufErrors), each repaired only at a later heartbeat or announcement.
+    """
+    rmem_max = int(open('/proc/sys/net/core/rmem_max').read())
+    before = set(os.listdir('/proc/self/fd'))
+    d = fresh_domain()
+    with ros_context(d):
+        sizes = _loopback_udp_receive_buffers(set(os.listdir('/proc/self/fd')) - before, d)
+    assert len(sizes) >= 2, sizes                  # metatraffic and user data, at least
+    assert min(sizes) >= 2 * min(1 << 20, rmem_max), sizes
+
+
 @pytest.mark.skipif(not os.path.isdir('/dev/shm'), reason='no /dev/shm')
 def test_forked_nodes_leave_no_shared_memory_segment_behind(tmp_path):
     """Every participant of a forked loop is destroyed before its process ends.
