@@ -19,7 +19,7 @@
   LOCALHOST (measured with `ss -uam`: every 127.0.0.1 socket then has rb 2 MiB). With the
   default, the discovery bursts of a launch (every participant sends all its endpoints to
   every other at once, while two busy cores leave a receive thread unscheduled) overflowed
-  the metatraffic sockets: 900-2800 datagrams dropped per two-loop launch (/proc/net/snmp
+  the metatraffic sockets: 546-2818 datagrams dropped per two-loop launch (/proc/net/snmp
   RcvbufErrors), each a discovery step repaired only at the next heartbeat (1 s for
   endpoints) or announcement. With 1 MiB: none dropped.
 
