@@ -407,8 +407,10 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
         nodes.stop_all()
     for r in results.values():
         assert not r.successful and 'read-only' in r.reason.lower()
+    # the events as they happened: not the heartbeat's repeat of the period's worst one
+    # (it carries the period's event count; an ERROR of the last second came after the change)
     texts = [st.message for a in diags for st in a.status if st.name == 't/controller: control'
-             and 'target' in st.message]
+             and 'target' in st.message and all(kv.key != 'events' for kv in st.values)]
     assert any('refused' in t and 'other than /t/clinician' in t for t in texts), texts
     assert any('12000.0 mL refused: outside the clinical range' in t for t in texts), texts
     assert any('nan mL refused' in t for t in texts), texts
