@@ -15,8 +15,9 @@
   only holds under SUBNET or SYSTEM_DEFAULT.
 
   Receive buffers: 1 MiB per UDP socket (the kernel doubles it, capped at net.core.rmem_max;
-  Linux's default is 208 KiB). rmw_fastrtps keeps this descriptor's buffer size under
-  LOCALHOST (measured with `ss -uam`: every 127.0.0.1 socket then has rb 2 MiB). With the
+  Linux's default is 208 KiB). Whatever rmw_fastrtps does with the transports under
+  LOCALHOST (above), this buffer size reaches every 127.0.0.1 listening socket (measured
+  with `ss -uam`: rb 2 MiB; test_graph reads it back from the kernel). With the
   default, the discovery bursts of a launch (every participant sends all its endpoints to
   every other at once, while two busy cores leave a receive thread unscheduled) overflowed
   the metatraffic sockets: 546-2818 datagrams dropped per two-loop launch (/proc/net/snmp
