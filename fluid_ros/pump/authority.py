@@ -81,7 +81,7 @@ class CommandAuthority:
         first time it is seen.
         """
         # a writer whose node is not discovered yet is judged once it is (its messages are
-        # ignored meanwhile: they cannot be from the locked writer)
+        # pending meanwhile: check)
         writers = [w for w in writers if w.node_name != UNKNOWN_NODE]
         self.named = {w.gid for w in writers}
         expected = [w for w in writers
