@@ -62,14 +62,13 @@ class Nodes:
         return p
 
     def start_loop(self, params: Path, controller: str = 'rhc') -> None:
-        """A loop without recorder: pump, supervisor, controller, patient (chain order)."""
-        for exe in graph.loop_nodes(controller, record=False):
+        """A loop without recorder: pump (with its supervisor), controller, patient."""
+        for _, exe in graph.loop_processes(controller, record=False):
             self.start(exe, params)
 
     def start_pump(self, params: Path, source: str = 'controller') -> None:
-        """The managed pump and the supervisor that activates it."""
+        """The pump, with the supervisor that alone drives its lifecycle (one process)."""
         self.start('pump', params, extra=('-p', f'pump.command_source:={source}'))
-        self.start('supervisor', params)
 
     def log(self, exe: str) -> str:
         return (self.tmp / f'{exe}.log').read_text()
@@ -143,6 +142,19 @@ def spin_until(ex: SingleThreadedExecutor, cond: Callable[[], bool], timeout_s: 
     return cond()
 
 
+def peer(node: Any, ex: SingleThreadedExecutor, name: str, namespace: str = '/t') -> Any:
+    """Another probe node in ``node``'s context, e.g. to play a second role of the loop.
+
+    Every loop input is obeyed from its one writer only (common.GuardedInput): the
+    measurement and the clock from ``patient``, the pump's reports from ``pump``, the
+    command from the controller.
+    """
+    import rclpy
+    other = rclpy.create_node(name, namespace=namespace, context=node.context)
+    ex.add_node(other)
+    return other
+
+
 def commander(node: Any, ex: SingleThreadedExecutor, name: str = 'controller',
               namespace: str = '/t', qos: Any = None):
     """A second probe node (in ``node``'s context) publishing pump commands as ``name``.
@@ -150,11 +162,9 @@ def commander(node: Any, ex: SingleThreadedExecutor, name: str = 'controller',
     With ``name='controller'`` it is the pump's authorised source; anything else is a rogue.
     Uses the command QoS (liveliness lease) unless told otherwise, so it matches the pump.
     """
-    import rclpy
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
-    other = rclpy.create_node(name, namespace=namespace, context=node.context)
-    ex.add_node(other)
+    other = peer(node, ex, name, namespace)
     return other.create_publisher(Float64, f'{namespace}/infusion_rate/command',
                                   c.QOS_COMMAND if qos is None else qos)

@@ -244,7 +244,7 @@ def test_replay_into_a_live_namespace_is_refused(tmp_path):
     d = fresh_domain()
     p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=30.0)
     nodes = Nodes(tmp_path, d)
-    for exe in ('pump', 'supervisor', 'controller', 'patient'):     # a live loop in /rhc
+    for exe in ('pump', 'controller', 'patient'):     # a live loop in /rhc
         nodes.start(exe, p, ns='/rhc')
     bag_dir = Path(__file__).resolve().parents[1] / 'bags' / 'paper' / 'rhc' / 'bag'
     try:
@@ -440,7 +440,6 @@ def test_use_sim_time_with_a_serial_backend_in_the_file_drives_the_serial_backen
     nodes.start_pump(f)
     try:
         assert nodes.procs['pump'].wait(60) == 3, nodes.log('pump')
-        assert nodes.procs['supervisor'].wait(60) == 3, nodes.log('supervisor')
     finally:
         nodes.stop_all()
     assert 'cannot configure the serial pump' in nodes.log('pump')

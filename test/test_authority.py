@@ -113,23 +113,26 @@ def test_the_pump_node_holds_a_command_until_the_graph_names_its_writer(tmp_path
         node.trigger_configure()
         node.trigger_activate()
 
+        node.listen_for_commands()
+        g = node.commands
+
         def command(rate: float, seq: int, gid: bytes = CTRL.gid) -> None:
-            node.on_command(Float64(data=rate), {'publisher_gid': {'data': list(gid)},
-                                                 'publication_sequence_number': seq})
+            g._on_message(Float64(data=rate), {'publisher_gid': {'data': list(gid)},
+                                               'publication_sequence_number': seq})
 
         command(12.0, 1)
-        assert CTRL.gid in node.held and not node.commanded_once and node.rate == 0.0
-        assert node.authority.ignored == 0
+        assert [h[1] for h in g.held] == [CTRL.gid]
+        assert not node.commanded_once and node.rate == 0.0 and g.authority.ignored == 0
         view[:] = [CTRL]                                     # the graph names it now
-        node.observe_writers()
-        node.judge_held()
-        assert node.held == {} and node.commanded_rate == pytest.approx(12.0, abs=0.1)
+        g.tick()
+        assert g.held == [] and node.commanded_rate == pytest.approx(12.0, abs=0.1)
         assert node.rate == node.commanded_rate
         command(30.0, 2, ROGUE.gid)                          # a stranger, not named yet
-        assert ROGUE.gid in node.held
-        msg, seq, _ = node.held[ROGUE.gid]
-        node.judge(msg, ROGUE.gid, seq, time.monotonic() - node.hold_s)    # its hold is over
-        assert node.held == {} and node.authority.ignored == 1
+        assert [h[1] for h in g.held] == [ROGUE.gid]
+        msg, gid, seq, _ = g.held.pop()
+        g.judge(msg, gid, seq, time.monotonic() - g.hold_s)  # its hold is over
+        assert g.held == [] and g.authority.ignored == 1
+        assert node.intrusions == 1       # the controller was locked: a stranger's, alarmed
         assert node.rate == pytest.approx(12.0, abs=0.1)     # still the controller's dose
         node.trigger_deactivate()
         node.destroy_node()

@@ -18,6 +18,7 @@ from rosutil import (
     env_for,
     fresh_domain,
     params_file,
+    peer,
     ros_context,
     spin_until,
 )
@@ -227,7 +228,8 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
             _collect(node, Float64, '/t/infusion_rate/command', commands)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
             _collect(node, Float64MultiArray, '/t/controller/decision', decisions)
-            meas = node.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
+            meas = peer(node, ex, 'patient').create_publisher(      # ... and the patient
+                Float64, '/t/patient/blood_volume', c.QOS_DATA)
             vol = node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)
             assert spin_until(ex, lambda: meas.get_subscription_count() > 0
                               and vol.get_subscription_count() > 0, 30)
@@ -273,9 +275,10 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
         with ros_context(d, 'pump', '/t') as (node, ex):        # the probe plays the pump
             _collect(node, Float64, '/t/infusion_rate/command', commands)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
-            clock = node.create_publisher(Clock, '/t/clock', c.QOS_CLOCK)
+            patient = peer(node, ex, 'patient')                 # ... and the patient
+            clock = patient.create_publisher(Clock, '/t/clock', c.QOS_CLOCK)
             node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)  # pump's part
-            meas = node.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
+            meas = patient.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
             assert spin_until(ex, lambda: meas.get_subscription_count() > 0, 30)
             spin_until(ex, lambda: False, 0.3)
             meas.publish(Float64(data=3940.0))       # one sample: the session has started
@@ -329,8 +332,10 @@ def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp
 
             assert spin_until(ex, lambda: cmd.get_publisher_count() > 0, 30), \
                 nodes.log('controller')
+            from std_msgs.msg import String
             topics = [('infusion_rate/command', Float64), ('controller/plan', Float64MultiArray),
-                      ('controller/estimate', Float64MultiArray)]
+                      ('controller/estimate', Float64MultiArray),
+                      ('controller/target_ack', String)]
             for topic, cls in topics:             # all but the decision
                 recorder.create_subscription(cls, f'/t/{topic}', lambda m: None, c.QOS_DATA)
             spin_until(ex, lambda: False, 3.0)    # its 20 Hz readiness check had 60 chances
@@ -364,18 +369,24 @@ def test_invalid_parameter_files_give_a_clear_error(tmp_path, body, match, exe):
 
 
 def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
-    """No parameter can be changed while running; the target only by the clinician node."""
+    """No parameter can be changed while running; the target only by the configured clinician.
+
+    Every request is answered on controller/target_ack, in order.
+    """
     from rcl_interfaces.msg import Parameter as ParamMsg
     from rcl_interfaces.msg import ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
+    from std_msgs.msg import String
     d = fresh_domain()
-    p = params_file(tmp_path)
+    p = params_file(tmp_path, graph__target_source='clinician')
     nodes = Nodes(tmp_path, d)
     nodes.start('controller', p)
-    results, diags = {}, []
+    results, diags, acks = {}, [], []
     try:
         with ros_context(d) as (node, ex):
             node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, c.QOS_DIAG)
+            node.create_subscription(String, '/t/controller/target_ack',
+                                     lambda m: acks.append(m.data), c.QOS_DATA)
             cli = node.create_client(SetParameters, '/t/controller/set_parameters')
             assert spin_until(ex, cli.service_is_ready, 30)
             # "ready" means the request path is matched; give the response path a moment
@@ -402,11 +413,16 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
             for who, v in (('rogue', 5200.0), ('clinician', 12000.0),
                            ('clinician', float('nan')), ('clinician', 4800.0)):
                 pubs[who].publish(Float64(data=v))
-                spin_until(ex, lambda: False, 0.3)
+                n_acks = len(acks)
+                assert spin_until(ex, lambda n=n_acks: len(acks) > n, 10), (who, v, acks)
     finally:
         nodes.stop_all()
     for r in results.values():
         assert not r.successful and 'read-only' in r.reason.lower()
+    assert [a.split(' ', 1)[0] for a in acks] == ['refused'] * 3 + ['accepted'], acks
+    assert acks[-1] == 'accepted 4800 mL' and '12000.0 mL: outside' in acks[1], acks
+    # it refused intrusions (the parameters, the rogue): its status says so
+    assert nodes.procs['controller'].returncode == c.EXIT_INTRUSION
     # the events as they happened: not the heartbeat's repeat of the period's worst one
     # (it carries the period's event count; an ERROR of the last second came after the change)
     texts = [st.message for a in diags for st in a.status if st.name == 't/controller: control'
@@ -415,135 +431,6 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
     assert any('12000.0 mL refused: outside the clinical range' in t for t in texts), texts
     assert any('nan mL refused' in t for t in texts), texts
     assert texts[-1] == 'target changed to 4800 mL by /t/clinician', texts
-
-
-def test_supervisor_settles_an_unanswered_transition_by_the_pumps_state(tmp_path):
-    """Finding (clean-clone CI): a lost configure response left the loop unstarted.
-
-    The pump's transition event was missed too, and the supervisor waited for ever. A
-    stand-in pump answers ``configure`` only after 4 s (the request has taken effect at
-    once) and publishes no transition event. The real supervisor must ask ``get_state``
-    after its 2 s, go on to ``activate``, and report the pump active well before the slow
-    answer would have come.
-    """
-    import threading
-
-    from lifecycle_msgs.msg import State, Transition
-    from lifecycle_msgs.srv import ChangeState, GetState
-    from rclpy.callback_groups import ReentrantCallbackGroup
-    from rclpy.executors import MultiThreadedExecutor
-
-    d = fresh_domain()
-    p = params_file(tmp_path)
-    nodes = Nodes(tmp_path, d)
-    calls: list[tuple[float, str]] = []
-    state = {'id': State.PRIMARY_STATE_UNCONFIGURED}
-    with ros_context(d, 'pump', '/t') as (node, _):
-        group = ReentrantCallbackGroup()
-
-        def change(req, res):
-            calls.append((time.monotonic(), f'change {req.transition.id}'))
-            if req.transition.id == Transition.TRANSITION_CONFIGURE:
-                state['id'] = State.PRIMARY_STATE_INACTIVE
-                time.sleep(4.0)                  # the answer comes late (or never, in CI)
-            elif req.transition.id == Transition.TRANSITION_ACTIVATE:
-                state['id'] = State.PRIMARY_STATE_ACTIVE
-            res.success = True
-            return res
-
-        def get(req, res):
-            calls.append((time.monotonic(), 'get_state'))
-            res.current_state = State(id=state['id'])
-            return res
-
-        node.create_service(ChangeState, 'pump/change_state', change, callback_group=group)
-        node.create_service(GetState, 'pump/get_state', get, callback_group=group)
-        diags: list[tuple[float, str]] = []
-        node.create_subscription(
-            DiagnosticArray, '/diagnostics',
-            lambda m: diags.extend((time.monotonic(), s.message) for s in m.status
-                                   if s.name == 't/supervisor: pump lifecycle'), c.QOS_DIAG)
-        ex = MultiThreadedExecutor(num_threads=3, context=node.context)
-        ex.add_node(node)
-        spinner = threading.Thread(target=ex.spin, daemon=True)
-        spinner.start()
-        nodes.start('supervisor', p)
-        try:
-            deadline = time.monotonic() + 30
-            while not any(m == 'pump active' for _, m in diags) and time.monotonic() < deadline:
-                time.sleep(0.05)
-        finally:
-            nodes.stop_all()
-            ex.shutdown()
-    active = [t for t, m in diags if m == 'pump active']
-    assert active, (calls, diags, nodes.log('supervisor'))
-    configure = next(t for t, k in calls if k == f'change {Transition.TRANSITION_CONFIGURE}')
-    assert any(k == 'get_state' for _, k in calls), calls
-    assert any(k == f'change {Transition.TRANSITION_ACTIVATE}' for _, k in calls), calls
-    assert active[0] - configure < 4.0, (calls, diags)    # not by the slow answer
-
-
-def test_supervisor_tells_a_late_configure_event_from_a_deactivation(tmp_path):
-    """Finding (this stop): a two-loop launch failed about 1 run in 8 with "pump left active".
-
-    The supervisor had brought the pump up by its service answers; the configure step's own
-    transition event (configuring → inactive) arrived after that and was taken for the pump
-    leaving active. A stand-in pump answers at once and publishes that event late: no fault
-    may follow. Then a real deactivation (deactivating → inactive): the fault must be raised.
-    """
-    import threading
-
-    from lifecycle_msgs.msg import State, TransitionEvent
-    from lifecycle_msgs.srv import ChangeState, GetState
-    from rclpy.executors import MultiThreadedExecutor
-
-    d = fresh_domain()
-    p = params_file(tmp_path, supervisor__resume_after_fault=False)
-    nodes = Nodes(tmp_path, d)
-    with ros_context(d, 'pump', '/t') as (node, _):
-        def change(req, res):
-            res.success = True
-            return res
-
-        def get(req, res):
-            res.current_state = State(id=State.PRIMARY_STATE_ACTIVE)
-            return res
-
-        node.create_service(ChangeState, 'pump/change_state', change)
-        node.create_service(GetState, 'pump/get_state', get)
-        events = node.create_publisher(TransitionEvent, 'pump/transition_event', 10)
-        diags: list[str] = []
-        node.create_subscription(
-            DiagnosticArray, '/diagnostics',
-            lambda m: diags.extend(s.message for s in m.status
-                                   if s.name == 't/supervisor: pump lifecycle'), c.QOS_DIAG)
-        ex = MultiThreadedExecutor(num_threads=2, context=node.context)
-        ex.add_node(node)
-        threading.Thread(target=ex.spin, daemon=True).start()
-
-        def wait_for(pred, timeout_s):
-            deadline = time.monotonic() + timeout_s
-            while not pred() and time.monotonic() < deadline:
-                time.sleep(0.02)
-            return pred()
-
-        def event(start, goal):
-            events.publish(TransitionEvent(start_state=State(id=start),
-                                           goal_state=State(id=goal)))
-
-        nodes.start('supervisor', p)
-        try:
-            assert wait_for(lambda: 'pump active' in diags, 30), nodes.log('supervisor')
-            assert wait_for(lambda: events.get_subscription_count() > 0, 10)
-            event(State.TRANSITION_STATE_CONFIGURING, State.PRIMARY_STATE_INACTIVE)   # late
-            time.sleep(1.5)                       # > one heartbeat: a fault would be out
-            assert not any('left active' in m for m in diags), diags
-            event(State.TRANSITION_STATE_DEACTIVATING, State.PRIMARY_STATE_INACTIVE)  # real
-            assert wait_for(lambda: any('pump left active (fault 1)' in m for m in diags), 10), \
-                (diags, nodes.log('supervisor'))
-        finally:
-            nodes.stop_all()
-            ex.shutdown()
 
 
 def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):

@@ -247,7 +247,7 @@ def test_measured_rate_above_u_max_is_a_fault(tmp_path, accuracy, drift):
     assert max(r for _, r in delivered) <= U_MAX * 1.01     # never reported as delivered
     assert delivered[-1][1] == 0.0                          # stopped, reports 0
     assert any(e.get('cmd') == 'STP' for e in log_of(tmp_path)[-5:])
-    assert nodes.procs['supervisor'].returncode == 3        # the fault is on the record
+    assert nodes.procs['pump'].returncode == 3    # the fault is on the record (its supervisor)
 
 
 def test_wire_oracle_agrees_with_the_codec_and_catches_bad_frames():

@@ -18,9 +18,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--topics', nargs='*', default=None, help='only these topics')
     p.add_argument('--namespace', default='/replay',
                    help="prefix for every replayed topic (default /replay; '' = as recorded)")
-    p.add_argument('--into-live', action='store_true',
-                   help='replay even if a live loop listens on the topics (the pump still '
-                        'obeys only its controller)')
     p.add_argument('--domain-id', type=domain_id, default=None)
 
 
@@ -35,8 +32,7 @@ def run(args: argparse.Namespace) -> int:
                 '-p', f'replay.rate:={float(args.rate)}']
     if args.topics:
         ros_args += ['-p', 'replay.topics:=[' + ','.join(f"'{t}'" for t in args.topics) + ']']
-    ros_args += ['-p', f"replay.namespace:='{args.namespace}'",
-                 '-p', f'replay.force:={str(args.into_live).lower()}']
+    ros_args += ['-p', f"replay.namespace:='{args.namespace}'"]
     print(f"replaying {bag} at {args.rate}x under {args.namespace or '/'} on ROS_DOMAIN_ID="
           f"{env['ROS_DOMAIN_ID']}")
     return replay.main(ros_args)

@@ -18,18 +18,14 @@ CONTROLLER_NODE: dict[str, str] = {'rhc': 'controller', 'pid': 'pid_controller'}
 CONTROLLER_NODES: tuple[str, ...] = tuple(CONTROLLER_NODE.values())
 PATIENT, PUMP, RECORDER, SUPERVISOR, REPLAY = 'patient', 'pump', 'recorder', 'supervisor', 'replay'
 LIVE = 'live'         # the Foxglove live view of every loop (nodes/live.py), outside the loops
-# The pump and its supervisor composed in one process (nodes/pump.py: main_managed).
-MANAGED_PUMP = 'managed_pump'
 
 # Executable (``ros2 run fluid_ros EXE``) → entry point. Each runs the node of its name, except
-# MANAGED_PUMP, which runs two: the pump and its supervisor.
+# PUMP, which runs two: the pump and the supervisor that alone drives its lifecycle.
 EXECUTABLES: dict[str, str] = {
     PATIENT: 'fluid_ros.nodes.patient:main',
     CONTROLLER_NODE['rhc']: 'fluid_ros.nodes.controller:main_rhc',
     CONTROLLER_NODE['pid']: 'fluid_ros.nodes.controller:main_pid',
     PUMP: 'fluid_ros.nodes.pump:main',
-    MANAGED_PUMP: 'fluid_ros.nodes.pump:main_managed',
-    SUPERVISOR: 'fluid_ros.nodes.supervisor:main',
     RECORDER: 'fluid_ros.nodes.recorder:main',
     REPLAY: 'fluid_ros.nodes.replay:main',
     LIVE: 'fluid_ros.nodes.live:main',
@@ -37,8 +33,10 @@ EXECUTABLES: dict[str, str] = {
 }
 # What a fork server imports besides the node modules, once there instead of once per node:
 # the ROS type supports, and the MCAP writer a recorder imports when it opens its bag
-# (0.14 s of each recorder's start-up)
-PRELOAD_MODULES: tuple[str, ...] = ('fluid_ros.nodes.type_supports', 'mcap.writer')
+# (0.14 s of each recorder's start-up); and graph.orphans, whose import makes the server end
+# with its launcher
+PRELOAD_MODULES: tuple[str, ...] = ('fluid_ros.graph.orphans', 'fluid_ros.nodes.type_supports',
+                                    'mcap.writer')
 
 
 # A node that finished cleanly (status 0, last words said) but whose DDS teardown then hung
@@ -62,14 +60,14 @@ def loop_processes(controller: str, record: bool = True) -> tuple[tuple[str, str
     """The processes a launch starts for one loop, in start order: (name, executable).
 
     The nodes of :func:`loop_nodes`, each in its own process, except that the pump and its
-    supervisor share one (``MANAGED_PUMP``, named after the pump): a supervisor exists only
-    for its pump, and a DDS participant fewer per loop is less discovery work for every
-    other one (measured: bench/bench_graph.py). The controller, the patient and the
+    supervisor share one (``PUMP``): a supervisor exists only for its pump, drives its
+    lifecycle by direct calls (the pump has no lifecycle interface on the domain), and a
+    DDS participant fewer per loop is less discovery work for every other one (measured:
+    bench/bench_graph.py). The controller, the patient and the
     recorder stay apart: the pump must outlive a controller that dies (its liveliness
     watchdog), and the bag must outlive any node that crashes.
     """
-    procs = [(PUMP, MANAGED_PUMP) if n == PUMP else (n, n)
-             for n in loop_nodes(controller, record) if n != SUPERVISOR]
+    procs = [(n, n) for n in loop_nodes(controller, record) if n != SUPERVISOR]
     return tuple(procs)
 
 
@@ -114,6 +112,7 @@ TRUE_BV = 'patient/blood_volume_true'
 HEMORRHAGE = 'patient/hemorrhage_rate'
 COMMAND = 'infusion_rate/command'
 TARGET = 'controller/target_request'
+TARGET_ACK = 'controller/target_ack'  # every target request's verdict (std_msgs/String)
 DELIVERED = 'pump/infusion_rate'
 INFUSED = 'pump/infused_volume'
 PLAN = 'controller/plan'
@@ -124,13 +123,14 @@ DECISION = 'controller/decision'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 
-F64, F64A = 'std_msgs/msg/Float64', 'std_msgs/msg/Float64MultiArray'
+F64, F64A, STR = 'std_msgs/msg/Float64', 'std_msgs/msg/Float64MultiArray', 'std_msgs/msg/String'
 TOPICS: tuple[Topic, ...] = (
     Topic(MEASURED_BV, F64, 'mL (measured)', (PATIENT,)),
     Topic(TRUE_BV, F64, 'mL (true)', (PATIENT,)),
     Topic(HEMORRHAGE, F64, 'mL/min', (PATIENT,)),
     Topic(COMMAND, F64, 'mL/min (requested)', CONTROLLER_NODES, QOS_COMMAND),
-    Topic(TARGET, F64, 'mL (requested target BV)', ('clinician',)),
+    Topic(TARGET, F64, 'mL (requested target BV)', ('graph.target_source',)),
+    Topic(TARGET_ACK, STR, "'accepted V mL' / 'refused V mL: reason'", CONTROLLER_NODES),
     Topic(DELIVERED, F64, 'mL/min (delivered)', (PUMP,)),
     Topic(INFUSED, F64, 'mL (cumulative delivered)', (PUMP,)),
     Topic(PLAN, F64A, 'see msg_docs/topics.md', (CONTROLLER_NODE['rhc'],)),
@@ -143,10 +143,10 @@ TOPICS: tuple[Topic, ...] = (
 TOPIC_BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}
 RECORDED: tuple[str, ...] = tuple(t.name for t in TOPICS)
 
-# Run-time target changes (controller/target_request) are accepted only from this node of
-# the loop's namespace and only within this range: 50–90 mL/kg at the assumed 70 kg
-# (normal adult blood volume is about 70 mL/kg), i.e. never a dangerous over-resuscitation.
-TARGET_SOURCE = 'clinician'
+# Run-time target changes (controller/target_request) are accepted only from the node named
+# by graph.target_source (none by default) and only within this range: 50–90 mL/kg at the
+# assumed 70 kg (normal adult blood volume is about 70 mL/kg), never a dangerous
+# over-resuscitation. fluid-ros launch --clinician NAME configures one.
 TARGET_RANGE_ML = (3500.0, 6300.0)
 
 # Fast DDS profile used unless the user names one (FASTDDS_DEFAULT_PROFILES_FILE): UDPv4 on

@@ -34,6 +34,7 @@ from typing import Any, Mapping, Sequence
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
+from fluid_ros.graph import orphans
 
 SPAWN_MODES = ('fork', 'exec')
 POLL_S = 0.01     # how often the launcher looks at its processes while it waits for them [s]
@@ -88,6 +89,7 @@ def _forked_node(exe: str, argv: list[str], env: dict[str, str], log: str) -> No
     not initialised: the node's own ``rclpy.init`` (nodes/common.py) sees this environment.
     """
     os.setsid()                              # like Popen(start_new_session=True)
+    orphans.die_with_parent()                # SIGTERM if the fork server dies (graph.orphans)
     fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
@@ -215,6 +217,7 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
     from fluid_ros import blas
     blas.set_env(env)                      # one BLAS thread per node (fluid_ros/blas.py)
     env['PYTHONUNBUFFERED'] = '1'
+    env[orphans.ENV] = str(os.getpid())    # a node ends if this launcher dies (graph.orphans)
     return env
 
 
@@ -487,10 +490,41 @@ def wait_for_patients(g: Graph, timeout_s: float, progress: Progress | None = No
         others_dead = [p for p in g.procs if p.loop in pending and p.role != graph.RECORDER
                        and p.popen.poll() not in (None, 0)]
         if others_dead:
+            for loop in {p.loop for p in others_dead if p.role in graph.CONTROLLER_NODES}:
+                await_safe_state(g, loop)
             break
         time.sleep(2 * POLL_S)
     if progress is not None:
         progress.close()
+    return False
+
+
+# A controller that died: how long its pump may take to enter its safe state (liveliness
+# lease + its confirmation, graph.COMMAND_LEASE_S and nodes/pump.py, with margin) and to
+# have that report recorded, before the loop is stopped [s].
+SAFE_STATE_WAIT_S = 3.0
+SAFE_STATE_RECORD_S = 0.5
+SAFE_STATE_LOG = ('safe state', 'pump stopped')     # the pump's log line of its safe state
+
+
+def await_safe_state(g: Graph, loop: str) -> bool:
+    """Wait until the loop's pump has logged its safe state (then its report is recorded).
+
+    The pump publishes its safe rate when it enters the safe state; stopping it first would
+    leave no record of that (its last words need no ROS). True if it was seen in time.
+    """
+    pump = next((p for p in g.procs if p.loop == loop and p.role == graph.PUMP), None)
+    deadline = time.monotonic() + SAFE_STATE_WAIT_S
+    while pump is not None and pump.popen.poll() is None and time.monotonic() < deadline:
+        try:
+            text = pump.log.read_text(encoding='utf-8', errors='replace')
+        except OSError:
+            text = ''
+        if any(s in line for line in text.splitlines()[-50:] for s in SAFE_STATE_LOG
+               if '[ERROR]' in line or '[WARN]' in line):
+            time.sleep(SAFE_STATE_RECORD_S)
+            return True
+        time.sleep(5 * POLL_S)
     return False
 
 
@@ -503,7 +537,9 @@ def failures(g: Graph) -> list[str]:
             bad.append(f'{p.name}: still running')
         elif rc not in (0, -signal.SIGINT, -graph.TEARDOWN_HUNG_SIGNAL) \
                 and not (p.stopped_by_us and rc == 0):
-            bad.append(f'{p.name}: exit status {rc} (log: {p.log})' + log_tail(p.log))
+            why = ' (it refused an intrusion: see the ERROR "intrusion refused" lines)' \
+                if rc == INTRUSION_STATUS else ''
+            bad.append(f'{p.name}: exit status {rc}{why} (log: {p.log})' + log_tail(p.log))
     return bad
 
 
@@ -514,6 +550,7 @@ def warnings(g: Graph) -> list[str]:
             if p.popen.returncode == -graph.TEARDOWN_HUNG_SIGNAL]
 
 
+INTRUSION_STATUS = 4    # nodes/common.EXIT_INTRUSION (no rclpy here)
 LOG_TAIL_LINES = 60     # a failed node's stacks (faulthandler) fit, so CI output shows them
 
 

@@ -2,14 +2,21 @@
 
 Parameters are declared from ``fluid_ros.run.schema.SCHEMA`` (one schema for the
 simulator and the graph) with descriptors carrying unit, range and provenance.
-All of them are read-only once the node runs (``ParamSpec.read_only``): the core
-objects are built from them at start-up. The target BV changes at run time only
-through ``controller/target_request`` from the authorised source (graph.TARGET_SOURCE).
+Every parameter, rclpy's own included (``use_sim_time``), is read-only once the node
+spins (:meth:`FluidNode.seal`): the core objects are built from them at start-up, and a
+remote ``set_parameters`` is refused as an intrusion. The target BV changes at run time
+only through ``controller/target_request`` from the configured clinician writer.
+
+An *intrusion* (:meth:`FluidNode.intrusion`) is anything from outside the loop that tried
+to change it (a parameter, a lifecycle transition, a foreign command, clock or report
+writer): refused, an ERROR alarm naming what was attempted, and the process then exits
+with ``EXIT_INTRUSION``, so a launch that saw an attack never reports success.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
@@ -41,7 +48,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
-from fluid_ros.pump.authority import Writer
+from fluid_ros.pump.authority import UNKNOWN_NODE, CommandAuthority, Verdict, Writer
+from fluid_ros.pump.sim_clock import ClockGuard
 from fluid_ros.run import schema
 
 # Start-up is a readiness chain, so no sample is published before the reader that must act
@@ -93,6 +101,7 @@ ROS_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service',
 EXIT_BAD_PARAMETERS = 2
 STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 EXIT_FAULT = 3
+EXIT_INTRUSION = 4      # the node refused an intrusion during the run (FluidNode.intrusion)
 
 
 def _descriptor(spec: schema.ParamSpec) -> ParameterDescriptor:
@@ -145,7 +154,173 @@ def writers(node: Node, topic: str) -> list[Writer]:
             for i in node.get_publishers_info_by_topic(node.resolve_topic_name(topic))]
 
 
-class FluidNode(Node):
+# How long a message from a writer the graph has not named yet is held for its verdict
+# (authority.py) [s, steady clock]: naming lags DDS matching by ~0.1 s, by 1 s and more on
+# a loaded 2-core machine.
+HOLD_S = 2.0
+HELD_MAX = 100             # held messages per input (the newest kept)
+OBSERVE_S = 0.25           # GuardedInput.tick: how often the graph is looked at when idle [s]
+
+
+class GuardedInput:
+    """A subscription that obeys one writer only: ``source`` of the node's namespace.
+
+    The writer is locked and every message judged by ``authority.CommandAuthority`` (one
+    locked DDS writer, rising sequence numbers). A message whose writer the graph has not
+    named yet is held (at most ``hold_s``, in arrival order) and judged again on
+    :meth:`tick` and before the next message, so none is lost to that race and none is
+    delivered out of order. A refused message never reaches ``callback`` (``on_refused``
+    hears of every one, with the reason); each violation
+    is reported once per writer and kind: an intrusion (``FluidNode.intrusion``), except a
+    writer still unnamed when no source is locked yet (start-up under load: an ERROR).
+    """
+
+    def __init__(self, node: 'FluidNode', msg_type: Any, topic: str, source: str,
+                 callback: Callable[[Any, bytes | None], None], qos: QoSProfile,
+                 label: str, hold_s: float = HOLD_S,
+                 on_refused: Callable[[Any, str], None] | None = None, **options: Any) -> None:
+        self.node, self.topic, self.label, self.hold_s = node, topic, label, hold_s
+        self.callback, self.on_refused = callback, on_refused
+        self.authority = CommandAuthority(source, node.get_namespace())
+        self.held: list[tuple[Any, bytes | None, int | None, float]] = []
+        self._observed_at = -float('inf')
+        self.sub = node.create_subscription(msg_type, topic, self._on_message, qos, **options)
+
+    def _on_message(self, msg: Any, info: dict[str, Any]) -> None:
+        if self.authority.locked is None or self.held:
+            self.observe()
+            self.judge_held()
+        gid, seq = sender(info)
+        self.judge(msg, gid, seq, time.monotonic())
+
+    def observe(self) -> None:
+        """Show the topic's writers to the authority (lock; an intrusion per stranger)."""
+        self._observed_at = time.monotonic()
+        for alarm in self.authority.observe(writers(self.node, self.topic)):
+            self.node.intrusion(f'{self.label}: {alarm}')
+
+    def judge(self, msg: Any, gid: bytes | None, seq: int | None, t_arrived: float) -> bool:
+        """The verdict on one message: delivered (True), held, or refused."""
+        verdict = self.authority.check(gid, seq)
+        if verdict.pending:
+            if time.monotonic() - t_arrived < self.hold_s:
+                self.held.append((msg, gid, seq, t_arrived))
+                del self.held[:-HELD_MAX]
+                return False
+            verdict = self.authority.give_up(gid, self.hold_s)
+        if not verdict.accepted:
+            self.refused(verdict, gid, msg)
+            return False
+        self.callback(msg, gid)
+        return True
+
+    def refused(self, verdict: Verdict, gid: bytes | None, msg: Any) -> None:
+        if self.on_refused is not None:
+            self.on_refused(msg, verdict.reason)
+        if not verdict.alarm:
+            return
+        text = f'{self.label}: {verdict.reason} (writer {self.writer_name(gid)}); ignored'
+        data = getattr(msg, 'data', None)
+        values = {'ignored': self.authority.ignored}
+        if isinstance(data, float):
+            values['data'] = repr(data)
+        if self.authority.locked is None and gid not in self.authority.named:
+            self.node.diagnose(ERROR, text, **values)     # start-up race, not attributable
+        else:
+            self.node.intrusion(text, **values)
+
+    def judge_held(self) -> None:
+        held, self.held = self.held, []
+        for msg, gid, seq, t in held:
+            self.judge(msg, gid, seq, t)
+
+    def tick(self) -> None:
+        """Judge what is held, the writers looked at again (call it from a timer).
+
+        Without held messages the graph is looked at every OBSERVE_S only: a stranger that
+        sends is refused by its message anyway; this finds one that never does (e.g. an
+        incompatible QoS that DDS never matches).
+        """
+        now = time.monotonic()
+        if self.held or now - self._observed_at >= OBSERVE_S:
+            self.observe()
+            self.judge_held()
+
+
+    def writer_name(self, gid: bytes | None) -> str:
+        """The graph's name for a writer (it may not be discovered yet)."""
+        for w in writers(self.node, self.topic):
+            if w.gid == gid and w.node_name != UNKNOWN_NODE:
+                return f"{w.namespace.rstrip('/')}/{w.node_name}"
+        return 'not discovered yet'
+
+    def release(self) -> None:
+        """Forget the lock and what is held (e.g. the pump was deactivated)."""
+        self.authority.release()
+        self.held.clear()
+
+
+class Guarded:
+    """What every fluid_ros node does against strangers on the domain (mixed into a Node).
+
+    Its parameters are sealed once it spins (:meth:`seal`: every change refused as an
+    intrusion); with ``use_sim_time`` it follows the loop's clock from the patient only
+    (:meth:`follow_the_patients_clock`); :meth:`intrusion` raises the alarm. The node
+    provides ``diagnose(level, message, **values)``.
+    """
+
+    intrusions = 0
+    _sealed = False
+    clock_input: 'GuardedInput | None' = None
+
+    def seal(self) -> None:
+        """From now on every parameter change is refused (common.run: before spinning)."""
+        self._sealed = True
+
+    def refuse_parameter_changes(self, changes: list[Parameter]) -> SetParametersResult:
+        what = ', '.join(f'{p.name}={p.value!r}' for p in changes)
+        self.intrusion(f'parameter change {what} (parameters are fixed while running)')
+        return SetParametersResult(successful=False, reason='fluid_ros: parameters are '
+                                   'read-only while running (refused, alarm raised)')
+
+    def intrusion(self, message: str, **values: Any) -> None:
+        """Something outside the loop tried to change it: refused; ERROR; the run fails."""
+        self.intrusions += 1
+        self.diagnose(ERROR, f'intrusion refused: {message}', intrusions=self.intrusions,
+                      **values)
+
+    def follow_the_patients_clock(self, params: dict[str, Any]) -> None:
+        """use_sim_time: follow ``/clock`` (the loop's, remapped) from the patient only.
+
+        rclpy's TimeSource follows any writer of /clock: its subscription is replaced by a
+        :class:`GuardedInput` locked to the loop's patient, whose readings also pass the
+        progression checks of ``sim_clock.ClockGuard`` (``graph.mode``, the control period,
+        ``graph.real_time_factor`` of ``params``) before they reach the node's clock
+        (TimeSource.clock_callback, which sets every clock attached to it).
+        """
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        self._clock_guard = ClockGuard(params['graph.mode'],
+                                       params['scenario.control_period_min'] * 60.0,
+                                       params['graph.real_time_factor'])
+        self._time_source.detach_node()          # rclpy's unguarded /clock subscription
+        self.clock_input = GuardedInput(self, ClockMsg, CLOCK, graph.PATIENT, self._on_clock,
+                                        QOS_DATA, 'clock authority')
+        self.create_timer(0.05, self.clock_input.tick, clock=STEADY)
+
+    def _on_clock(self, msg: Any, gid: bytes | None) -> None:
+        t_s = msg.clock.sec + msg.clock.nanosec * 1e-9
+        why = self._clock_guard.admit(t_s, time.monotonic())
+        if why is None:
+            self._time_source.clock_callback(msg)
+        else:
+            self.clock_refused(why)
+
+    def clock_refused(self, why: str) -> None:
+        """The patient's reading failed the progression checks (ClockGuard): not followed."""
+        self.diagnose(ERROR, f'clock authority: {why}; reading refused, sim time held')
+
+
+class FluidNode(Guarded, Node):
     """Base node: schema parameters, validation on set, diagnostics.
 
     /diagnostics in the diagnostic_updater style: one status per node task, named
@@ -157,8 +332,8 @@ class FluidNode(Node):
     task = 'node'
 
     def __init__(self, name: str, groups: Iterable[str],
-                 extra_names: Iterable[str] = ()) -> None:
-        super().__init__(name)
+                 extra_names: Iterable[str] = (), **node_options: Any) -> None:
+        super().__init__(name, **node_options)
         groups = tuple(groups)
         self.specs = [s for s in schema.SCHEMA if s.name.split('.')[0] in groups]
         values: dict[str, Any] = {}
@@ -190,6 +365,8 @@ class FluidNode(Node):
         self._events = 0
         self._standing: tuple[bytes, str] | None = None
         self.steady_timer(HEALTH_PERIOD_S, self._heartbeat)
+        if self.get_parameter('use_sim_time').value and name != graph.PATIENT:
+            self.follow_the_patients_clock(self.params)
 
     def _check_overrides(self, extra_names: Iterable[str]) -> None:
         """Every value the parameter file gives must be known and valid, even for other nodes.
@@ -213,7 +390,13 @@ class FluidNode(Node):
                           else [])
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
-        """Second check behind the read-only descriptors (ParamSpec.read_only)."""
+        """Refuse every change once sealed; before, the read-only descriptors' second check.
+
+        Registered after rclpy's TimeSource callback, so it runs first (rclpy inserts each
+        new callback at the front) and a refused ``use_sim_time`` never reaches the clock.
+        """
+        if self._sealed:
+            return self.refuse_parameter_changes(changes)
         for p in changes:
             spec = schema.SPEC_BY_NAME.get(p.name)
             if spec is not None and spec.read_only:
@@ -291,6 +474,8 @@ def _spin(nodes: Sequence[Node]) -> int:
     executor = SingleThreadedExecutor(context=context)
     for node in nodes:
         executor.add_node(node)
+        if isinstance(node, Guarded):
+            node.seal()
     done = [d for d in (getattr(n, 'done', None) for n in nodes) if d is not None]
     errors = 0
     try:
@@ -310,8 +495,13 @@ def _spin(nodes: Sequence[Node]) -> int:
 
 
 def _exit_code(nodes: Sequence[Node]) -> int:
-    """The process's status: the worst (highest) of its nodes' ``exit_code``."""
-    return max((int(getattr(n, 'exit_code', 0)) for n in nodes), default=0)
+    """The process's status: the worst (highest) of its nodes' ``exit_code``.
+
+    ``EXIT_INTRUSION`` if a node refused an intrusion and nothing worse happened.
+    """
+    return max((max(int(getattr(n, 'exit_code', 0)),
+                    EXIT_INTRUSION if getattr(n, 'intrusions', 0) else 0) for n in nodes),
+               default=0)
 
 
 SHUTDOWN_TIMEOUT_S = 3.0    # for rclpy's own shutdown, once the node's last words are said
@@ -352,7 +542,7 @@ def run(factory: Callable[[], Node] | Sequence[Callable[[], Node]],
     port locks held (its threads still run until the teardown), which blocked another
     process's publish for good.
     """
-    # Long (91 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (93 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import gc
@@ -365,7 +555,9 @@ def run(factory: Callable[[], Node] | Sequence[Callable[[], Node]],
     # segfaulted in hashlib's OpenSSL import (2 of 30 exec-spawned launches here; the ROS
     # wheels bring their own OpenSSL 1.1). Forked nodes have them from the fork server.
     from fluid_ros import blas
+    from fluid_ros.graph import orphans
     from fluid_ros.nodes import type_supports  # noqa: F401
+    orphans.die_with_launcher()   # started by a launcher: end with it (SIGKILL included)
     faulthandler.enable()      # a native crash leaves the Python stacks in the node's log
     # and a hang too: the launcher sends SIGUSR1 before it escalates past SIGINT
     faulthandler.register(signal.SIGUSR1, all_threads=True)

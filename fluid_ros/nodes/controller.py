@@ -14,8 +14,11 @@ observer and the volume cap see the same numbers as in-process. paced: t is the
 sim clock rounded to the control grid; a period without a measurement
 (steady-clock watchdog, 1.5 Δ after the last one) is a missing sample, and a missing
 sample sends the controller to its fallback rate at once (``measurement.MeasurementGate``).
-Run-time target changes come only on ``controller/target_request`` from
-``graph.TARGET_SOURCE`` and within ``graph.TARGET_RANGE_ML``.
+Run-time target changes come only on ``controller/target_request`` from the writer of the
+node named by ``graph.target_source`` (locked, as the pump's command: common.GuardedInput)
+and within ``graph.TARGET_RANGE_ML``; every request gets its verdict on
+``controller/target_ack`` (``accepted V mL`` / ``refused V mL: reason``). A request from
+anyone else is refused as an intrusion.
 """
 
 from __future__ import annotations
@@ -23,12 +26,11 @@ from __future__ import annotations
 import math
 import time
 
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 from fluid_ros import graph
 from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
-from fluid_ros.pump.authority import CommandAuthority
 from fluid_ros.run import factory
 
 # Everything a controller may know; never ``patient.*`` (the virtual patient's truth) nor
@@ -58,17 +60,21 @@ class ControllerNode(c.FluidNode):
         # wait for the other nodes at start-up is not taken for a lost sensor
         self.last_sample_wall: float | None = None
         self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_COMMAND)
-        self.target_authority = CommandAuthority(graph.TARGET_SOURCE, self.get_namespace())
-        self.create_subscription(Float64, c.TARGET, self.on_target, c.QOS_DATA)
+        self.pub_ack = self.create_publisher(String, graph.TARGET_ACK, c.QOS_DATA)
+        self.listen_for_targets(p['graph.target_source'])
         self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
         self.pub_est = self.create_publisher(Float64MultiArray, c.ESTIMATE, c.QOS_DATA)
         self.pub_dec = self.create_publisher(Float64MultiArray, c.DECISION, c.QOS_DATA)
         self.last_status = 'none yet'
-        self.vol_sub = self.create_subscription(Float64, c.INFUSED, self.on_infused,
-                                                c.QOS_DATA)
+        # every input from its one writer (common.GuardedInput): the pump's reports, the
+        # patient's measurement
+        self.inputs = [c.GuardedInput(self, Float64, c.INFUSED, graph.PUMP, self.on_infused,
+                                      c.QOS_DATA, 'report authority'),
+                       c.GuardedInput(self, Float64, c.DELIVERED, graph.PUMP, self.on_delivered,
+                                      c.QOS_DATA, 'report authority')]
+        self.vol_sub = self.inputs[0].sub
         self.delivered: float | None = None
         self.delivered_msgs = 0
-        self.create_subscription(Float64, c.DELIVERED, self.on_delivered, c.QOS_DATA)
         self.meas_sub = None                 # subscribed once the pump is matched
         # the core controller last: DDS discovery matches the endpoints above in its own
         # threads meanwhile (building the RHC's horizons is most of this node's start-up)
@@ -78,26 +84,53 @@ class ControllerNode(c.FluidNode):
         self.steady_timer(0.05, self.tick)
 
     def arm(self) -> None:
-        self.meas_sub = self.create_subscription(Float64, c.MEASURED_BV, self.on_measurement,
-                                                 c.QOS_DATA)
+        self.inputs.append(c.GuardedInput(self, Float64, c.MEASURED_BV, graph.PATIENT,
+                                          self.on_measurement, c.QOS_DATA,
+                                          'measurement authority'))
+        self.meas_sub = self.inputs[-1].sub
 
-    def on_target(self, msg: Float64, info: dict) -> None:
-        """A run-time target change: only from graph.TARGET_SOURCE, only in TARGET_RANGE_ML."""
-        for alarm in self.target_authority.observe(c.writers(self, c.TARGET)):
-            self.diagnose(c.ERROR, f'target authority: {alarm}')
-        verdict = self.target_authority.check(*c.sender(info))
+    def listen_for_targets(self, source: str) -> None:
+        """controller/target_request: from ``source``'s locked writer; none if ``source`` is ''."""
+        if source:
+            self.target_input = c.GuardedInput(self, Float64, c.TARGET, source, self.on_target,
+                                               c.QOS_DATA, 'target authority',
+                                               on_refused=self.target_refused)
+            self.steady_timer(0.1, self.target_input.tick)
+        else:
+            self.create_subscription(Float64, c.TARGET, self.on_unauthorised_target, c.QOS_DATA)
+
+    def on_target(self, msg: Float64, gid: bytes | None) -> None:
+        """A target request of the configured source's locked writer: only in TARGET_RANGE_ML."""
         lo, hi = graph.TARGET_RANGE_ML
         v = float(msg.data)
-        if not verdict.accepted:
-            self.diagnose(c.ERROR, f'target request refused: {verdict.reason}', request=repr(v))
-        elif not (math.isfinite(v) and lo <= v <= hi):
-            self.diagnose(c.ERROR, f'target request {v!r} mL refused: outside the clinical '
-                          f'range [{lo:g}, {hi:g}] mL', request=repr(v))
-        else:
-            self.ctrl.target_bv_ml = v
-            self.diagnose(c.WARN, f'target changed to {v:g} mL by {self.target_authority.who}')
+        if not (math.isfinite(v) and lo <= v <= hi):
+            why = f'outside the clinical range [{lo:g}, {hi:g}] mL'
+            self.diagnose(c.ERROR, f'target request {v!r} mL refused: {why}', request=repr(v))
+            self.ack(v, why)
+            return
+        self.ctrl.target_bv_ml = v
+        self.diagnose(c.WARN, f'target changed to {v:g} mL by {self.target_input.authority.who}')
+        self.ack(v, None)
 
-    def on_infused(self, msg: Float64) -> None:
+    def target_refused(self, msg: Float64, reason: str) -> None:
+        """A request the target authority refused (the alarm is the GuardedInput's)."""
+        self.ack(float(msg.data), reason)
+
+    def on_unauthorised_target(self, msg: Float64, info: dict) -> None:
+        """No source configured: every request is a stranger's."""
+        gid, _ = c.sender(info)
+        who = next((f"{w.namespace.rstrip('/')}/{w.node_name}" for w in c.writers(self, c.TARGET)
+                    if w.gid == gid), 'a writer not named yet')
+        why = 'no clinician is configured for this loop (graph.target_source)'
+        self.intrusion(f'target request {float(msg.data)!r} mL from {who}: {why}')
+        self.ack(float(msg.data), why)
+
+    def ack(self, value: float, refused: str | None) -> None:
+        """The verdict on one target request, on controller/target_ack."""
+        text = f'accepted {value:g} mL' if refused is None else f'refused {value!r} mL: {refused}'
+        self.pub_ack.publish(String(data=text))
+
+    def on_infused(self, msg: Float64, gid: bytes | None = None) -> None:
         v = float(msg.data)
         if not (math.isfinite(v) and v >= 0.0):
             self.diagnose(c.WARN, f'rejected infused-volume report {v!r}')
@@ -105,7 +138,7 @@ class ControllerNode(c.FluidNode):
         self.infused_ml, self.infused_msgs = v, self.infused_msgs + 1
         self.try_step()
 
-    def on_delivered(self, msg: Float64) -> None:
+    def on_delivered(self, msg: Float64, gid: bytes | None = None) -> None:
         v = float(msg.data)
         if math.isfinite(v) and v >= 0.0:
             self.delivered, self.delivered_msgs = v, self.delivered_msgs + 1
@@ -113,7 +146,7 @@ class ControllerNode(c.FluidNode):
         else:
             self.diagnose(c.WARN, f'rejected delivered-rate report {v!r}')
 
-    def on_measurement(self, msg: Float64) -> None:
+    def on_measurement(self, msg: Float64, gid: bytes | None = None) -> None:
         self.last_sample_wall = time.monotonic()
         self.pending = (float(msg.data), time.monotonic())
         self.try_step()
@@ -171,6 +204,8 @@ class ControllerNode(c.FluidNode):
 
     def tick(self) -> None:
         now = time.monotonic()
+        for guarded in self.inputs:
+            guarded.tick()
         if self.meas_sub is None:           # readiness chain (common.py)
             if (c.peer_matched(self, self.pub_cmd, c.COMMAND, ('pump',))
                     and c.peer_matched(self, self.vol_sub, c.INFUSED, ('pump',))

@@ -53,6 +53,10 @@ SETTLE_S = 0.2                    # after every peer is matched, before the firs
 TICK_S = 0.02
 LOCKSTEP_TICK_S = 0.1
 NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they are
+# paced: the volume the patient accepts from the pump's reports is at most
+# u_max × (sim time since the start) × (1 + this) + VOLUME_SLACK_ML (the report's rounding)
+VOLUME_TOLERANCE = 0.01
+VOLUME_SLACK_ML = 0.1
 
 
 class PatientNode(c.FluidNode):
@@ -84,9 +88,12 @@ class PatientNode(c.FluidNode):
         self.pub_clock = self.create_publisher(Clock, '/clock', c.QOS_CLOCK)
         self.pub_step = self.create_publisher(Float64MultiArray, c.STEP, c.QOS_DATA)
         self.pub_end = self.create_publisher(Float64MultiArray, c.SESSION_END, c.QOS_DATA)
-        self.sub_delivered = self.create_subscription(Float64, c.DELIVERED, self.on_delivered,
-                                                      c.QOS_DATA)
-        self.create_subscription(Float64, c.INFUSED, self.on_infused, c.QOS_DATA)
+        # the pump's reports, from the loop's pump only (common.GuardedInput)
+        self.delivered_input = c.GuardedInput(self, Float64, c.DELIVERED, graph.PUMP,
+                                              self.on_delivered, c.QOS_DATA, 'report authority')
+        self.sub_delivered = self.delivered_input.sub
+        self.infused_input = c.GuardedInput(self, Float64, c.INFUSED, graph.PUMP,
+                                            self.on_infused, c.QOS_DATA, 'report authority')
         self._awaiting = False
         self._t_wait = 0.0
         self._started_at: float | None = None
@@ -185,11 +192,20 @@ class PatientNode(c.FluidNode):
         return [what for what, matched in need if not matched()]
 
     # ----- callbacks -----
-    def on_infused(self, msg: Float64) -> None:
+    def on_infused(self, msg: Float64, gid: bytes | None = None) -> None:
         v = float(msg.data)
         if not (math.isfinite(v) and v >= 0.0):
             self.diagnose(c.ERROR, f'pump reported an impossible volume {v!r} mL; ignored')
             return
+        if self._started_at is not None:
+            # physics, whatever any clock says: no more than u_max over the session so far
+            most = self.u_max * self.sim_elapsed_min() * (1.0 + VOLUME_TOLERANCE) \
+                + VOLUME_SLACK_ML if self.mode == 'paced' else math.inf
+            if v > most:
+                self.diagnose(c.ERROR, f'pump reported {v:.6g} mL, more than u_max × the '
+                              f'session so far allows ({most:.6g} mL); taking {most:.6g}',
+                              reported=repr(v))
+                v = most
         if self.mode == 'paced' and self._started_at is not None:
             # The patient receives what the pump reports as dispensed: the rate it
             # integrates lags the pump's measurement, so the difference goes in as a bolus
@@ -226,7 +242,7 @@ class PatientNode(c.FluidNode):
             self.receive(before[-1][1])
         return True
 
-    def on_delivered(self, msg: Float64) -> None:
+    def on_delivered(self, msg: Float64, gid: bytes | None = None) -> None:
         r = float(msg.data)
         if not (math.isfinite(r) and 0.0 <= r <= self.u_max + 1e-9):
             self.diagnose(c.ERROR, f'pump reported an impossible rate {r!r} mL/min; '
@@ -282,6 +298,8 @@ class PatientNode(c.FluidNode):
     def tick(self) -> None:
         now = time.monotonic()
         p = self.params
+        self.delivered_input.tick()
+        self.infused_input.tick()
         if self._started_at is None:
             missing = self.missing_peers()
             if missing:

@@ -1,6 +1,8 @@
 """``pump``: the pump-actuator driver, a managed (lifecycle) node and the last line of defence.
 
-Lifecycle (driven by the loop's ``supervisor``, or ``ros2 lifecycle set``):
+Lifecycle (driven by the loop's ``supervisor``, in this process, and by nobody else: the
+pump has no public lifecycle interface; its ``~/change_state`` refuses every request as an
+intrusion, ``~/get_state`` answers honestly):
 
 * configure: build the backend named by the declared ``pump.backend`` (serial: open the
   port, set the syringe diameter, arm the device's own watchdog, STP). A missing device
@@ -12,7 +14,14 @@ Lifecycle (driven by the loop's ``supervisor``, or ``ros2 lifecycle set``):
 * cleanup / shutdown / error: STP and close.
 
 A command is executed only if it comes from the locked writer of ``pump.command_source``
-with a rising DDS sequence number; anything else is ignored with an ERROR diagnostic.
+with a rising DDS sequence number (``common.GuardedInput``); anything else is ignored as
+an intrusion. Sim time is the patient's only (``common.Guarded``); a reading that fails
+its checks puts the pump in its safe state, and paced delivery is never credited for more
+sim time than the wall time that passed allows (``sim_clock.credit_min``).
+
+Stop (anyone, always: stopping is safe): a ``std_msgs/String`` on ``pump/stop`` (the reason)
+stops the pump for the rest of the run, reports 0 and ends the process with status 3, so
+the launch fails; SIGINT/SIGTERM stop it too. Nothing outside the process starts it.
 It then passes ``pump.PumpSafety`` (NaN/inf/negative → safe rate; clamped to
 [u_min, u_max]; floored to the resolution; volume cap). The safe state
 (``pump.safe_rate_ml_min``) is entered when the command watchdog trips
@@ -24,8 +33,8 @@ Accounting: lockstep — per control period of sim time (a second rate in the sa
 replaces the first); paced — the delivered rate integrated over sim time; serial — the
 device's own dispensed volume.
 
-Processes: ``ros2 run fluid_ros pump`` runs the pump alone; ``managed_pump`` (what the
-launchers start) runs it with its supervisor in the same process (:func:`main_managed`).
+Process: ``ros2 run fluid_ros pump`` runs the pump with its supervisor (:func:`main`): two
+nodes, one process, the only one that may drive the pump's lifecycle.
 """
 
 from __future__ import annotations
@@ -33,17 +42,20 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from lifecycle_msgs.msg import State
+from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.nodes import common as c
 from fluid_ros.nodes.supervisor import SupervisorNode
 from fluid_ros.pump import ne1000 as ne
-from fluid_ros.pump.authority import UNKNOWN_NODE, CommandAuthority
+from fluid_ros.pump.authority import controller_alive
 from fluid_ros.pump.safety import PumpBackend, PumpSafety, SimulatedPumpBackend
+from fluid_ros.pump.sim_clock import credit_min
 from fluid_ros.run import factory
 
 LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
@@ -52,10 +64,11 @@ LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
 # 2-core machine), while a dead one never comes back. Lease + this stays under 1 s.
 LIVELINESS_CONFIRM_S = 0.2
 # How long a command from a writer the graph has not named yet is held for its verdict
-# (authority.py) [s, steady clock]: naming lags DDS matching by ~0.1 s, by 1 s and more on
-# a loaded 2-core machine. Paced, at most one control period of wall time as well: a held
+# (common.GuardedInput). Paced, at most one control period of wall time as well: a held
 # command is never older than the controller's next one.
-COMMAND_HOLD_S = 2.0
+COMMAND_HOLD_S = c.HOLD_S
+STOP = 'pump/stop'                  # anyone may stop the pump (std_msgs/String: the reason)
+STOP_LINGER_S = 0.5                 # after a stop: the 0 report leaves before the process ends
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
@@ -65,13 +78,13 @@ class PumpNode(c.FluidNode, LifecycleNode):
     task = 'safety'
 
     def __init__(self) -> None:
-        super().__init__('pump', ('scenario', 'pump', 'graph'))
+        super().__init__('pump', ('scenario', 'pump', 'graph'),
+                         enable_communication_interface=False)
         p = self.params
         if p['pump.backend'] == 'serial':
             self.hardware_id = p['pump.port']       # diagnostic_updater: the device
         self.limits = factory.pump_limits(p)
         self.safety = PumpSafety(self.limits)
-        self.authority = CommandAuthority(p['pump.command_source'], self.get_namespace())
         self.watchdog = factory.command_watchdog(p)
         self.h_min = p['scenario.control_period_min']
         self.lockstep = p['graph.mode'] == 'lockstep'
@@ -81,19 +94,23 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.rate = 0.0                     # what the backend was last told [mL/min]
         self.commanded_rate = 0.0           # the last valid command, limited [mL/min]
         self.liveliness_lost_at: float | None = None   # steady time of an unconfirmed loss
+        self.alive_count = 0                # the command reader's alive writers (DDS)
         self.safe_reason: str | None = None  # set while in the safe state
+        self.stopped: str | None = None     # why the pump was stopped for good (pump/stop)
         self.commanded_once = False
-        # pending commands (authority.py), the latest per writer: (message, seq, arrival)
-        self.held: dict[bytes | None, tuple[Float64, int | None, float]] = {}
         self.hold_s = COMMAND_HOLD_S if self.lockstep else min(
             COMMAND_HOLD_S, self.h_min * 60.0 / p['graph.real_time_factor'])
+        self.commands: c.GuardedInput | None = None     # once active and the patient matched
         self.faults = 0
         self.done, self.exit_code = Future(), 0
-        self._t_last = self.sim_s()
+        self._t_last, self._wall_last = self.sim_s(), time.monotonic()
         self._last_report = time.monotonic()
         self.pub_rate = self.create_publisher(Float64, c.DELIVERED, c.QOS_DATA)
         self.pub_vol = self.create_publisher(Float64, c.INFUSED, c.QOS_DATA)
-        self.cmd_sub = None                 # subscribed once active and the patient is matched
+        self.create_subscription(String, STOP, self.on_stop, c.QOS_DATA)
+        # the lifecycle's services, closed to the domain: a request is refused as an intrusion
+        self.create_service(ChangeState, '~/change_state', self.on_change_state)
+        self.create_service(GetState, '~/get_state', self.on_get_state)
         self.steady_timer(0.05, self.tick)
         if self.serial:
             self.steady_timer(p['pump.poll_period_s'], self.poll)
@@ -104,7 +121,43 @@ class PumpNode(c.FluidNode, LifecycleNode):
             return c.ERROR, f'safe state: {self.safe_reason}', values
         return c.OK, 'active' if self.active else 'inactive', values
 
-    # ----- lifecycle -----
+    # ----- lifecycle (the supervisor's, in this process) -----
+    def lifecycle_state(self) -> int:
+        """The current lifecycle state id (lifecycle_msgs/State)."""
+        return self._state_machine.current_state[0]
+
+    def on_change_state(self, req: ChangeState.Request,
+                        res: ChangeState.Response) -> ChangeState.Response:
+        """A lifecycle transition requested over the domain: refused as an intrusion.
+
+        Only the supervisor, in this process, drives the pump; pump/stop stops it.
+        """
+        t = req.transition
+        self.intrusion(f'lifecycle transition {t.label or t.id!r} requested over the domain '
+                       f"(only the loop's supervisor drives the pump; to stop it: {STOP})")
+        res.success = False
+        return res
+
+    def on_get_state(self, req: GetState.Request, res: GetState.Response) -> GetState.Response:
+        sid, label = self._state_machine.current_state
+        res.current_state = State(id=sid, label=label)
+        return res
+
+    def on_stop(self, msg: String, info: dict[str, Any]) -> None:
+        """An operator's stop: obeyed from anyone (stopping is safe); the run then fails."""
+        if self.stopped is not None:
+            return
+        gid, _ = c.sender(info)
+        who = next((f"{w.namespace.rstrip('/')}/{w.node_name}" for w in c.writers(self, STOP)
+                    if w.gid == gid), 'a writer not named yet')
+        self.stopped = f'stopped by {who}: {msg.data[:200]!r}'
+        self.halt(self.stopped, level=c.ERROR)
+        if self.lifecycle_state() == State.PRIMARY_STATE_ACTIVE:
+            self.trigger_deactivate()
+        self.exit_code = max(self.exit_code, c.EXIT_FAULT)
+        self.steady_timer(STOP_LINGER_S,
+                          lambda: self.done.done() or self.done.set_result(False))
+
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.params
         if not self.serial:
@@ -129,7 +182,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         return OK_
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if self.backend is None:
+        if self.backend is None or self.stopped is not None:
             return FAIL
         if self.serial:
             try:
@@ -139,11 +192,13 @@ class PumpNode(c.FluidNode, LifecycleNode):
             except ne.ProtocolError as exc:
                 self.diagnose(c.WARN, f'activate refused: pump not healthy ({exc})')
                 return FAIL
-        self.authority.release()
+        if self.commands is not None:
+            self.commands.release()
         self.watchdog = factory.command_watchdog(self.params)
         self.commanded_once, self.safe_reason, self.active = False, None, True
         self.liveliness_lost_at = None
-        self.diagnose(c.OK, f'active: obeying {self.authority.who} only')
+        who = f"{self.get_namespace().rstrip('/')}/{self.params['pump.command_source']}"
+        self.diagnose(c.OK, f'active: obeying {who} only')
         return OK_
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -162,11 +217,11 @@ class PumpNode(c.FluidNode, LifecycleNode):
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         return self.on_cleanup(state)
 
-    def halt(self, why: str) -> None:
+    def halt(self, why: str, level: bytes = c.WARN) -> None:
         """Stop delivering and ignore commands until the next activation."""
         self.active = False
-        self.authority.release()
-        self.held.clear()                   # a pending command dies with the activation
+        if self.commands is not None:
+            self.commands.release()         # a pending command dies with the activation
         if self.backend is not None:
             try:
                 self.backend.set_rate(0.0, self.sim_s())
@@ -174,7 +229,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
                 self.backend.stop()
         self.rate = 0.0
         self.publish_report(0.0)
-        self.diagnose(c.WARN, f'{why}: pump stopped, commands ignored until activated')
+        self.diagnose(level, f'{why}: pump stopped, commands ignored until activated')
 
     # ----- helpers -----
     def sim_s(self) -> float:
@@ -211,12 +266,23 @@ class PumpNode(c.FluidNode, LifecycleNode):
             self.publish_report(delivered)
 
     def integrate(self) -> None:
-        """paced, simulated: account the volume delivered since the last call (sim time)."""
-        now = self.sim_s()
-        dt_min = max(0.0, now - self._t_last) / 60.0
-        self._t_last = now
+        """paced, simulated: account the volume delivered since the last call (sim time).
+
+        Never for more sim time than the wall time that passed allows (sim_clock.credit_min):
+        a clock that jumps is not a volume.
+        """
+        now, wall = self.sim_s(), time.monotonic()
+        dt_min = credit_min((now - self._t_last) / 60.0, wall - self._wall_last,
+                            self.params['graph.real_time_factor'])
+        self._t_last, self._wall_last = now, wall
         self.safety.deliver(min(self.backend.delivered_rate(now), self.limits.u_max_ml_min),
                             dt_min)
+
+    def clock_refused(self, why: str) -> None:
+        """The patient's clock failed its checks: an alarm naming the clock, the safe state."""
+        super().clock_refused(why)
+        if self.active:
+            self.enter_safe_state(f'clock refused ({why})')
 
     def enter_safe_state(self, why: str) -> None:
         safe = self.safety.cap_rate(self.limits.safe_rate_ml_min, self.h_min,
@@ -230,32 +296,9 @@ class PumpNode(c.FluidNode, LifecycleNode):
             self.apply(safe)                     # keep the patient's clock going
 
     # ----- commands -----
-    def on_command(self, msg: Float64, info: dict[str, Any]) -> None:
+    def on_command(self, msg: Float64, gid: bytes | None) -> None:
+        """A command of the locked controller (common.GuardedInput): the safety limits."""
         if not self.active:
-            return
-        if self.authority.locked is None:
-            self.observe_writers()              # the controller's first command may beat the tick
-        gid, seq = c.sender(info)
-        self.judge(msg, gid, seq, time.monotonic())
-
-    def judge(self, msg: Float64, gid: bytes | None, seq: int | None, t_arrived: float) -> None:
-        """The authority's verdict on one command, then the safety limits; held while pending.
-
-        One held command per writer (its newest): another writer's message never displaces
-        the controller's.
-        """
-        verdict = self.authority.check(gid, seq)
-        self.held.pop(gid, None)
-        if verdict.pending:
-            if time.monotonic() - t_arrived < self.hold_s:
-                self.held[gid] = (msg, seq, t_arrived)      # tick() asks again
-                return
-            verdict = self.authority.give_up(gid, self.hold_s)
-        if not verdict.accepted:
-            if verdict.alarm:
-                self.diagnose(c.ERROR, f'command authority: {verdict.reason} '
-                              f'(writer {self.writer_name(gid)}); ignored',
-                              command=repr(msg.data), ignored=self.authority.ignored)
             return
         acc = self.safety.accept(msg.data, self.h_min, self.period() if self.lockstep else None)
         if acc.rejected:
@@ -271,52 +314,44 @@ class PumpNode(c.FluidNode, LifecycleNode):
                 self.diagnose(c.WARN, acc.reason, command=repr(msg.data))
         self.apply(acc.rate_ml_min)
 
-    def judge_held(self) -> None:
-        """Judge the held commands again (after :meth:`observe_writers`)."""
-        for gid, (msg, seq, t_arrived) in list(self.held.items()):
-            self.judge(msg, gid, seq, t_arrived)
-
-    def writer_name(self, gid: bytes | None) -> str:
-        """The graph's name for a command writer (it may not be discovered yet)."""
-        for w in c.writers(self, c.COMMAND):
-            if w.gid == gid and w.node_name != UNKNOWN_NODE:
-                return f"{w.namespace.rstrip('/')}/{w.node_name}"
-        return 'not discovered yet'
-
-    def observe_writers(self) -> None:
-        """Show the command topic's writers to the authority (lock; alarm on strangers)."""
-        for alarm in self.authority.observe(c.writers(self, c.COMMAND)):
-            self.diagnose(c.ERROR, f'command authority: {alarm}')
-
     def on_liveliness(self, event: Any) -> None:
-        """A command writer's lease ran out (e.g. the controller process died), or came back.
+        """The command reader's count of alive writers changed (a lease ran out, or came back).
 
-        DDS does not say *which* writer: the change is the controller's only if it is the
-        one writer on the topic whose lease can match. With foreign writers there (each
-        already alarmed) it is not attributable, and a rogue must not be able to stop the
-        therapy by letting its own lease lapse: the command watchdog remains the guard then.
+        DDS does not say *which* writer: the count is kept, and a loss is judged
+        LIVELINESS_CONFIRM_S later against the graph (:meth:`confirm_liveliness`).
         """
-        if not (self.active and event.alive_count_change != 0
-                and self.authority.locked is not None):
+        self.alive_count = event.alive_count
+        if not (self.active and event.alive_count_change != 0):
             return
-        lease_ns = int(COMMAND_LEASE_S * 1e9)
-        foreign = [i for i in self.get_publishers_info_by_topic(
-                   self.resolve_topic_name(c.COMMAND))
-                   if bytes(i.endpoint_gid) != self.authority.locked
-                   and i.qos_profile.liveliness_lease_duration.nanoseconds <= lease_ns]
-        if foreign:
-            self.diagnose(c.WARN, f"a command writer's liveliness changed, not attributable "
-                          f'({len(foreign)} foreign writer(s) present): the command watchdog '
-                          'guards the controller')
-        elif event.alive_count_change < 0:
+        if event.alive_count_change < 0:
             if self.liveliness_lost_at is None:
                 self.liveliness_lost_at = time.monotonic()     # confirmed in tick()
-        elif self.liveliness_lost_at is not None:
-            self.diagnose(c.WARN, 'controller liveliness lapsed and came back after '
-                          f'{time.monotonic() - self.liveliness_lost_at:.3f} s: not acted on')
-            self.liveliness_lost_at = None
-        else:
+        elif self.liveliness_lost_at is None and self.safe_reason == LIVELINESS_LOST:
             self.on_liveliness_regained()
+
+    def confirm_liveliness(self) -> None:
+        """Per writer: act only if the locked controller's own lease is the one that lapsed.
+
+        ``authority.controller_alive`` from the alive count and the leased writers the graph
+        lists: a stranger's lapse or exit is logged, never acted on; a lapse that cannot be
+        attributed (as many strangers as alive writers) leaves the command watchdog on guard.
+        """
+        since = time.monotonic() - self.liveliness_lost_at
+        self.liveliness_lost_at = None
+        lease_ns = int(COMMAND_LEASE_S * 1e9)
+        leased = {bytes(i.endpoint_gid) for i in self.get_publishers_info_by_topic(
+                  self.resolve_topic_name(c.COMMAND))
+                  if i.qos_profile.liveliness_lease_duration.nanoseconds <= lease_ns}
+        verdict = controller_alive(self.commands.authority.locked, self.alive_count, leased)
+        if verdict is False:
+            self.enter_safe_state(LIVELINESS_LOST)
+        elif verdict is True:
+            self.diagnose(c.WARN, f"a command writer's liveliness changed {since:.3f} s ago, "
+                          f"not the controller's ({self.alive_count} alive): not acted on")
+        else:
+            self.diagnose(c.WARN, f"a command writer's liveliness lapsed, not attributable "
+                          f'({len(leased) - 1} foreign writer(s), {self.alive_count} alive): '
+                          'the command watchdog guards the controller')
 
     def on_liveliness_regained(self) -> None:
         """paced: a controller that was starved past its lease (not dead) asserts again.
@@ -334,22 +369,25 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.safe_reason = None
         self.apply(rate)
 
+    def listen_for_commands(self) -> None:
+        """Subscribe the command: from the locked writer of pump.command_source only."""
+        self.commands = c.GuardedInput(
+            self, Float64, c.COMMAND, self.params['pump.command_source'], self.on_command,
+            c.QOS_COMMAND, 'command authority', self.hold_s,
+            event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
+
     def tick(self) -> None:
-        if self.cmd_sub is None:            # readiness chain (common.py)
+        if self.commands is None:           # readiness chain (common.py)
             if self.active and c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)) \
                     and self.recorder_matched():
-                self.cmd_sub = self.create_subscription(
-                    Float64, c.COMMAND, self.on_command, c.QOS_COMMAND,
-                    event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
+                self.listen_for_commands()
             return
         if not self.active:
             return
         if self.liveliness_lost_at is not None and \
                 time.monotonic() - self.liveliness_lost_at >= LIVELINESS_CONFIRM_S:
-            self.liveliness_lost_at = None
-            self.enter_safe_state(LIVELINESS_LOST)
-        self.observe_writers()
-        self.judge_held()
+            self.confirm_liveliness()
+        self.commands.tick()
         if self.commanded_once and self.watchdog.tripped(None if self.lockstep else self.sim_s()):
             self.enter_safe_state(f'no valid command for {self.watchdog.silence_s:.2f} s wall '
                                   f'/ {self.watchdog.timeout_periods:g} periods')
@@ -411,18 +449,19 @@ class PumpNode(c.FluidNode, LifecycleNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point: ``ros2 run fluid_ros pump`` (backend from the declared ``pump.backend``)."""
-    return c.run(PumpNode, args)
-
-
-def main_managed(args: list[str] | None = None) -> int:
-    """Entry point: ``ros2 run fluid_ros managed_pump``: the pump and its supervisor.
+    """Entry point: ``ros2 run fluid_ros pump``: the pump and its supervisor.
 
     Two nodes composed in one process (common.run): what ``fluid-ros launch`` and the
-    launch file start (graph.loop_processes). The pump is built first and says its last
+    launch file start (graph.loop_processes). The supervisor drives the pump's lifecycle
+    by direct calls, the only way it is driven. The pump is built first and says its last
     words (the device's stop) first; the process's status is the worse of the two.
     """
-    return c.run((PumpNode, SupervisorNode), args)
+    built: list[PumpNode] = []
+
+    def pump() -> PumpNode:
+        built.append(PumpNode())
+        return built[0]
+    return c.run((pump, lambda: SupervisorNode(built[0])), args)
 
 
 if __name__ == '__main__':

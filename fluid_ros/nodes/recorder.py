@@ -23,18 +23,18 @@ import copy
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.task import Future
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 from fluid_ros import graph
 from fluid_ros.io import bag, run_bag
 from fluid_ros.nodes import common as c
 
-_CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray,
+_CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray, graph.STR: String,
             'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
 TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
                                              for t in graph.TOPICS)
@@ -67,8 +67,13 @@ def offered_qos(qos: QoSProfile) -> str:
                         _HISTORY.get(int(qos.history), 'keep_last'))
 
 
-class RecorderNode(Node):
-    """Raw subscriptions → bag.BagWriter."""
+class RecorderNode(c.Guarded, Node):
+    """Raw subscriptions → bag.BagWriter.
+
+    Guarded (common.Guarded): its parameters are sealed while it runs, and with
+    ``use_sim_time`` its log times follow the loop's patient only. Alarms go to its log
+    (a recorder publishes nothing of its own: what it records is the loop's).
+    """
 
     def __init__(self, context: Context | None = None) -> None:
         super().__init__('recorder', context=context)
@@ -107,6 +112,27 @@ class RecorderNode(Node):
                 self.subscribe(rel, cls)
         self.armed = not self.wait_for_loop
         self.create_timer(0.05, self.tick, clock=c.STEADY)
+        self.guard(params_file)
+
+    def guard(self, params_file: str) -> None:
+        """Sealed parameters; a loop's recorder follows the loop's clock from its patient only.
+
+        Recording a replay (``recorder.wait_for_loop`` false), the replay's /clock is
+        followed, as rclpy does.
+        """
+        self.add_on_set_parameters_callback(
+            lambda changes: self.refuse_parameter_changes(changes) if self._sealed
+            else SetParametersResult(successful=True))
+        if self.get_parameter('use_sim_time').value and self.wait_for_loop:
+            from fluid_ros.run import scenarios, schema
+            self.follow_the_patients_clock(scenarios.load_file(params_file) if params_file
+                                           else schema.validate({}))
+
+    def diagnose(self, level: bytes, message: str, **values: object) -> None:
+        """An alarm: to the log (the recorder publishes no diagnostics of its own)."""
+        log = self.get_logger()
+        (log.error if level == c.ERROR else log.warning if level == c.WARN else log.info)(
+            message + ''.join(f' {k}={v}' for k, v in values.items()))
 
     def subscribe(self, rel: str, cls: type) -> None:
         name = self.resolve_topic_name(rel)

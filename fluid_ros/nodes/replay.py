@@ -4,11 +4,13 @@ Messages go out as the serialized bytes that were recorded, on publishers whose 
 follows the recorded ``offered_qos_profiles``. ``replay.rate`` scales time;
 ``replay.topics`` (empty = all) selects topics. /clock carries the bag's log time.
 
-Never into a live loop by accident: every topic (and /clock) is published under
-``replay.namespace`` (default ``/replay``: ``/rhc/pump/infusion_rate`` →
-``/replay/rhc/pump/infusion_rate``), and before the first message the node refuses
-(exit 2) if a loop node (patient, controller, pump) listens on any of its topics —
-unless ``replay.force`` is true. Even then the pump obeys only its own controller.
+Never into a live loop: every topic (and /clock) is published under ``replay.namespace``
+(default ``/replay``: ``/rhc/pump/infusion_rate`` → ``/replay/rhc/pump/infusion_rate``),
+and the node refuses (exit 2, publishers withdrawn) — before the first message and at any
+time while it plays — if a loop node (patient, controller, pump, supervisor) runs in a
+namespace its topics land in, or listens on any of them (a recorder alone is not a loop:
+it may record the replay). Nothing overrides
+that: a replay must never write a live loop's records.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ def _qos(text: str | None) -> QoSProfile:
 
 DISCOVERY_S = 3.0     # time to discover the graph before the live-loop check is trusted
 SETTLE_S = 0.5        # after the writers matched, before the first message
+LIVE_CHECK_S = 0.5    # while playing, how often the live-loop check is repeated [s]
 
 
 class ReplayNode(Node):
@@ -68,7 +71,6 @@ class ReplayNode(Node):
         self.wait_s = float(self.declare_parameter('replay.wait_for_subscribers_s', 5.0,
                                                    ro).value)
         prefix = str(self.declare_parameter('replay.namespace', '/replay', ro).value).rstrip('/')
-        self.force = bool(self.declare_parameter('replay.force', False, ro).value)
         if not path:
             raise c.ParameterError('replay.bag: name the bag to play')
         if not (0.0 < self.rate <= 1e6):
@@ -96,25 +98,30 @@ class ReplayNode(Node):
         self.i = 0
         self.start: float | None = None
         self.matched_at: float | None = None
-        self.created = time.monotonic()
+        self.created = self.last_check = time.monotonic()
         self.done, self.exit_code = Future(), 0
         self.create_timer(0.002, self.tick, clock=c.STEADY)
 
-    def live_listeners(self) -> list[str]:
-        """Loop nodes (not recorders) subscribed to any topic this replay would publish."""
-        loop = {graph.PATIENT, graph.PUMP, *graph.CONTROLLER_NODES}
-        return [f'{i.node_namespace.rstrip("/")}/{i.node_name} on {name}'
-                for name, _, _ in self.targets.values()
-                for i in self.get_subscriptions_info_by_topic(name)
-                if i.node_name in loop]
+    def live_loop(self) -> list[str]:
+        """Loop nodes in a namespace this replay writes to, or listening on its topics."""
+        loop = {graph.PATIENT, graph.PUMP, graph.SUPERVISOR, *graph.CONTROLLER_NODES}
+        spaces = {name.rsplit('/', 1)[0] for name, _, _ in self.targets.values()}
+        spaces |= {'/'.join(s.split('/')[:2]) for s in spaces}     # /rhc of /rhc/pump
+        found = [f"{ns.rstrip('/')}/{n} runs in {ns}"
+                 for n, ns in self.get_node_names_and_namespaces()
+                 if n in loop and ns in spaces]
+        return found + [f'{i.node_namespace.rstrip("/")}/{i.node_name} listens on {name}'
+                        for name, _, _ in self.targets.values()
+                        for i in self.get_subscriptions_info_by_topic(name)
+                        if i.node_name in loop]
 
     def refused_live(self) -> bool:
-        """Refuse (exit 2, publishers withdrawn) if a live loop listens, unless forced."""
-        live = self.live_listeners()
-        if not live or self.force:
+        """Refuse (exit 2, publishers withdrawn) if a live loop is there; nothing overrides."""
+        live = self.live_loop()
+        if not live:
             return False
-        self.get_logger().error(f'refusing to replay into a live loop ({live[0]} listens); '
-                                'use another namespace or replay.force')
+        self.get_logger().error(f'refusing to replay into a live loop ({live[0]}); '
+                                'replay under another namespace (default /replay)')
         for pub in self.pubs.values():
             self.destroy_publisher(pub)
         if self.pubs:
@@ -122,6 +129,13 @@ class ReplayNode(Node):
         self.exit_code = c.EXIT_BAD_PARAMETERS
         self.done.set_result(False)
         return True
+
+    def loop_appeared(self, now: float) -> bool:
+        """While playing, every LIVE_CHECK_S: a loop may start after the replay did."""
+        if now - self.last_check < LIVE_CHECK_S:
+            return False
+        self.last_check = now
+        return self.refused_live()
 
     def tick(self) -> None:
         if self.done.done():
@@ -148,6 +162,8 @@ class ReplayNode(Node):
             if matched and now - self.matched_at < SETTLE_S:
                 return
             self.start = now
+        if self.loop_appeared(now):
+            return
         bag_now = self.t0 + int((now - self.start) * self.rate * 1e9)
         while self.i < len(self.messages) and self.messages[self.i].log_time_ns <= bag_now:
             m = self.messages[self.i]

@@ -23,11 +23,11 @@ from rcl_interfaces.srv import (
 )
 from rclpy.type_support import check_for_type_support
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String
 from type_description_interfaces.srv import GetTypeDescription
 
 # ours (nodes/*), then what every rclpy Node, a lifecycle node and use_sim_time create
-TYPES = (Float64, Float64MultiArray, DiagnosticArray, Clock, TransitionEvent, ChangeState,
+TYPES = (Float64, Float64MultiArray, String, DiagnosticArray, Clock, TransitionEvent, ChangeState,
          GetAvailableStates, GetAvailableTransitions, GetState, ParameterEvent,
          DescribeParameters, GetParameters, GetParameterTypes, ListParameters, SetParameters,
          SetParametersAtomically, GetTypeDescription)

@@ -96,8 +96,8 @@ class CommandAuthority:
                                           f'claim to be {self.who}: none is obeyed')
         for w in writers:
             if w.gid != self.locked and not (self.locked is None and w in expected):
-                alarms += self._alarm(w.gid, 'foreign', f'second publisher on the command '
-                                      f"topic: {w.namespace.rstrip('/')}/{w.node_name} "
+                alarms += self._alarm(w.gid, 'foreign', f'second publisher on the topic: '
+                                      f"{w.namespace.rstrip('/')}/{w.node_name} "
                                       f'(only {self.who} is obeyed)')
         return alarms
 
@@ -137,3 +137,22 @@ class CommandAuthority:
             return []
         self._alarmed.add((gid, kind))
         return [message]
+
+
+def controller_alive(locked: bytes | None, alive_count: int,
+                     leased: set[bytes]) -> bool | None:
+    """Whether the locked command writer is alive, from what DDS and the graph tell.
+
+    DDS reports only how many matched writers are alive (``alive_count``), never which;
+    the graph lists the writers with a lease (``leased``, GIDs). False: none is alive, or
+    the locked one has left the graph (a clean exit). True: more writers are alive than
+    there are strangers, so the locked one is among them. None: as many alive as
+    strangers, so a lapse cannot be attributed (the command watchdog guards then).
+    """
+    if locked is None:
+        return None
+    if alive_count <= 0 or locked not in leased:
+        return False
+    if alive_count > len(leased - {locked}):
+        return True
+    return None

@@ -188,6 +188,10 @@ SCHEMA: tuple[ParamSpec, ...] = (
       0.1, 3600),
     S('graph.discovery_timeout_s', float, 30.0, 's',
       'wall time to wait for the other nodes at start-up', ASSUMED, 0.1, 3600),
+    S('graph.target_source', str, '', '-',
+      "the one node (in the loop's namespace) whose controller/target_request the controller "
+      'obeys (its first DDS writer, locked); empty: no run-time target change is accepted',
+      '-'),
     S('graph.expect_recorder', bool, False, '-',
       "loop nodes wait for the recorder's readers before starting (set by fluid-ros launch)",
       '-'),

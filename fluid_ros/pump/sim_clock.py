@@ -1,0 +1,87 @@
+"""Which sim-clock readings a node may follow (no ROS here).
+
+Sim time is the patient's: it publishes ``/<loop>/clock`` and every other node of the loop
+follows it (``use_sim_time``). The pump integrates delivered volume over that clock and the
+controller numbers its periods by it, so a clock that jumps is a dose. The writer of the
+clock is locked like the pump's command writer (``authority.CommandAuthority``, in the
+nodes); this module judges the *readings* of the locked writer, the second line of defence:
+
+* never non-finite, never negative, never backwards (a reading below the last accepted one);
+* lockstep: at most one control period Δ per reading (the patient publishes t_k = kΔ once
+  per step, and the end of the session);
+* paced: sim time may not run ahead of ``real_time_factor`` × the wall time elapsed since
+  the first accepted reading, by more than ``tolerance`` (relative) plus ``slack_s`` of wall
+  time (delivery jitter: two readings may arrive in one burst).
+
+A refused reading leaves the node's sim time where it was; what the node then does (the
+pump: its safe state) is the node's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# paced: how far sim time may run ahead of real_time_factor × wall time (relative), and the
+# wall-time slack for readings delivered late or in a burst [s]
+PACED_TOLERANCE = 0.5
+PACED_SLACK_S = 1.0
+EPS_S = 1e-6               # rounding of a reading to whole nanoseconds, and float error [s]
+
+
+@dataclass
+class ClockGuard:
+    """The progression checks on one node's clock readings.
+
+    ``mode``: ``lockstep`` or ``paced``; ``period_s``: the control period Δ [s];
+    ``real_time_factor``: paced sim seconds per wall second.
+    """
+
+    mode: str
+    period_s: float
+    real_time_factor: float = 1.0
+    tolerance: float = PACED_TOLERANCE
+    slack_s: float = PACED_SLACK_S
+
+    def __post_init__(self) -> None:
+        if self.mode not in ('lockstep', 'paced'):
+            raise ValueError(f'clock guard: mode {self.mode!r} is not lockstep or paced')
+        if not (self.period_s > 0 and self.real_time_factor > 0):
+            raise ValueError('clock guard: the period and the real-time factor must be > 0')
+        self.last_s: float | None = None           # the last accepted reading [s]
+        self._anchor: tuple[float, float] | None = None   # paced: (sim s, wall s) of the first
+
+    def admit(self, t_s: float, wall_s: float) -> str | None:
+        """Accept the reading ``t_s`` [sim s] received at ``wall_s`` [steady s], or say why not."""
+        if not (math.isfinite(t_s) and t_s >= 0.0):
+            return f'impossible clock reading {t_s!r} s'
+        last = self.last_s
+        if last is not None and t_s < last - EPS_S:
+            return f'clock ran backwards from {last:.6g} s to {t_s:.6g} s'
+        if self.mode == 'lockstep':
+            step = t_s - (0.0 if last is None else last)
+            if step > self.period_s + EPS_S:
+                return (f'clock jumped {step:.6g} s to {t_s:.6g} s (lockstep: at most one '
+                        f'period, {self.period_s:g} s, per reading)')
+        else:
+            if self._anchor is None:
+                self._anchor = (t_s, wall_s)
+            t0, w0 = self._anchor
+            allowed = self.real_time_factor * (max(0.0, wall_s - w0) * (1.0 + self.tolerance)
+                                               + self.slack_s)
+            if t_s - t0 > allowed + EPS_S:
+                return (f'clock ran ahead: {t_s - t0:.6g} sim-s in {wall_s - w0:.3f} wall-s '
+                        f'(paced ×{self.real_time_factor:g} allows {allowed:.6g})')
+        self.last_s = t_s
+        return None
+
+
+def credit_min(sim_dt_min: float, wall_dt_s: float, real_time_factor: float,
+               tolerance: float = PACED_TOLERANCE) -> float:
+    """paced: the sim minutes a pump may credit delivery for, whatever its clock says.
+
+    Bounded by the wall time that really passed (× ``real_time_factor``, with the clock's
+    tolerance): a clock that jumps cannot make volume that was not pumped.
+    """
+    bound = max(0.0, wall_dt_s) * real_time_factor * (1.0 + tolerance) / 60.0
+    return min(max(0.0, sim_dt_min), bound)
