@@ -91,11 +91,13 @@ def attacked_lockstep(tmp_path: Path, payload: float, reference: dict,
             recorder_crashes += 1
             assert recorder_crashes < 2, log
             continue
-        assert rc == 0, log
         got = json.loads((out / 'summary.json').read_text())['controllers']['rhc']
         assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.01)
         assert got['final_bv_ml'] == pytest.approx(reference['final_bv_ml'], abs=5.0)
-        if authority_alarms(out / 'rhc' / 'bag'):
+        # an attack seen is a failed launch (the pump's intrusion status), none a clean one
+        alarms = authority_alarms(out / 'rhc' / 'bag')
+        assert_attack_fails_the_launch(rc, log, bool(alarms))
+        if alarms:
             return out, sent
     raise AssertionError('the pump never judged the attack in 3 attempts')
 
@@ -104,8 +106,16 @@ def _only_a_native_recorder_crash(log: str) -> bool:
     failed = [line for line in log.splitlines() if 'fluid-ros launch: FAILED' in line]
     crash = [line for line in failed if '/recorder: exit status -' in line]
     rest = [line for line in failed if line not in crash and 'no usable recording' not in line
-            and 'incomplete recording' not in line]
+            and 'incomplete recording' not in line and 'exit status 4' not in line]
     return bool(crash) and not rest
+
+
+def assert_attack_fails_the_launch(rc: int, log: str, seen: bool, node: str = 'pump') -> None:
+    """Seen: the launch failed, naming the node's intrusion status. Unseen: a clean run."""
+    if seen:
+        assert rc != 0 and f'/{node}: exit status 4 (it refused an intrusion' in log, log
+    else:
+        assert rc == 0, log
 
 
 def authority_alarms(bag_dir: Path) -> list[str]:
@@ -165,9 +175,10 @@ def paced_run(tmp_path: Path, d: int, rate: float, duration_min: float, period_m
         proc = launch(args, d)
         log = proc.communicate(timeout=duration_min * 60 / rate + 120)[0]
         rc = proc.returncode
+        assert rc == 0, log
     else:
         rc, log, _, reached = run_under_attack(d, args, *attack)
-    assert rc == 0, log
+        assert_attack_fails_the_launch(rc, log, bool(authority_alarms(out / ctrl / 'bag')))
     summary = json.loads((out / 'summary.json').read_text())['controllers'][ctrl]
     return summary, records.from_bag(out / ctrl / 'bag')[ctrl], log, reached
 

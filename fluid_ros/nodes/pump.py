@@ -446,6 +446,9 @@ class PumpNode(c.FluidNode, LifecycleNode):
             close = getattr(self.backend, 'close', None)
             if close is not None:
                 close()
+            # on stdout (no ROS here): the log's record that the device was told to stop
+            print(f'pump: stopped on shutdown ({self.backend.name} backend): 0 mL/min',
+                  flush=True)
 
 
 def main(args: list[str] | None = None) -> int:
