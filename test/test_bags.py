@@ -547,13 +547,14 @@ def test_compare_diffs_the_typed_records_field_by_field():
 
 # Every writer of a loop's own nodes (nodes/patient.py, pump.py, controller.py), written out:
 # node → [(topic, is a record (Float64MultiArray))].
-LOOP_WRITERS = {
-    'patient': [('patient/blood_volume', False), ('patient/blood_volume_true', False),
-                ('patient/hemorrhage_rate', False), ('patient/step', True),
-                ('patient/session_end', True)],
-    'pump': [('pump/infusion_rate', False), ('pump/infused_volume', False)],
-    'controller': [('infusion_rate/command', False), ('controller/plan', True),
-                   ('controller/estimate', True), ('controller/decision', True)],
+LOOP_WRITERS = {           # node: (topic, type) of every loop topic it writes
+    'patient': [('patient/blood_volume', 'F'), ('patient/blood_volume_true', 'F'),
+                ('patient/hemorrhage_rate', 'F'), ('patient/step', 'A'),
+                ('patient/session_end', 'A')],
+    'pump': [('pump/infusion_rate', 'F'), ('pump/infused_volume', 'F')],
+    'controller': [('infusion_rate/command', 'F'), ('controller/plan', 'A'),
+                   ('controller/estimate', 'A'), ('controller/decision', 'A'),
+                   ('controller/target_ack', 'S')],
 }
 
 
@@ -568,7 +569,7 @@ def test_the_recorder_arms_only_once_every_loop_writer_is_matched(tmp_path, late
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from std_msgs.msg import Float64, Float64MultiArray
+    from std_msgs.msg import Float64, Float64MultiArray, String
 
     from fluid_ros.nodes import common as c
     d = fresh_domain()
@@ -582,11 +583,13 @@ def test_the_recorder_arms_only_once_every_loop_writer_is_matched(tmp_path, late
                 peers[name] = rclpy.create_node(name, namespace='/t', context=patient.context)
                 ex.add_node(peers[name])
 
+            types = {'F': Float64, 'A': Float64MultiArray, 'S': String}
+
             def writers(only_late: bool) -> list:
                 return [peers[name].create_publisher(
-                    Float64MultiArray if record else Float64, topic,
+                    types[kind], topic,
                     c.QOS_COMMAND if topic == 'infusion_rate/command' else c.QOS_DATA)
-                    for name, ts in LOOP_WRITERS.items() for topic, record in ts
+                    for name, ts in LOOP_WRITERS.items() for topic, kind in ts
                     if (topic == late) == only_late]
 
             def armed() -> bool:

@@ -61,6 +61,9 @@ from fluid_ros.run import schema
 # nodes (each topic's own: DDS discovers each writer on its own, nodes/recorder.py); and
 # with a recorder, each link waits until its own writers have matched the recorder's
 # readers too (``FluidNode.recorder_matched``: the two ends of a match are separate).
+# With sim time, the pump and the controller also wait until the patient's clock writer is
+# named and matched (``Guarded.clock_ready``): its readings are followed from that one
+# writer only, and one from a writer not yet named is held.
 
 # Topic contract (msg_docs/topics.md), from the one table in fluid_ros.graph.
 MEASURED_BV, TRUE_BV, HEMORRHAGE = graph.MEASURED_BV, graph.TRUE_BV, graph.HEMORRHAGE
@@ -276,6 +279,9 @@ class Guarded:
     def seal(self) -> None:
         """From now on every parameter change is refused (common.run: before spinning)."""
         self._sealed = True
+        heartbeat = getattr(self, '_heartbeat', None)
+        if heartbeat is not None:
+            heartbeat()        # the first status at once: a node may live less than a period
 
     def refuse_parameter_changes(self, changes: list[Parameter]) -> SetParametersResult:
         what = ', '.join(f'{p.name}={p.value!r}' for p in changes)
@@ -306,6 +312,19 @@ class Guarded:
         self.clock_input = GuardedInput(self, ClockMsg, CLOCK, graph.PATIENT, self._on_clock,
                                         QOS_DATA, 'clock authority')
         self.create_timer(0.05, self.clock_input.tick, clock=STEADY)
+
+    def clock_ready(self) -> bool:
+        """Whether the patient's clock writer is named and matched (True without sim time).
+
+        A link of the start-up chain (pump, controller): a clock reading from a writer the
+        graph has not named yet is held, so a node that started before would act on no
+        sim time at first.
+        """
+        if self.clock_input is None:
+            return True
+        ns = self.get_namespace()
+        return self.clock_input.sub.get_publisher_count() > 0 and any(
+            w.node_name == graph.PATIENT and w.namespace == ns for w in writers(self, CLOCK))
 
     def _on_clock(self, msg: Any, gid: bytes | None) -> None:
         t_s = msg.clock.sec + msg.clock.nanosec * 1e-9

@@ -209,7 +209,7 @@ class ControllerNode(c.FluidNode):
         if self.meas_sub is None:           # readiness chain (common.py)
             if (c.peer_matched(self, self.pub_cmd, c.COMMAND, ('pump',))
                     and c.peer_matched(self, self.vol_sub, c.INFUSED, ('pump',))
-                    and self.recorder_matched()):
+                    and self.clock_ready() and self.recorder_matched()):
                 self.arm()
             return
         if self.lockstep:

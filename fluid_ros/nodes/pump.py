@@ -379,7 +379,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
     def tick(self) -> None:
         if self.commands is None:           # readiness chain (common.py)
             if self.active and c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)) \
-                    and self.recorder_matched():
+                    and self.clock_ready() and self.recorder_matched():
                 self.listen_for_commands()
             return
         if not self.active:

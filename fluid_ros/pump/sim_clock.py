@@ -7,11 +7,14 @@ clock is locked like the pump's command writer (``authority.CommandAuthority``, 
 nodes); this module judges the *readings* of the locked writer, the second line of defence:
 
 * never non-finite, never negative, never backwards (a reading below the last accepted one);
-* lockstep: at most one control period Δ per reading (the patient publishes t_k = kΔ once
-  per step, and the end of the session);
 * paced: sim time may not run ahead of ``real_time_factor`` × the wall time elapsed since
   the first accepted reading, by more than ``tolerance`` (relative) plus ``slack_s`` of wall
-  time (delivery jitter: two readings may arrive in one burst).
+  time (delivery jitter: two readings may arrive in one burst). Cumulative, so a reading
+  that is lost on the way (the clock is keep-last) does not matter.
+
+lockstep has no rate bound: sim time advances only when the pump reports a period, and the
+pump accounts per period of the patient's grid (a lost or skipped reading never makes
+volume); a per-reading bound refused honest readings once readings had been lost.
 
 A refused reading leaves the node's sim time where it was; what the node then does (the
 pump: its safe state) is the node's.
@@ -58,12 +61,7 @@ class ClockGuard:
         last = self.last_s
         if last is not None and t_s < last - EPS_S:
             return f'clock ran backwards from {last:.6g} s to {t_s:.6g} s'
-        if self.mode == 'lockstep':
-            step = t_s - (0.0 if last is None else last)
-            if step > self.period_s + EPS_S:
-                return (f'clock jumped {step:.6g} s to {t_s:.6g} s (lockstep: at most one '
-                        f'period, {self.period_s:g} s, per reading)')
-        else:
+        if self.mode == 'paced':
             if self._anchor is None:
                 self._anchor = (t_s, wall_s)
             t0, w0 = self._anchor
