@@ -155,6 +155,18 @@ def peer(node: Any, ex: SingleThreadedExecutor, name: str, namespace: str = '/t'
     return other
 
 
+def clock_writer(patient: Any, namespace: str = '/t') -> Any:
+    """The patient's clock writer, for a probe playing the patient.
+
+    The pump and the controller start only once the patient's clock writer is named and
+    matched (``Guarded.clock_ready``); no reading need be sent (sim time then stays 0).
+    """
+    from rosgraph_msgs.msg import Clock
+
+    from fluid_ros.nodes import common as c
+    return patient.create_publisher(Clock, f'{namespace}/clock', c.QOS_CLOCK)
+
+
 def commander(node: Any, ex: SingleThreadedExecutor, name: str = 'controller',
               namespace: str = '/t', qos: Any = None):
     """A second probe node (in ``node``'s context) publishing pump commands as ``name``.

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from rosutil import (
     Nodes,
+    clock_writer,
     commander,
     env_for,
     fresh_domain,
@@ -290,6 +291,7 @@ def test_pre_session_burst_leaves_the_cap_intact(tmp_path):
     volume, diags = [], []
     try:
         with ros_context(d, 'patient', '/t') as (node, ex):     # the probe plays the patient
+            clock_writer(node)
             node.create_subscription(Float64, '/t/pump/infused_volume',
                                      lambda m: volume.append(m.data), c.QOS_DATA)
             node.create_subscription(Float64, '/t/pump/infusion_rate', lambda m: None,

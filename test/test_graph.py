@@ -14,6 +14,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rosutil import (
     Nodes,
+    clock_writer,
     commander,
     env_for,
     fresh_domain,
@@ -174,6 +175,7 @@ def test_bad_commands_never_leave_pump_limits(tmp_path):
     delivered, volume, diags = [], [], []
     try:
         with ros_context(d, 'patient', '/t') as (node, ex):     # the probe plays the patient
+            clock_writer(node)
             _collect(node, Float64, '/t/pump/infusion_rate', delivered)
             _collect(node, Float64, '/t/pump/infused_volume', volume)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
@@ -228,8 +230,9 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
             _collect(node, Float64, '/t/infusion_rate/command', commands)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
             _collect(node, Float64MultiArray, '/t/controller/decision', decisions)
-            meas = peer(node, ex, 'patient').create_publisher(      # ... and the patient
-                Float64, '/t/patient/blood_volume', c.QOS_DATA)
+            patient = peer(node, ex, 'patient')                     # ... and the patient
+            clock_writer(patient)
+            meas = patient.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
             vol = node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)
             assert spin_until(ex, lambda: meas.get_subscription_count() > 0
                               and vol.get_subscription_count() > 0, 30)
@@ -320,6 +323,7 @@ def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp
     nodes.start('controller', params_file(tmp_path, graph__expect_recorder=True))
     try:
         with ros_context(d, 'pump', '/t') as (pump, ex):
+            clock_writer(peer(pump, ex, 'patient'))
             cmd = pump.create_subscription(Float64, '/t/infusion_rate/command', lambda m: None,
                                            c.QOS_COMMAND)
             pump.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)

@@ -13,6 +13,7 @@ import pytest
 from conftest import fluid_ros_cli
 from rosutil import (
     Nodes,
+    clock_writer,
     commander,
     env_for,
     fresh_domain,
@@ -189,6 +190,7 @@ def test_fuzzed_commands_never_reach_the_pump_outside_limits(tmp_path):
     nodes.start_pump(p)
     try:
         with ros_context(d, 'patient', '/t') as (node, ex):      # the probe plays the patient
+            clock_writer(node)
             node.create_subscription(Float64, '/t/pump/infusion_rate', lambda m: None,
                                      c.QOS_DATA)
             pub = commander(node, ex)                          # ... and the controller
@@ -227,6 +229,7 @@ def test_measured_rate_above_u_max_is_a_fault(tmp_path, accuracy, drift):
     nodes.start_pump(p)
     try:
         with ros_context(d, 'patient', '/t') as (node, ex):     # the probe plays the patient
+            clock_writer(node)
             delivered, diags = watch(node)
             pub = commander(node, ex)                          # ... and the controller
             assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 30), \

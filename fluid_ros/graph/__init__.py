@@ -115,6 +115,7 @@ TARGET = 'controller/target_request'
 TARGET_ACK = 'controller/target_ack'  # every target request's verdict (std_msgs/String)
 DELIVERED = 'pump/infusion_rate'
 INFUSED = 'pump/infused_volume'
+PUMP_STOP = 'pump/stop'               # anyone may stop the pump (std_msgs/String: the reason)
 PLAN = 'controller/plan'
 ESTIMATE = 'controller/estimate'
 STEP = 'patient/step'                 # the run's records (records.py: one field per dimension)
@@ -133,6 +134,7 @@ TOPICS: tuple[Topic, ...] = (
     Topic(TARGET_ACK, STR, "'accepted V mL' / 'refused V mL: reason'", CONTROLLER_NODES),
     Topic(DELIVERED, F64, 'mL/min (delivered)', (PUMP,)),
     Topic(INFUSED, F64, 'mL (cumulative delivered)', (PUMP,)),
+    Topic(PUMP_STOP, STR, 'the reason (a stop request)', ('anyone',)),
     Topic(PLAN, F64A, 'see msg_docs/topics.md', (CONTROLLER_NODE['rhc'],)),
     Topic(ESTIMATE, F64A, 'min, mL, mL/min (msg_docs/topics.md)', CONTROLLER_NODES),
     Topic(STEP, F64A, 'min, mL, mL/min (msg_docs/topics.md)', (PATIENT,)),

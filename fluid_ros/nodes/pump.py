@@ -49,6 +49,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.task import Future
 from std_msgs.msg import Float64, String
 
+from fluid_ros import graph
 from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.nodes import common as c
 from fluid_ros.nodes.supervisor import SupervisorNode
@@ -67,7 +68,7 @@ LIVELINESS_CONFIRM_S = 0.2
 # (common.GuardedInput). Paced, at most one control period of wall time as well: a held
 # command is never older than the controller's next one.
 COMMAND_HOLD_S = c.HOLD_S
-STOP = 'pump/stop'                  # anyone may stop the pump (std_msgs/String: the reason)
+STOP = graph.PUMP_STOP              # anyone may stop the pump (std_msgs/String: the reason)
 STOP_LINGER_S = 0.5                 # after a stop: the 0 report leaves before the process ends
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
@@ -346,8 +347,9 @@ class PumpNode(c.FluidNode, LifecycleNode):
         if verdict is False:
             self.enter_safe_state(LIVELINESS_LOST)
         elif verdict is True:
-            self.diagnose(c.WARN, f"a command writer's liveliness changed {since:.3f} s ago, "
-                          f"not the controller's ({self.alive_count} alive): not acted on")
+            self.diagnose(c.WARN, f"a command writer's liveliness changed {since:.3f} s ago; "
+                          f'the controller is alive ({self.alive_count} alive, '
+                          f'{len(leased) - 1} foreign): not acted on')
         else:
             self.diagnose(c.WARN, f"a command writer's liveliness lapsed, not attributable "
                           f'({len(leased) - 1} foreign writer(s), {self.alive_count} alive): '
