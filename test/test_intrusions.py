@@ -93,6 +93,10 @@ def assert_refused(rc: int, log: str, out: Path, reference: dict, what: str,
                    node: str = 'pump') -> None:
     """The attack changed nothing, was named in an ERROR alarm, and failed the launch."""
     got = summary(out)
+    named = [a for a in alarms(out, node) if 'intrusion refused' in a and what in a]
+    print(f'\n{what}: {got["total_volume_ml"]:.2f} mL against {reference["total_volume_ml"]:.2f}'
+          f' ({100 * (got["total_volume_ml"] / reference["total_volume_ml"] - 1):+.2f} %), '
+          f'exit {rc}; {node}: {named[:1]}')
     assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.03), \
         (got, log)
     assert got['bound_violations'] == 0
@@ -216,12 +220,26 @@ def test_a_target_request_from_a_node_no_launch_configured_is_refused(tmp_path, 
 
 
 def test_the_configured_clinicians_target_is_obeyed_and_acknowledged(tmp_path):
-    attack, acks = target_requests([5200.0, 9000.0])
-    rc, log, out = under_attack(tmp_path, attack, '--set', 'graph.target_source=clinician',
-                                name='clinician')
-    assert acks[0] == 'accepted 5200 mL' and acks[1].startswith('refused 9000.0 mL: outside')
-    assert rc == 0, log                                # an authorised writer is no intrusion
+    """``fluid-ros target`` as the clinician the launch named: each request answered."""
+    from conftest import fluid_ros_cli
+    sent = []
+
+    def attack(node, ex):
+        d = node.context.get_domain_id()
+        sent.append(fluid_ros_cli(['target', '--loop', 'rhc', '--bv', '5200', '9000',
+                                   '--domain-id', str(d)], env_for(d), timeout=60))
+
+    rc, log, out = under_attack(tmp_path, attack, '--set', 'graph.target_source=clinician')
+    r = sent[0]
+    answers = r.stdout.strip().splitlines()
+    assert answers[0] == 'accepted 5200 mL', r.stdout + r.stderr
+    assert answers[1].startswith('refused 9000.0 mL: outside'), r.stdout
+    assert r.returncode == 1                            # one of them was refused
+    assert rc == 0, log                                 # an authorised writer is no intrusion
     assert not any('intrusion' in a for a in alarms(out, 'controller'))
+    acks = [m.msg.data for m in bag.read(out / 'rhc' / 'bag',
+                                         topics={'/rhc/controller/target_ack'})]
+    assert acks == answers                              # and both are on the record
 
 
 def test_a_killed_controllers_safe_state_is_recorded_before_teardown(tmp_path):
@@ -236,6 +254,7 @@ def test_a_killed_controllers_safe_state_is_recorded_before_teardown(tmp_path):
     assert rc != 0, log
     delivered = [m.msg.data for m in bag.read(out / 'rhc' / 'bag',
                                               topics={'/rhc/pump/infusion_rate'})]
+    print(f'\nkilled controller: last reports {delivered[-3:]} mL/min, exit {rc}')
     assert max(delivered) > 0 and delivered[-1] == 0.0, delivered[-5:]
     assert any('controller liveliness lost' in a for a in alarms(out)), alarms(out)
 
@@ -267,13 +286,24 @@ def _is_node(pid: int, role: str, tmp_path: Path) -> bool:
         return False
 
 
-def _launch_processes(launcher_pid: int) -> list[int]:
-    """Every process started for the launcher ``launcher_pid`` (its fork server, its nodes)."""
+def _launch_processes(launcher_pid: int, logs: Path) -> list[int]:
+    """Every process started for a launch.
+
+    Its nodes (their stdout is a log in ``logs``) and whatever carries the launcher's pid in
+    its environment (its fork server).
+    """
     found = []
     for entry in Path('/proc').iterdir():
-        if entry.name.isdigit() and \
-                _environ_of(int(entry.name)).get(orphans.ENV) == str(launcher_pid):
-            found.append(int(entry.name))
+        if not entry.name.isdigit():
+            continue
+        pid = int(entry.name)
+        try:
+            out = os.readlink(f'/proc/{pid}/fd/1')
+        except OSError:
+            out = ''
+        if Path(out).parent == logs or \
+                _environ_of(pid).get(orphans.ENV) == str(launcher_pid):
+            found.append(pid)
     return found
 
 
@@ -287,14 +317,15 @@ def test_no_orphans_when_the_launcher_is_killed(tmp_path, spawn):
     with ros_context(d) as (node, ex):
         dose = timed(node, '/rhc/pump/infusion_rate')
         assert spin_until(ex, lambda: any(r > 0 for _, r in dose), 120), 'never dosed'
-    started = _launch_processes(proc.pid)
+    logs = out / 'logs'
+    started = _launch_processes(proc.pid, logs)
     assert len(started) >= 4, started          # patient, controller, pump, recorder (+ server)
     proc.kill()
     proc.communicate()
     deadline = time.monotonic() + 15.0
-    while _launch_processes(proc.pid) and time.monotonic() < deadline:
+    while _launch_processes(proc.pid, logs) and time.monotonic() < deadline:
         time.sleep(0.1)
-    left = _launch_processes(proc.pid)
+    left = _launch_processes(proc.pid, logs)
     assert not left, [_cmdline(p) for p in left]
     pump_log = (out / 'logs' / 'rhc_pump.log').read_text()
     assert 'pump: stopped on shutdown (simulated backend): 0 mL/min' in pump_log, pump_log

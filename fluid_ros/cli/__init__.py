@@ -4,8 +4,9 @@ One module per verb, each with ``HELP``, ``add_arguments(parser)`` and ``run(arg
 ``simulate`` (in-process closed loop), ``ocp`` (one open-loop RBF-Galerkin solve, or a
 convergence study), ``launch`` (the ROS 2 node graph), ``report`` (metrics and figure
 from bags), ``compare`` (two bags), ``redrive`` (a controller open loop on a recorded
-session), ``replay`` (republish a bag), ``bag-recover`` (rescue an unfinished recording)
-and ``trial`` (a virtual-patient cohort). Bad input gives a one-line error on stderr and
+session), ``replay`` (republish a bag), ``bag-recover`` (rescue an unfinished recording),
+``trial`` (a virtual-patient cohort) and ``target`` (a clinician's target request to a
+running loop). Bad input gives a one-line error on stderr and
 exit status 2, never a traceback. The top layer: it may import any other.
 """
 
@@ -22,7 +23,8 @@ from fluid_ros.errors import ParameterError
 # verb → module under fluid_ros.cli (imported when the parser is built: each is small)
 VERBS: dict[str, str] = {'simulate': 'simulate', 'ocp': 'ocp', 'launch': 'launch',
                          'report': 'report', 'compare': 'compare', 'redrive': 'redrive',
-                         'replay': 'replay', 'bag-recover': 'bag_recover', 'trial': 'trial'}
+                         'replay': 'replay', 'bag-recover': 'bag_recover', 'trial': 'trial',
+                         'target': 'target'}
 
 
 def build_parser() -> argparse.ArgumentParser:
