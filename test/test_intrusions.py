@@ -354,3 +354,33 @@ def test_replay_into_a_running_loop_is_refused_and_its_records_are_untouched(tmp
     got = summary(out)
     assert got['steps_recorded'] == round(DURATION_MIN)
     assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.03)
+
+
+def test_a_strangers_records_are_filed_apart_and_never_reach_the_summary(tmp_path, reference):
+    """A stranger's step records and session end on the loop's own topics (a forged run)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from fluid_ros.io import record_schema
+
+    def attack(node, ex):
+        step = node.create_publisher(Float64MultiArray, '/rhc/patient/step', c.QOS_DATA)
+        end = node.create_publisher(Float64MultiArray, '/rhc/patient/session_end', c.QOS_DATA)
+        assert spin_until(ex, lambda: step.get_subscription_count() > 0
+                          and end.get_subscription_count() > 0, 30)
+        spin_until(ex, lambda: False, 1.0)              # the graph names this node meanwhile
+        for k in range(20):
+            step.publish(c.multi_array(*record_schema.step_array(k, 9999.0, 9999.0, 58.0, 0.0)))
+            spin_until(ex, lambda: False, 0.02)
+        end.publish(c.multi_array(*record_schema.end_array(20.0, 9999.0, 1e6, 1.0, 0)))
+        spin_until(ex, lambda: False, 0.5)
+
+    rc, log, out = under_attack(tmp_path, attack)
+    got = summary(out)
+    assert got['steps_recorded'] == round(DURATION_MIN), got
+    assert got['total_volume_ml'] == pytest.approx(reference['total_volume_ml'], rel=0.03)
+    assert got['final_bv_ml'] < 5000.0                  # not the forged 9999 mL
+    foreign = sum(1 for _ in bag.read(out / 'rhc' / 'bag', topics={'/rhc/foreign/patient/step'}))
+    assert foreign == 20
+    rec_log = (out / 'logs' / 'rhc_recorder.log').read_text()
+    assert 'intrusion refused: /rhc/stranger writes on /rhc/patient/step' in rec_log, rec_log
+    assert rc != 0 and 'rhc/recorder: exit status 4 (it refused an intrusion' in log, log

@@ -15,6 +15,13 @@ recorder that is behind (a loaded machine) drains its queue instead of being cut
 launcher. ``/diagnostics`` does not count: it is shared by every loop and each node's 1 Hz
 heartbeat goes on until the launcher stops it, so it was never quiet (every loop waited the
 whole ``DRAIN_MAX_S``).
+
+A loop's recorder files what a stranger writes on the loop's topics apart: a message whose
+writer the graph names as anyone but the topic's loop node (``LOOP_WRITERS``; the true BV:
+the patient) is recorded on ``/<ns>/foreign/<topic>`` (kept as evidence, never read as the
+loop's records) and is an intrusion. A writer the graph has not named yet is taken for the
+loop's: the loop's own writers are named before the session starts (the start-up chain),
+a stranger's first messages may slip in before the graph names it.
 """
 
 from __future__ import annotations
@@ -115,11 +122,19 @@ class RecorderNode(c.Guarded, Node):
         self.guard(params_file)
 
     def guard(self, params_file: str) -> None:
-        """Sealed parameters; a loop's recorder follows the loop's clock from its patient only.
+        """Sealed parameters, the patient's clock only, a stranger's messages filed apart.
 
-        Recording a replay (``recorder.wait_for_loop`` false), the replay's /clock is
-        followed, as rclpy does.
+        A loop's recorder follows the loop's clock from its patient only and files what a
+        stranger writes on the loop's topics apart (:meth:`filed_under`). Recording a
+        replay (``recorder.wait_for_loop`` false), the replay's /clock is followed, as rclpy
+        does, and every writer is recorded as it comes.
         """
+        # a loop's topics → the nodes whose messages on them are the loop's
+        self._loop_writers: dict[str, set[str]] = {} if not self.wait_for_loop else {
+            self.resolve_topic_name(t): set(who)
+            for t, who in LOOP_WRITERS + ((c.TRUE_BV, (graph.PATIENT,)),)}
+        self._own: set[bytes] = set()
+        self._foreign: set[bytes] = set()
         self.add_on_set_parameters_callback(
             lambda changes: self.refuse_parameter_changes(changes) if self._sealed
             else SetParametersResult(successful=True))
@@ -144,7 +159,28 @@ class RecorderNode(c.Guarded, Node):
         # holds a reliable writer back rather than losing samples.
         qos.history = HistoryPolicy.KEEP_ALL
         self._subs[rel] = self.create_subscription(
-            cls, name, lambda data, n=name: self.on_message(n, data), qos, raw=True)
+            cls, name, lambda data, info, n=name: self.on_message(self.filed_under(n, info),
+                                                                  data), qos, raw=True)
+
+    def filed_under(self, topic: str, info: dict) -> str:
+        """The topic a message is recorded on: its own, or ``/<ns>/foreign/…`` (a stranger's)."""
+        expected = self._loop_writers.get(topic)
+        gid, _ = c.sender(info)
+        if expected is None or gid is None or gid in self._own:
+            return topic
+        foreign = f"{self.get_namespace().rstrip('/')}/foreign/{topic.split('/', 2)[-1]}"
+        if gid not in self._foreign:
+            w = next((w for w in c.writers(self, topic) if w.gid == gid), None)
+            if w is None or w.node_name == c.UNKNOWN_NODE:
+                return topic                  # not named yet: the loop's (module docstring)
+            if w.node_name in expected and w.namespace == self.get_namespace():
+                self._own.add(gid)
+                return topic
+            self._foreign.add(gid)
+            self._types[foreign] = self._types[topic]
+            self.intrusion(f"{w.namespace.rstrip('/')}/{w.node_name} writes on {topic}: "
+                           f'recorded apart, on {foreign}')
+        return foreign
 
     def arm(self) -> None:
         """Subscribe the true BV once the loop's writers are matched (common.py chain).
