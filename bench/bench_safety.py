@@ -1,6 +1,6 @@
 """Safety latency benchmark: SIGKILL of the controller → the pump's safe state (liveliness).
 
-For each real-time factor, N trials: a loop without recorder (pump, supervisor,
+For each real-time factor, N trials: a loop without recorder (pump with its supervisor,
 controller, patient) paced at that factor, the controller SIGKILLed once the pump delivers,
 at a varied phase; the latency is the pump's own log stamp of "controller liveliness lost"
 minus the kill's wall time. Prints min / median / p90 / max and how many trials were
@@ -55,7 +55,7 @@ def trial(rate: float, phase_s: float) -> float | None:
         domain = graph.random_domain_id()
         env = launcher.ros_env(domain)
         procs = {}
-        for exe in graph.loop_nodes('rhc', record=False):
+        for _, exe in graph.loop_processes('rhc', record=False):
             log = open(tmp / f'{exe}.log', 'w')
             procs[exe] = subprocess.Popen(launcher.node_command(exe, '/t', params), env=env,
                                           stdout=log, stderr=subprocess.STDOUT,

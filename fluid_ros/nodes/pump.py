@@ -42,7 +42,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from lifecycle_msgs.msg import State
+from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -134,7 +134,10 @@ class PumpNode(c.FluidNode, LifecycleNode):
         Only the supervisor, in this process, drives the pump; pump/stop stops it.
         """
         t = req.transition
-        self.intrusion(f'lifecycle transition {t.label or t.id!r} requested over the domain '
+        label = t.label or next((k[len('TRANSITION_'):].lower() for k in dir(Transition)
+                                 if k.startswith('TRANSITION_') and getattr(Transition, k) == t.id
+                                 and not k.startswith('TRANSITION_ON_')), str(t.id))
+        self.intrusion(f'lifecycle transition {label!r} requested over the domain '
                        f"(only the loop's supervisor drives the pump; to stop it: {STOP})")
         res.success = False
         return res

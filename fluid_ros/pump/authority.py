@@ -96,9 +96,11 @@ class CommandAuthority:
                                           f'claim to be {self.who}: none is obeyed')
         for w in writers:
             if w.gid != self.locked and not (self.locked is None and w in expected):
-                alarms += self._alarm(w.gid, 'foreign', f'second publisher on the topic: '
-                                      f"{w.namespace.rstrip('/')}/{w.node_name} "
-                                      f'(only {self.who} is obeyed)')
+                name = f"{w.namespace.rstrip('/')}/{w.node_name}"
+                alarms += self._alarm(w.gid, 'foreign', f'second publisher on the topic: {name} '
+                                      + ('(an impostor: only the locked writer of that name is '
+                                         'obeyed)' if w in expected else
+                                         f'(only {self.who} is obeyed)'))
         return alarms
 
     def check(self, gid: bytes | None, seq: int | None) -> Verdict:
