@@ -55,6 +55,7 @@ LOOP_WRITERS: tuple[tuple[str, tuple[str, ...]], ...] = tuple(
     if t.name != c.TRUE_BV and t.publishers
     and set(t.publishers) <= {graph.PATIENT, graph.PUMP, *graph.CONTROLLER_NODES})
 
+TICK_S = 0.05      # the recorder's tick (arming, draining, flushing) [s]
 DRAIN_S = 0.5      # quiet time on the loop topics after the session end, then finish
 DRAIN_COMPLETE_S = 0.1   # ... or this, once every per-period record is in (complete())
 DRAIN_MAX_S = 3.0  # ... or this long after it, whatever traffic goes on (a rogue's flood)
@@ -111,14 +112,14 @@ class RecorderNode(c.Guarded, Node):
         self.done, self.exit_code = Future(), 0
         self._session_end = self.resolve_topic_name(graph.SESSION_END)
         self.session_ended, self.session_ended_at = False, 0.0
-        self.last_message = time.monotonic()
+        self.arrived, self.quiet_ticks = False, 0       # loop messages taken; quiet ticks (tick)
         self._types: dict[str, str] = {}
         self._subs: dict[str, object] = {}
         for rel, cls in TOPICS:
             if rel != c.TRUE_BV or not self.wait_for_loop:
                 self.subscribe(rel, cls)
         self.armed = not self.wait_for_loop
-        self.create_timer(0.05, self.tick, clock=c.STEADY)
+        self.create_timer(TICK_S, self.tick, clock=c.STEADY)
         self.guard(params_file)
 
     def guard(self, params_file: str) -> None:
@@ -212,7 +213,7 @@ class RecorderNode(c.Guarded, Node):
             self.done.set_result(False)
             return
         if topic != c.DIAGNOSTICS:
-            self.last_message = time.monotonic()
+            self.arrived = True
         if self.wait_for_loop and not self.session_ended and topic == self._session_end:
             self.session_ended, self.session_ended_at = True, time.monotonic()
 
@@ -221,7 +222,13 @@ class RecorderNode(c.Guarded, Node):
         if not self.armed:
             self.arm()
         now = time.monotonic()
-        quiet = now - self.last_message
+        # quiet = ticks in a row with nothing taken in between: time this executor spent
+        # blocked (an fsync in maybe_flush) is not quiet, since nothing could be taken then
+        # (wall time since the last message was, and a recorder that came back from a slow
+        # fsync finished with the last periods still queued: 49 of 60 step records)
+        self.quiet_ticks = 0 if self.arrived else self.quiet_ticks + 1
+        self.arrived = False
+        quiet = self.quiet_ticks * TICK_S
         if self.session_ended and not self.done.done() and (
                 quiet > DRAIN_S or (quiet > DRAIN_COMPLETE_S and self.complete())
                 or now - self.session_ended_at > DRAIN_MAX_S):
