@@ -173,10 +173,14 @@ def commander(node: Any, ex: SingleThreadedExecutor, name: str = 'controller',
 
     With ``name='controller'`` it is the pump's authorised source; anything else is a rogue.
     Uses the command QoS (liveliness lease) unless told otherwise, so it matches the pump.
+    It reads the pump's reports, as a controller does: the pump starts only once its report
+    writers have matched its controller's readers (``PumpNode.reports_matched``).
     """
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
     other = peer(node, ex, name, namespace)
+    for report in ('pump/infusion_rate', 'pump/infused_volume'):   # a controller reads them
+        other.create_subscription(Float64, f'{namespace}/{report}', lambda m: None, c.QOS_DATA)
     return other.create_publisher(Float64, f'{namespace}/infusion_rate/command',
                                   c.QOS_COMMAND if qos is None else qos)

@@ -374,6 +374,18 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.safe_reason = None
         self.apply(rate)
 
+    def reports_matched(self) -> bool:
+        """The rate writer has matched the patient's reader, both report writers the controller's.
+
+        The writers' own view (common.py's chain): a report sent before this writer matched
+        the controller's reader never reaches it, and a lockstep controller that missed its
+        first report waited 1 s for every period after (seen: a 64 s launch).
+        """
+        ctrl = (self.params['pump.command_source'],)
+        return (c.peer_matched(self, self.pub_rate, c.DELIVERED, (graph.PATIENT,))
+                and c.peer_matched(self, self.pub_rate, c.DELIVERED, ctrl)
+                and c.peer_matched(self, self.pub_vol, c.INFUSED, ctrl))
+
     def listen_for_commands(self) -> None:
         """Subscribe the command: from the locked writer of pump.command_source only."""
         self.commands = c.GuardedInput(
@@ -383,8 +395,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
 
     def tick(self) -> None:
         if self.commands is None:           # readiness chain (common.py)
-            if self.active and c.peer_matched(self, self.pub_rate, c.DELIVERED, ('patient',)) \
-                    and self.clock_ready() and self.recorder_matched():
+            if self.active and self.reports_matched() and self.clock_ready() \
+                    and self.recorder_matched():
                 self.listen_for_commands()
             return
         if not self.active:
