@@ -249,7 +249,6 @@ class GuardedInput:
             self.observe()
             self.judge_held()
 
-
     def writer_name(self, gid: bytes | None) -> str:
         """The graph's name for a writer (it may not be discovered yet)."""
         for w in writers(self.node, self.topic):
