@@ -157,6 +157,14 @@ def writers(node: Node, topic: str) -> list[Writer]:
             for i in node.get_publishers_info_by_topic(node.resolve_topic_name(topic))]
 
 
+def writer_name(node: Node, topic: str, gid: bytes | None) -> str:
+    """The graph's name (``/ns/node``) for writer ``gid`` on ``topic``, if it has one yet."""
+    for w in writers(node, topic):
+        if w.gid == gid and w.node_name != UNKNOWN_NODE:
+            return f"{w.namespace.rstrip('/')}/{w.node_name}"
+    return 'not discovered yet'
+
+
 # How long a message from a writer the graph has not named yet is held for its verdict
 # (authority.py) [s, steady clock]: naming lags DDS matching by ~0.1 s, by 1 s and more on
 # a loaded 2-core machine.
@@ -250,11 +258,8 @@ class GuardedInput:
             self.judge_held()
 
     def writer_name(self, gid: bytes | None) -> str:
-        """The graph's name for a writer (it may not be discovered yet)."""
-        for w in writers(self.node, self.topic):
-            if w.gid == gid and w.node_name != UNKNOWN_NODE:
-                return f"{w.namespace.rstrip('/')}/{w.node_name}"
-        return 'not discovered yet'
+        """The graph's name for a writer of this input (:func:`writer_name`)."""
+        return writer_name(self.node, self.topic, gid)
 
     def release(self) -> None:
         """Forget the lock and what is held (e.g. the pump was deactivated)."""

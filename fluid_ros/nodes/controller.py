@@ -118,9 +118,7 @@ class ControllerNode(c.FluidNode):
 
     def on_unauthorised_target(self, msg: Float64, info: dict) -> None:
         """No source configured: every request is a stranger's."""
-        gid, _ = c.sender(info)
-        who = next((f"{w.namespace.rstrip('/')}/{w.node_name}" for w in c.writers(self, c.TARGET)
-                    if w.gid == gid), 'a writer not named yet')
+        who = c.writer_name(self, c.TARGET, c.sender(info)[0])
         why = 'no clinician is configured for this loop (graph.target_source)'
         self.intrusion(f'target request {float(msg.data)!r} mL from {who}: {why}')
         self.ack(float(msg.data), why)

@@ -151,9 +151,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         """An operator's stop: obeyed from anyone (stopping is safe); the run then fails."""
         if self.stopped is not None:
             return
-        gid, _ = c.sender(info)
-        who = next((f"{w.namespace.rstrip('/')}/{w.node_name}" for w in c.writers(self, STOP)
-                    if w.gid == gid), 'a writer not named yet')
+        who = c.writer_name(self, STOP, c.sender(info)[0])
         self.stopped = f'stopped by {who}: {msg.data[:200]!r}'
         self.halt(self.stopped, level=c.ERROR)
         if self.lifecycle_state() == State.PRIMARY_STATE_ACTIVE:
