@@ -502,8 +502,8 @@ def wait_for_patients(g: Graph, timeout_s: float, progress: Progress | None = No
 # A controller that died: how long its pump may take to enter its safe state (liveliness
 # lease + its confirmation, graph.COMMAND_LEASE_S and nodes/pump.py, with margin) and to
 # have that report recorded, before the loop is stopped [s].
-SAFE_STATE_WAIT_S = 3.0
-SAFE_STATE_RECORD_S = 0.5
+SAFE_STATE_WAIT_S = 3.0           # assumed (lease 0.5 + confirmation 0.2, with margin)
+SAFE_STATE_RECORD_S = 0.5         # assumed
 SAFE_STATE_LOG = ('safe state', 'pump stopped')     # the pump's log line of its safe state
 
 

@@ -55,8 +55,8 @@ LOCKSTEP_TICK_S = 0.1
 NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they are
 # paced: the volume the patient accepts from the pump's reports is at most
 # u_max × (sim time since the start) × (1 + this) + VOLUME_SLACK_ML (the report's rounding)
-VOLUME_TOLERANCE = 0.01
-VOLUME_SLACK_ML = 0.1
+VOLUME_TOLERANCE = 0.01    # the pump's stated accuracy (pump.stated_accuracy's default)
+VOLUME_SLACK_ML = 0.1      # the pump's 0.1 mL/min resolution over one minute: assumed
 
 
 class PatientNode(c.FluidNode):

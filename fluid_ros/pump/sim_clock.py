@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 # paced: how far sim time may run ahead of real_time_factor × wall time (relative), and the
 # wall-time slack for readings delivered late or in a burst [s]
-PACED_TOLERANCE = 0.5
-PACED_SLACK_S = 1.0
+PACED_TOLERANCE = 0.5      # assumed (engineering margin, not physiology)
+PACED_SLACK_S = 1.0        # assumed
 EPS_S = 1e-6               # rounding of a reading to whole nanoseconds, and float error [s]
 
 
