@@ -44,6 +44,7 @@
       syringe_diameter_mm: 29.2  # [mm] serial: syringe inside diameter; BD 60 mL plastic syringe (NE-1000 manual table)
       device_safe_mode_s: 10  # [s] serial: the pump's own communication watchdog (SAF), 0 = off; NE-1000 manual
       delivery_tolerance: 0.1  # [-] serial: relative measured-vs-commanded delivery error that counts as a fault; assumed
+      device_time_scale: 1.0  # [-] serial: the device's minutes per wall minute (1: a real pump; a stand-in's --time-scale); paced, graph.real_time_factor must equal it; a real pump runs on wall time
     supervisor:
       resume_after_fault: true  # [-] after a pump fault (pump → inactive), request activate again until the device is healthy; assumed
       activate_timeout_s: 30.0  # [s] wall time to bring the pump to active at start-up before the launch fails; assumed

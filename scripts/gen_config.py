@@ -26,11 +26,13 @@ VARIANTS = {
                      "the long run, so under this cap the 5,000 mL target cannot be held: the\n"
                      "variant exercises the cap, not tracking."),
     'hil-smoke': ({'scenario.name': 'hil-smoke', 'scenario.duration_min': 5.0,
-                   'graph.mode': 'paced', 'graph.real_time_factor': 30.0},
+                   'graph.mode': 'paced', 'graph.real_time_factor': 30.0,
+                   'pump.device_time_scale': 30.0},
                   ['scenario.name', 'scenario.duration_min', 'graph.mode',
-                   'graph.real_time_factor'],
+                   'graph.real_time_factor', 'pump.device_time_scale'],
                   'HIL smoke test: 5 sim-min of the paper scenario, paced at 30x (2 s wall per\n'
-                  'control period), for a run with a pump in the loop:\n'
+                  'control period), for a run with a pump stand-in in the loop, which runs\n'
+                  'at the same 30x (a real pump runs at 1x: pump.device_time_scale 1):\n'
                   '  pump_standin --link /tmp/pump0 --time-scale 30 &\n'
                   '  fluid-ros launch --scenario hil-smoke --controllers rhc --pump serial '
                   '--port /tmp/pump0'),

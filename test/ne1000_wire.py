@@ -44,3 +44,14 @@ def check_reply(frame: bytes) -> str:
     if not (body[:2].isdigit() and body[2] in 'IWSPTUXA'):
         raise ValueError(f'reply without address and status: {frame!r}')
     return body[2]
+
+
+_DIS = re.compile(r'I(\d+\.?\d*|\.\d+)W(\d+\.?\d*|\.\d+)(ML|UL)')
+
+
+def dis_ml(data: str) -> float:
+    """The infused volume of a ``DIS`` reply's data, ``I<infused>W<withdrawn><units>`` [mL]."""
+    m = _DIS.fullmatch(data)
+    if not m:
+        raise ValueError(f'DIS: bad reply data {data!r}')
+    return float(m.group(1)) * (1.0 if m.group(3) == 'ML' else 0.001)

@@ -78,8 +78,9 @@ def wire_rates(log: list[dict]) -> list[float]:
     return rates
 
 
-def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
-    s = standin(tmp_path)
+def hil_smoke(tmp_path: Path, **standin_kw):
+    """hil-smoke through the stand-in at ×30: (launch result, stand-in log, bag directory)."""
+    s = standin(tmp_path, **standin_kw)
     d = fresh_domain()
     try:
         r = fluid_ros_cli(['launch', '--scenario', 'hil-smoke', '--controllers', 'rhc',
@@ -88,38 +89,92 @@ def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
                           env_for(d), timeout=180)
     finally:
         s.close()
+    return r, log_of(tmp_path), tmp_path / 'run' / 'rhc' / 'bag'
+
+
+def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
+    r, log, bag_dir = hil_smoke(tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())['controllers']['rhc']
-    log = log_of(tmp_path)
     rates = wire_rates(log)
     assert rates and max(rates) <= U_MAX
     cmds = [e['cmd'] for e in log if 'cmd' in e]
     assert 'RUN' in cmds and cmds[-1] == 'STP'           # stopped when the pump node exits
     delivered = max(e['volume_ml'] for e in log if 'volume_ml' in e)
     assert delivered > 5.0
-    # Finding: the patient integrated 21.0 mL while the pump delivered 23.9 mL. Now the
-    # summary (Σ the patient's per-period volumes) equals the pump's reported volume at
-    # t_end, read independently from the bag (the recorder's clock) and interpolated
+    # Finding: the stand-in dispensed 30.5 mL, the summary said 21.0: the pump ran on after
+    # the session until the launcher stopped it. Now the session end stops it in the pump
+    # node: after the last RUN comes the session's STP, then the DIS the pump read the
+    # device's volume with, all before the shutdown's STP; nothing runs after it.
     from fluid_ros.io import bag
-    reports = [(m.log_time_ns / 60e9, m.msg.data) for m in bag.read(
-        tmp_path / 'run' / 'rhc' / 'bag', topics={'/rhc/pump/infused_volume'})]
-    # (the recorder's clock is the patient's, which stops at t_end: extrapolate the last two
-    # reports before it — the rate is constant across t_end, no command follows)
-    t_end = 5.0
-    (t0, v0), (t1, v1) = [r for r in reports if r[0] < t_end][-2:]
-    pump_at_end = v1 + (v1 - v0) * (t_end - t1) / (t1 - t0)
-    print(f'HIL volume: summary {summary["total_volume_ml"]:.3f} mL, pump at t_end '
-          f'{pump_at_end:.3f} mL, device total (after the end too) {delivered:.3f} mL')
-    # The bag's stamps are the recorder's sim clock, which the patient advances every 20 ms
-    # of wall time (0.01 sim-min at ×30): this oracle cannot resolve the volume better than
-    # the rate times two clock steps, on top of the 0.1 mL agreement asked for (measured:
-    # 0.04 mL idle; 0.12 mL once with the machine fully loaded).
-    rate = (v1 - v0) / (t1 - t0)
-    clock_step_min = 0.02 * 30.0 / 60.0
-    assert summary['total_volume_ml'] == pytest.approx(
-        pump_at_end, abs=0.1 + 2 * rate * clock_step_min)
-    assert summary['total_volume_ml'] <= delivered + 0.1
+    last_run = max(i for i, e in enumerate(log) if e.get('cmd') == 'RUN')
+    after = [e for e in log[last_run + 1:] if 'cmd' in e]
+    after = after[[e['cmd'] for e in after].index('STP'):]      # polls (DIS) until the stop
+    assert [e['cmd'] for e in after[:2]] == ['STP', 'DIS'], after
+    assert 'RUN' not in [e['cmd'] for e in after] and after[-1]['cmd'] == 'STP'
+    final_dis = wire.dis_ml(after[1]['reply_data'])              # the device's own answer
+    reports = [m for m in bag.read(bag_dir, topics={'/rhc/pump/infused_volume',
+                                                    '/rhc/patient/session_end'})]
+    end = next(m for m in reports if m.topic.endswith('session_end'))
+    last = [m.msg.data for m in reports if m.topic.endswith('infused_volume')][-1]
+    assert last == pytest.approx(final_dis, abs=1e-9)        # recorded: the device's last word
+    # the stop follows the session end: the stand-in's STP after the bag's send time
+    # (both on the wall clock; its latency is measured in bench/bench_hil.py)
+    assert after[0]['wall_s'] * 1e9 >= end.publish_time_ns
+    print(f'HIL volume: summary {summary["total_volume_ml"]:.3f} mL, device after the stop '
+          f'{delivered:.3f} mL, STP {after[0]["wall_s"] - end.publish_time_ns / 1e9:.3f} s '
+          'after the session end')
+    # the summary, the bag and the device agree (the issue: within 0.5 mL)
+    assert summary['total_volume_ml'] == pytest.approx(end.msg.data[2], abs=1e-6)
+    assert delivered == pytest.approx(summary['total_volume_ml'], abs=0.5)
     assert summary['final_bv_ml'] > 3940.0 + 0.5 * summary['total_volume_ml'] / 2.5
+
+
+def test_a_pump_that_delivers_more_than_the_session_recorded_fails_the_launch(tmp_path):
+    # the stand-in's stop comes late: 2 mL more, above the 1 % stated accuracy + 0.1 mL
+    r, log, _ = hil_smoke(tmp_path, faults={'overrun': 2.0})
+    assert r.returncode != 0
+    out = r.stdout + r.stderr
+    assert 'volume mismatch' in out and 'pump' in out, out
+    cmds = [e['cmd'] for e in log if 'cmd' in e]
+    assert cmds[-1] == 'STP'
+
+
+def test_a_serial_pump_paced_faster_than_its_device_is_refused_before_any_command(tmp_path):
+    """Finding: a real pump's clock was the simulation's (time_scale = real_time_factor).
+
+    Paced at 10× against a device at 30× (or a real pump, 1×): refused in one line naming
+    both parameters, by the launcher's pre-flight and by the pump node itself (as ``ros2
+    run`` starts it), before the device hears a single command.
+    """
+    s = standin(tmp_path)
+    d = fresh_domain()
+    try:
+        r = fluid_ros_cli(['launch', '--scenario', 'hil-smoke', '--controllers', 'rhc',
+                           '--pump', 'serial', '--port', str(tmp_path / 'pump0'), '--rate', '10',
+                           '--out', str(tmp_path / 'run'), '--domain-id', str(d)],
+                          env_for(d), timeout=120)
+        f = tmp_path / 'mismatched.yaml'
+        f.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n    pump:\n'
+                     f'      backend: serial\n      port: {tmp_path / "pump0"}\n'
+                     '    graph:\n      mode: paced\n      real_time_factor: 10.0\n')
+        nodes = Nodes(tmp_path, d)
+        nodes.start_pump(f)
+        try:
+            code = nodes.procs['pump'].wait(60)
+        finally:
+            nodes.stop_all()
+    finally:
+        s.close()
+    assert r.returncode == 2, r.stdout + r.stderr
+    named = [ln for ln in (r.stdout + r.stderr).splitlines()
+             if 'graph.real_time_factor' in ln and 'pump.device_time_scale' in ln]
+    assert len(named) == 1 and '10' in named[0] and '30' in named[0], r.stdout + r.stderr
+    assert code == 2, nodes.log('pump')
+    log = nodes.log('pump').strip()
+    assert len(log.splitlines()) == 1, log
+    assert 'graph.real_time_factor 10 ' in log and 'pump.device_time_scale 1:' in log, log
+    assert [e for e in s.emu.log if 'cmd' in e] == []         # not even the configure's STP
 
 
 FAULTS = {
@@ -137,6 +192,7 @@ def test_injected_fault_is_detected_and_made_safe(tmp_path, kind):
     d = fresh_domain()
     p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=SCALE,
                     pump__backend='serial', pump__port=str(tmp_path / 'pump0'),
+                    pump__device_time_scale=SCALE,
                     scenario__duration_min=30.0)
     nodes = Nodes(tmp_path, d)
     nodes.start_loop(p)
@@ -185,6 +241,7 @@ def test_fuzzed_commands_never_reach_the_pump_outside_limits(tmp_path):
     cap = 30.0
     p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=SCALE,
                     pump__backend='serial', pump__port=str(tmp_path / 'pump0'),
+                    pump__device_time_scale=SCALE,
                     pump__volume_cap_enabled=True, pump__volume_cap_ml=cap)
     nodes = Nodes(tmp_path, d)
     nodes.start_pump(p)
@@ -224,7 +281,8 @@ def test_measured_rate_above_u_max_is_a_fault(tmp_path, accuracy, drift):
     s.emu.faults['drift'] = drift
     d = fresh_domain()
     p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=SCALE,
-                    pump__backend='serial', pump__port=str(tmp_path / 'pump0'))
+                    pump__backend='serial', pump__port=str(tmp_path / 'pump0'),
+                    pump__device_time_scale=SCALE)
     nodes = Nodes(tmp_path, d)
     nodes.start_pump(p)
     try:

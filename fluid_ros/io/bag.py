@@ -326,6 +326,9 @@ class Message:
     log_time_ns: int
     msg: Any
     data: bytes
+    # the writer's send time (DDS source timestamp: Unix ns, the wall clock), as rosbag2
+    # records it; a bag written without it repeats log_time_ns
+    publish_time_ns: int = 0
 
 
 def _decode_errors() -> tuple[type[BaseException], ...]:
@@ -357,7 +360,7 @@ def read(bag: str | Path, topics: set[str] | None = None,
             for schema, channel, message, decoded in reader.iter_decoded_messages(
                     topics=sorted(topics) if topics else None, log_time_order=True):
                 yield Message(channel.topic, schema.name if schema else '', message.log_time,
-                              decoded, message.data)
+                              decoded, message.data, message.publish_time)
     except _decode_errors() as exc:
         raise BagError(f'{path}: unreadable, truncated or corrupted MCAP '
                        f'({type(exc).__name__}: {exc}); an unfinished recording can be '

@@ -12,9 +12,11 @@ releases exactly one control period [t_k, t_k + Δ]. No rate within
 paced: sim time runs at ``graph.real_time_factor`` × wall time; the latest
 delivered rate is integrated exactly between changes; BV is sampled every Δ. The
 patient receives what the pump *reports as dispensed* (``pump/infused_volume``): each
-report's difference from what it has integrated goes in as a bolus, and the session
-ends with the pump's volume at t_end (interpolated between the reports around it), so
-patient, pump and summary agree on the volume (HIL: the device's measured volume).
+report's difference from what it has integrated goes in as a bolus, so patient, pump and
+summary agree on the volume (HIL: the device's measured volume). The session ends the
+moment sim time reaches t_end, with the volume the patient has then received (the last
+report plus the reported rate since); the pump stops on ``patient/session_end`` and checks
+the device's final volume against it (nodes/pump.py).
 
 Per control period it publishes its ``patient/step`` record (t, true/measured BV, the
 rate it integrated over the period, the bleed), and ``patient/session_end`` once: the
@@ -79,8 +81,7 @@ class PatientNode(c.FluidNode):
         self.rate = 0.0                    # delivered rate being integrated [mL/min]
         self.given_ml = 0.0                # volume the patient has received [mL]
         self._given_at_k = 0.0
-        self._reports: list[tuple[float, float]] = []   # paced: (sim min, pump volume mL)
-        self._closing_since: float | None = None         # paced: wall time t_end was reached
+        self._closing = False              # paced: t_end reached, the last period to record
         self.done, self.exit_code = Future(), 0
         self.pub_meas = self.create_publisher(Float64, c.MEASURED_BV, c.QOS_DATA)
         self.pub_true = self.create_publisher(Float64, c.TRUE_BV, c.QOS_DATA)
@@ -148,8 +149,8 @@ class PatientNode(c.FluidNode):
         wall = time.monotonic() - self._started_at if self._started_at is not None else 0.0
         # the volume the patient received: lockstep, the pump's reported rate of every
         # period (its volume report of the last one travels on another topic and may not
-        # be in yet: it was, or was not, counted from run to run); paced, the pump's own
-        # volume at t_end (close_session)
+        # be in yet: it was, or was not, counted from run to run); paced, the pump's last
+        # reported volume plus its reported rate since, to t_end
         self.pub_end.publish(c.multi_array(*record_schema.end_array(t, self.body.bv_ml,
                                                               self.given_ml, wall, code)))
         if code:
@@ -210,9 +211,7 @@ class PatientNode(c.FluidNode):
             # The patient receives what the pump reports as dispensed: the rate it
             # integrates lags the pump's measurement, so the difference goes in as a bolus
             # (x += B·ΔV, eq. 7's input) and patient, pump and summary agree on the volume.
-            self._reports.append((self.sim_elapsed_min(), v))
-            del self._reports[:-8]
-            if self._closing_since is None:
+            if not self._closing:
                 self.advance_to_now()
                 self.receive(v)
 
@@ -222,25 +221,6 @@ class PatientNode(c.FluidNode):
         if delta != 0.0:
             self.body.x = self.body.x + self.body.model.B * delta
             self.given_ml = volume_ml
-
-    def close_session(self) -> bool:
-        """paced, at t_end: take the pump's volume at t_end from the reports around it.
-
-        True when the last period can be recorded: a report after t_end came (the volume
-        is interpolated between it and the one before, the rate being constant across
-        t_end: no command follows the last instant), or 2 s of wall time passed.
-        """
-        t_end = self.n_steps * self.h_min
-        after = [(t, v) for t, v in self._reports if t >= t_end]
-        before = [(t, v) for t, v in self._reports if t < t_end]
-        if not after and time.monotonic() - self._closing_since < 2.0:
-            return False
-        if after and before:
-            (t0, v0), (t1, v1) = before[-1], after[0]
-            self.receive(v0 + (v1 - v0) * (t_end - t0) / (t1 - t0))
-        elif before:
-            self.receive(before[-1][1])
-        return True
 
     def on_delivered(self, msg: Float64, gid: bytes | None = None) -> None:
         r = float(msg.data)
@@ -278,15 +258,15 @@ class PatientNode(c.FluidNode):
     def advance_to_now(self) -> None:
         """paced: integrate to the current sim time, sampling at control instants.
 
-        The last period is recorded only once the pump's volume at t_end is known
-        (``close_session``), so the record holds what the pump delivered in it.
+        At t_end it stops (``_closing``): the tick records the last period and ends the
+        session at once, so that the pump stops at t_end (its delivery after that is no
+        part of the session).
         """
         target = self.sim_now_min()
         while self.k < self.n_steps and (self.k + 1) * self.h_min <= target + 1e-12:
             self.advance(self.rate, (self.k + 1) * self.h_min - self.body.t_min)
             if self.k + 1 == self.n_steps:
-                if self._closing_since is None:
-                    self._closing_since = time.monotonic()
+                self._closing = True
                 break
             self.record_step()
             self.k += 1
@@ -327,7 +307,7 @@ class PatientNode(c.FluidNode):
                 self.finish(c.EXIT_FAULT)
         else:
             self.advance_to_now()
-            if self._closing_since is not None and self.close_session():
+            if self._closing:
                 self.record_step()
                 self.k += 1
                 self.finish()

@@ -19,6 +19,13 @@ an intrusion. Sim time is the patient's only (``common.Guarded``); a reading tha
 its checks puts the pump in its safe state, and paced delivery is never credited for more
 sim time than the wall time that passed allows (``sim_clock.credit_min``).
 
+Session end (the patient's ``patient/session_end``, from the loop's patient only): the pump
+stops at once, in this node (serial: STP, then the device's dispensed volume is read), and
+reports 0 and its last ``pump/infused_volume``; it then refuses commands and activation for
+the rest of the run. If that volume differs from the session's (the record's ``infused_ml``)
+by more than ``pump.stated_accuracy`` × the volume + ``VOLUME_SLACK_ML``, an ERROR names both
+and the process's status is 3, so the launch fails.
+
 Stop (anyone, always: stopping is safe): a ``std_msgs/String`` on ``pump/stop`` (the reason)
 stops the pump for the rest of the run, reports 0 and ends the process with status 3, so
 the launch fails; SIGINT/SIGTERM stop it too. Nothing outside the process starts it.
@@ -47,10 +54,11 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 from fluid_ros import graph
 from fluid_ros.graph import COMMAND_LEASE_S
+from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
 from fluid_ros.nodes.supervisor import SupervisorNode
 from fluid_ros.pump import ne1000 as ne
@@ -71,6 +79,10 @@ COMMAND_HOLD_S = c.HOLD_S
 STOP = graph.PUMP_STOP              # anyone may stop the pump (std_msgs/String: the reason)
 STOP_LINGER_S = 0.5                 # after a stop: the 0 report leaves before the process ends
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+# The device's volume after the session's stop may differ from the session's by the pump's
+# stated accuracy × the volume plus this: the 0.1 mL/min rate resolution over one minute
+# (the same slack as the patient's, nodes/patient.py): assumed.
+VOLUME_SLACK_ML = 0.1
 
 
 class PumpNode(c.FluidNode, LifecycleNode):
@@ -98,6 +110,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.alive_count = 0                # the command reader's alive writers (DDS)
         self.safe_reason: str | None = None  # set while in the safe state
         self.stopped: str | None = None     # why the pump was stopped for good (pump/stop)
+        self.session_over: str | None = None    # set once the patient ended the session
         self.commanded_once = False
         self.hold_s = COMMAND_HOLD_S if self.lockstep else min(
             COMMAND_HOLD_S, self.h_min * 60.0 / p['graph.real_time_factor'])
@@ -109,6 +122,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.pub_rate = self.create_publisher(Float64, c.DELIVERED, c.QOS_DATA)
         self.pub_vol = self.create_publisher(Float64, c.INFUSED, c.QOS_DATA)
         self.create_subscription(String, STOP, self.on_stop, c.QOS_DATA)
+        self.session_end = c.GuardedInput(self, Float64MultiArray, c.SESSION_END, graph.PATIENT,
+                                          self.on_session_end, c.QOS_DATA, 'session authority')
         # the lifecycle's services, closed to the domain: a request is refused as an intrusion
         self.create_service(ChangeState, '~/change_state', self.on_change_state)
         self.create_service(GetState, '~/get_state', self.on_get_state)
@@ -120,6 +135,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
         values = {'rate_ml_min': f'{self.rate:g}', 'faults': self.faults}
         if self.safe_reason is not None:
             return c.ERROR, f'safe state: {self.safe_reason}', values
+        if self.session_over is not None:
+            return c.OK, f'{self.session_over}: stopped', values
         return c.OK, 'active' if self.active else 'inactive', values
 
     # ----- lifecycle (the supervisor's, in this process) -----
@@ -160,6 +177,46 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.steady_timer(STOP_LINGER_S,
                           lambda: self.done.done() or self.done.set_result(False))
 
+    def on_session_end(self, msg: Float64MultiArray, gid: bytes | None) -> None:
+        """The patient ended the session: stop now, read the device, compare the volumes."""
+        if self.session_over is not None:
+            return
+        try:
+            rec = record_schema.parse_array([d.label for d in msg.layout.dim], msg.data,
+                                            record_schema.END_FIELDS)
+        except ValueError as exc:
+            self.diagnose(c.ERROR, f'malformed session end ({exc}): stopping all the same')
+            rec = {}
+        self.session_over = f"session ended at t={rec.get('t_min', float('nan')):g} min"
+        if self.backend is not None and not self.lockstep and not self.serial:
+            self.integrate()            # the volume delivered up to the stop
+        self.halt(self.session_over, level=c.OK, report=False)
+        device_ml = self.read_volume()
+        self.publish_report(0.0)        # the last pump/infused_volume: the device's
+        session_ml = rec.get('infused_ml')
+        if session_ml is None or device_ml is None:
+            return
+        tol = self.params['pump.stated_accuracy'] * max(device_ml, session_ml) + VOLUME_SLACK_ML
+        if abs(device_ml - session_ml) > tol:
+            self.diagnose(c.ERROR, f'volume mismatch: the pump delivered {device_ml:.3f} mL, '
+                          f'the session recorded {session_ml:.3f} mL (tolerance {tol:.3f} mL: '
+                          'pump.stated_accuracy × volume + slack)')
+            self.exit_code = max(self.exit_code, c.EXIT_FAULT)
+        else:
+            self.get_logger().info(f'session volume: pump {device_ml:.3f} mL, session '
+                                   f'{session_ml:.3f} mL (tolerance {tol:.3f} mL)')
+
+    def read_volume(self) -> float | None:
+        """The volume delivered so far [mL]: serial, the device's own (DIS); None if unread."""
+        if self.serial and self.backend is not None:
+            try:
+                self.safety.infused_ml = max(self.safety.infused_ml,
+                                             self.backend.read_volume_ml())
+            except ne.ProtocolError as exc:
+                self.diagnose(c.ERROR, f'cannot read the volume after the stop: {exc}')
+                return None
+        return self.safety.infused_ml
+
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.params
         if not self.serial:
@@ -171,7 +228,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
             p['pump.syringe_diameter_mm'], p['pump.device_safe_mode_s'],
             p['pump.u_max_ml_min'], delivery_tolerance=p['pump.delivery_tolerance'],
             window_s=3.0 * p['pump.poll_period_s'],        # rate = volume slope over 3 polls
-            time_scale=p['graph.real_time_factor'])
+            time_scale=p['pump.device_time_scale'])
         try:
             self.backend.open()
         except ne.ProtocolError as exc:
@@ -184,7 +241,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         return OK_
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if self.backend is None or self.stopped is not None:
+        if self.backend is None or self.stopped is not None or self.session_over is not None:
             return FAIL
         if self.serial:
             try:
@@ -219,8 +276,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         return self.on_cleanup(state)
 
-    def halt(self, why: str, level: bytes = c.WARN) -> None:
-        """Stop delivering and ignore commands until the next activation."""
+    def halt(self, why: str, level: bytes = c.WARN, report: bool = True) -> None:
+        """Stop delivering and ignore commands until the next activation (and report 0)."""
         self.active = False
         if self.commands is not None:
             self.commands.release()         # a pending command dies with the activation
@@ -230,7 +287,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
             except ne.ProtocolError:
                 self.backend.stop()
         self.rate = 0.0
-        self.publish_report(0.0)
+        if report:
+            self.publish_report(0.0)
         self.diagnose(level, f'{why}: pump stopped, commands ignored until activated')
 
     # ----- helpers -----
@@ -392,6 +450,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
             event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
 
     def tick(self) -> None:
+        self.session_end.tick()
         if self.commands is None:           # readiness chain (common.py)
             if self.active and self.reports_matched() and self.clock_ready() \
                     and self.recorder_matched():
@@ -440,7 +499,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.safety.infused_ml = max(self.safety.infused_ml, reading.volume_ml)
         # the cap, checked against the measured volume one poll ahead
         period_min = self.params['pump.poll_period_s'] / 60.0 * max(
-            1.0, self.params['graph.real_time_factor'])
+            1.0, self.params['pump.device_time_scale'])
         if self.rate > 0 and self.safety.cap_rate(self.rate, period_min) < self.rate:
             self.diagnose(c.WARN, 'volume cap reached: stopping the pump')
             self.apply(0.0)

@@ -160,8 +160,8 @@ class RecorderNode(c.Guarded, Node):
         # holds a reliable writer back rather than losing samples.
         qos.history = HistoryPolicy.KEEP_ALL
         self._subs[rel] = self.create_subscription(
-            cls, name, lambda data, info, n=name: self.on_message(self.filed_under(n, info),
-                                                                  data), qos, raw=True)
+            cls, name, lambda data, info, n=name: self.on_message(
+                self.filed_under(n, info), data, info.get('source_timestamp')), qos, raw=True)
 
     def filed_under(self, topic: str, info: dict) -> str:
         """The topic a message is recorded on: its own, or ``/<ns>/foreign/…`` (a stranger's)."""
@@ -196,7 +196,12 @@ class RecorderNode(c.Guarded, Node):
             self.subscribe(c.TRUE_BV, Float64)
             self.armed = True
 
-    def on_message(self, topic: str, data: bytes) -> None:
+    def on_message(self, topic: str, data: bytes, sent_ns: int | None = None) -> None:
+        """Record one message: log time the loop's sim clock, publish time its send time.
+
+        The send time is the writer's wall clock (the DDS source timestamp), as rosbag2
+        records it.
+        """
         if self.done.done():
             return
         if topic not in self.writer.topics:
@@ -206,7 +211,7 @@ class RecorderNode(c.Guarded, Node):
             self.writer.add_topic(topic, self._types[topic], qos, thash)
         t = self.get_clock().now().nanoseconds
         try:
-            self.writer.write(topic, data, t)
+            self.writer.write(topic, data, t, sent_ns or None)
         except bag.BagError as exc:                # e.g. disk full: stop cleanly, loudly
             self.get_logger().fatal(str(exc))
             self.exit_code = c.EXIT_FAULT

@@ -48,9 +48,10 @@ class SerialPumpBackend(PumpBackend):
         self.device_safe_mode_s = int(device_safe_mode_s)
         self.max_rate_ml_min = max_rate_ml_min
         self.window_s, self.delivery_tolerance = window_s, delivery_tolerance
-        # device minutes per wall minute: 1 on a bench; a stand-in emulating a paced sim
-        # runs faster (pump_standin --time-scale). All driver timing is on its own steady
-        # clock, so measured rates never depend on when /clock messages were processed.
+        # device minutes per wall minute (pump.device_time_scale): 1 for a real pump, which
+        # runs on wall time; only a stand-in runs faster (pump_standin --time-scale). Never
+        # the simulation's pace: all driver timing is on its own steady clock, so measured
+        # rates never depend on when /clock messages were processed.
         self.time_scale = require_range('time_scale', time_scale, 1e-3, 1e4)
         self._ser = None
         self.commanded = 0.0
@@ -140,6 +141,12 @@ class SerialPumpBackend(PumpBackend):
             self._cmd_hist.append((time.monotonic(), self.commanded))
         self._last_sent = self.commanded
         return True
+
+    def read_volume_ml(self) -> float:
+        """The device's dispensed volume since the first open [mL] (DIS), nothing judged."""
+        vol = ne.parse_dispensed_ml(self.transact('DIS').data)
+        self._last_volume = vol
+        return self.volume_offset_ml + vol
 
     def poll(self) -> Reading:
         """Dispensed volume, measured rate (volume slope over ``window_s``) and status."""

@@ -6,7 +6,8 @@ a fixed accuracy error (default +2 %), a first-order response lag, a maximum rat
 volume accounting, the pump's own safe-mode timeout (``SAF``) — and injects faults
 on request: ``noreply`` (stops answering), ``garble`` (corrupt replies), ``alarm``
 (stall/occlusion), ``disconnect`` (the device disappears, optionally returning after
-some seconds under the same path), ``drift`` (delivery off by a factor). Every
+some seconds under the same path), ``drift`` (delivery off by a factor), ``overrun`` (the
+next stop of a running pump comes late: it dispenses ARG mL more). Every
 command it receives is logged as one JSON line, so a test can prove what was sent.
 
     pump_standin --link /tmp/pump0 --log /tmp/pump0.jsonl [--max-rate 100]
@@ -104,6 +105,8 @@ class Ne1000Emulator:
             else:
                 self.alarm, self.running = None, True
         elif cmd == 'STP':
+            if self.running and 'overrun' in self.faults:    # a late stop: one bolus more
+                self.volume_ml += self.faults.pop('overrun')
             self.running = False
             if 'alarm' not in self.faults:
                 self.alarm = None
@@ -135,6 +138,11 @@ class Ne1000Emulator:
         return reply
 
     def record(self, entry: dict[str, Any]) -> None:
+        """Log one entry, stamped with the wall clock too (``wall_s``, Unix seconds).
+
+        The wall clock is the time base of a bag's publish times: a bench lines the two up.
+        """
+        entry.setdefault('wall_s', round(time.time(), 6))
         self.log.append(entry)
         if self.log_path is not None:
             with open(self.log_path, 'a', encoding='utf-8') as fh:
@@ -218,8 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--accuracy', type=float, default=0.02, help='relative delivery error')
     ap.add_argument('--lag', type=float, default=0.3, help='response time constant [s]')
     ap.add_argument('--fault', action='append', default=[], metavar='KIND@T[:ARG]',
-                    help='noreply|garble|alarm|drift|disconnect at T s (ARG: drift factor, '
-                         'or seconds until a disconnected device returns)')
+                    help='noreply|garble|alarm|drift|disconnect|overrun at T s (ARG: drift '
+                         'factor, seconds until a disconnected device returns, or the mL an '
+                         'overrun dispenses at the next stop)')
     ap.add_argument('--time-scale', type=float, default=1.0,
                     help="emulated seconds per wall second (match a paced sim's rate)")
     args = ap.parse_args(argv)
@@ -233,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in args.fault:
         kind, _, rest = f.partition('@')
         t, _, arg = rest.partition(':')
-        if kind not in ('noreply', 'garble', 'alarm', 'drift', 'disconnect'):
+        if kind not in ('noreply', 'garble', 'alarm', 'drift', 'disconnect', 'overrun'):
             print(f'pump_standin: unknown fault {kind!r}', file=sys.stderr)
             return 2
         schedule.append((float(t), kind, float(arg) if arg else None))

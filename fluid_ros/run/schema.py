@@ -172,6 +172,10 @@ SCHEMA: tuple[ParamSpec, ...] = (
     S('pump.delivery_tolerance', float, 0.10, '-',
       'serial: relative measured-vs-commanded delivery error that counts as a fault', ASSUMED,
       0.001, 1, read_only=True),
+    S('pump.device_time_scale', float, 1.0, '-',
+      "serial: the device's minutes per wall minute (1: a real pump; a stand-in's "
+      '--time-scale); paced, graph.real_time_factor must equal it',
+      'a real pump runs on wall time', 1e-3, 1e4, read_only=True),
     S('supervisor.resume_after_fault', bool, True, '-',
       'after a pump fault (pump → inactive), request activate again until the device is healthy',
       ASSUMED),
@@ -303,6 +307,11 @@ def validate(values: Mapping[str, Any]) -> dict[str, Any]:
         if m['graph.mode'] != 'paced':
             raise ParameterError('pump.backend: serial needs graph.mode paced (real hardware '
                                  'runs on wall time)')
+        rtf, dts = m['graph.real_time_factor'], m['pump.device_time_scale']
+        if abs(rtf - dts) > 1e-9 * max(rtf, dts):
+            raise ParameterError(f'graph.real_time_factor {rtf:g} differs from '
+                                 f'pump.device_time_scale {dts:g}: a real pump cannot be sped up '
+                                 '(paced, they must be equal; 1 for a real pump)')
     if m['graph.mode'] == 'lockstep' and m['pump.response_lag_s'] > 0:
         raise ParameterError('pump.response_lag_s: a lag needs graph.mode paced')
     periods = m['scenario.duration_min'] / m['scenario.control_period_min']
