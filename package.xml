@@ -24,7 +24,20 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-serial</exec_depend>
-  <!-- casadi, mcap, rosbags and foxglove-sdk are not in rosdep's base keys: pip-installed (see README). -->
+  <exec_depend>python3-setuptools</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- rosdep keys whose installer is pip (rosdep/python.yaml): -->
+  <exec_depend>casadi-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- The one list of setup.py's requirements that have no rosdep key (none in ros/rosdistro
+       rosdep/base.yaml or python.yaml, checked 2026-08): rosdep cannot install them, pip
+       does, at the versions setup.py pins. test/test_packaging.py holds this list and
+       setup.py to each other; the README's ROS 2 section points here.
+       pip-only: daqp mcap zstandard threadpoolctl
+       pip-only, extra trial: dask distributed
+       pip-only, extra live: foxglove-sdk
+  -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

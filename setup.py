@@ -52,11 +52,13 @@ setup(
         'rosbags==0.11.9',          # typestore: CDR for bags recorded without rclpy
         'tqdm==4.70.1',             # fluid-ros trial: progress and ETA
         'threadpoolctl==3.8.0',     # single-threaded BLAS in every process (fluid_ros/blas.py)
-        'dask==2026.8.0',           # fluid-ros trial --scheduler: a Dask distributed cluster
-        'distributed==2026.8.0',
-        'foxglove-sdk==0.30.3',     # fluid-ros launch --live: the Foxglove WebSocket server
     ],
+    # Used by one verb each, imported only there (never by a node process at import time:
+    # test_packaging.py); without them that verb says which extra to install.
     extras_require={
+        'trial': ['dask==2026.8.0',           # fluid-ros trial --scheduler: a Dask cluster
+                  'distributed==2026.8.0'],
+        'live': ['foxglove-sdk==0.30.3'],     # fluid-ros launch --live: the Foxglove server
         'ros-wheels': ROS_WHEELS,
         # colcon + ament_package: the test that builds the package the way a ROS 2 user does
         'test': ['pytest>=8', 'ruff==0.17.7', 'control==0.10.2', 'colcon-core==0.21.3',
@@ -64,7 +66,9 @@ setup(
                  'websockets==17.4'],        # the live-view test's Foxglove client
         'bench': ['do-mpc==5.1.2'],
     },
-    zip_safe=True,
+    # not zip-safe: modules open files beside them by Path(__file__) (graph's Fast DDS
+    # profile, the checkout's config/), which a zipped egg does not have
+    zip_safe=False,
     maintainer='fluid_ros developers',
     maintainer_email='dev@fluid-ros.invalid',
     description='ROS 2 testbed for closed-loop fluid resuscitation (RBF-Galerkin RHC vs PID)',

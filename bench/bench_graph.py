@@ -3,7 +3,11 @@
     python bench/bench_graph.py [--reps N]
 
 Everything runs on loopback in a fresh ROS_DOMAIN_ID per run. Printed: medians over
-the repetitions, and the ratio graph / in-process measured in the same invocation.
+the repetitions, and the ratio graph / in-process measured in the same invocation. Paced,
+also the start latency: the wall time the first period lacks delivery (before the first
+command reaches the pump: 1 − delivered/commanded of period 0, from the patient's record),
+against the measurement → command latency of the same runs (test_adversary checks only
+that it is a part of the first period).
 """
 
 from __future__ import annotations
@@ -100,7 +104,8 @@ def watch_everything(port: int, seconds: float) -> int:
 
 
 def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False,
-                  client: bool = True) -> np.ndarray:
+                  client: bool = True) -> tuple[np.ndarray, float]:
+    """Measurement → command latencies [s] of one paced run, and its start latency [s]."""
     from rosutil import ros_context  # the tests' probe (test/rosutil.py)
     from std_msgs.msg import Float64
 
@@ -115,9 +120,10 @@ def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False,
         node.create_subscription(Float64, '/rhc/infusion_rate/command',
                                  lambda m: cmd.append(time.perf_counter()), c.QOS_DATA)
         port = 20000 + d
+        out = tmp / f'paced{d}_{time.monotonic_ns()}'
         proc = subprocess.Popen([sys.executable, '-m', 'fluid_ros.cli', 'launch',
                                  '--controllers', 'rhc', '--mode', 'paced', '--rate', str(rate),
-                                 '--out', str(tmp / f'paced{d}_{time.monotonic_ns()}'),
+                                 '--out', str(out),
                                  '--domain-id', str(d),
                                  '--set', f'scenario.duration_min={minutes}']
                                 + (['--live', '--live-port', str(port)] if live else []),
@@ -143,7 +149,10 @@ def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False,
         before = m[m <= tc]
         if before.size and not any(before[-1] <= t2 < tc for t2 in cmd):
             lat.append(tc - before[-1])
-    return np.array(lat)
+    rec = records.from_bag(out / 'rhc' / 'bag')['rhc']
+    cmd0, got0 = rec.decisions[0]['command_ml_min'], rec.steps[0]['delivered_ml_min']
+    period_wall_s = scenarios.load('paper')['scenario.control_period_min'] * 60.0 / rate
+    return np.array(lat), period_wall_s * (1.0 - got0 / cmd0)
 
 
 def main() -> None:
@@ -199,10 +208,13 @@ def paced_table(tmp: Path, args: argparse.Namespace) -> None:
           'measurement -> command latency; live view off / on (a Foxglove client subscribed '
           'to every channel), interleaved')
     lat: dict[bool, list[np.ndarray]] = {False: [], True: []}
+    start_ms: list[float] = []
     for _ in range(args.reps):
         for on in (False, True):
-            lat[on].append(paced_latency(tmp, args.paced_rate, args.paced_minutes, on,
-                                         not args.no_client) * 1e3)
+            one, start_s = paced_latency(tmp, args.paced_rate, args.paced_minutes, on,
+                                         not args.no_client)
+            lat[on].append(one * 1e3)
+            start_ms.append(start_s * 1e3)
     for on in (False, True):
         a = np.concatenate(lat[on])
         print(f"  live {'on ' if on else 'off'}  n={a.size}: median {np.median(a):.2f} ms, "
@@ -210,6 +222,10 @@ def paced_table(tmp: Path, args: argparse.Namespace) -> None:
               + ' '.join(f'{np.median(x):.2f}' for x in lat[on]))
     ratio = np.median(np.concatenate(lat[True])) / np.median(np.concatenate(lat[False]))
     print(f'  median latency on / off: {ratio:.3f} (target <= 1.10)')
+    base = np.median(np.concatenate(lat[False]))
+    print(f'  start latency (first period without delivery): median {np.median(start_ms):.1f} '
+          f'ms, max {max(start_ms):.1f} ms; {np.median(start_ms) / base:.1f}x the median '
+          'measurement -> command latency')
 
 
 if __name__ == '__main__':

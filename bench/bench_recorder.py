@@ -6,6 +6,12 @@ For each offered rate a fresh recorder records one Float64 topic published from 
 process (reliable, keep-last 100, as the data topics) for S seconds; loss = published −
 recorded. The bag size per simulated hour is measured on an in-process paper run
 recorded in the same invocation (RHC and PID loops).
+
+SIGKILL loss (``--kills N``): a paced loop (×120) with its recorder at the default flush
+period, the recorder SIGKILLed at a varied phase of it; lost = wall seconds from the oldest
+BV sample a probe saw before the kill that the rescued bag lacks, to the kill. Against the
+documented bound (one flush period + its 50 ms timer), as a ratio to the flush period.
+test_bags checks that a kill loses only a tail (the rescued bag is the samples in order).
 """
 
 from __future__ import annotations
@@ -18,12 +24,16 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
 
 from fluid_ros import blas, graph
-from fluid_ros.graph import launcher
+from fluid_ros.graph import domains, launcher
 from fluid_ros.io import bag, run_bag
-from fluid_ros.run import scenarios, sim
+from fluid_ros.run import scenarios, schema, sim
+
+FLUSH_S = 1.0        # the recorder's default flush period (recorder.flush_period_s) [s]
 
 
 def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
@@ -61,11 +71,63 @@ def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
     return sent, got, achieved
 
 
+def kill_loss(tmp: Path, phase: float, rate: float = 120.0) -> float:
+    """One recorder SIGKILL ``phase`` of a flush period into a chunk: wall seconds lost."""
+    from rosutil import ros_context, spin_until, timed  # the tests' probe (test/rosutil.py)
+    vals = schema.validate({'graph.mode': 'paced', 'graph.real_time_factor': rate,
+                            'graph.expect_recorder': True})
+    params = tmp / 'params.yaml'
+    params.write_text(scenarios.render_yaml(vals), encoding='utf-8')
+    out = tmp / 'bag'
+    procs = []
+    with domains.reserve(10, graph.DOMAIN_ID_RANGE[1]) as dom:
+        env = launcher.ros_env(dom.domain_id)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        rec_args = ('-p', f'recorder.output_dir:={out}',
+                    '-p', f'recorder.flush_period_s:={FLUSH_S}')
+        for exe, extra in [('recorder', rec_args)] + [
+                (e, ()) for _, e in graph.loop_processes('rhc', record=False)]:
+            procs.append(subprocess.Popen(launcher.node_command(exe, '/t', params, extra),
+                                          env=env, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.STDOUT, start_new_session=True))
+        try:
+            with ros_context(dom.domain_id, 'bench_probe') as (node, ex):
+                seen = timed(node, '/t/patient/blood_volume')
+                if not spin_until(ex, lambda: len(seen) >= 6, 90):
+                    raise SystemExit('kill loss: the loop never ran')
+                spin_until(ex, lambda: False, phase * FLUSH_S)      # into a chunk
+                t_kill = time.monotonic()
+                procs[0].send_signal(signal.SIGKILL)
+                procs[0].wait(10)
+        finally:
+            for pr in procs[1:]:
+                pr.send_signal(signal.SIGINT)
+            for pr in procs[1:]:
+                try:
+                    pr.wait(10)
+                except subprocess.TimeoutExpired:
+                    pr.kill()
+    r = subprocess.run([sys.executable, '-m', 'fluid_ros.cli', 'bag-recover', str(out),
+                        str(tmp / 'rescued')], capture_output=True, text=True, timeout=120)
+    if r.returncode != 0:
+        raise SystemExit(f'bag-recover failed: {r.stderr}')
+    got = [m.msg.data for m in bag.read(tmp / 'rescued', {'/t/patient/blood_volume'})]
+    values = [v for _, v in seen]
+    # the rescued bag is a prefix of the session; the probe may have joined a little later:
+    # align on the first place the two agree (test_bags checks the prefix itself)
+    start = next((i for i in range(len(got)) if got[i:i + 3] == values[:len(got[i:i + 3])]),
+                 len(got))
+    kept = len(got) - start
+    before_kill = [t for t, _ in seen if t <= t_kill]
+    return t_kill - before_kill[kept] if kept < len(before_kill) else 0.0
+
+
 def main() -> None:
     blas.single_thread()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=3.0)
     ap.add_argument('--rates', default='200,1000,2000,5000')
+    ap.add_argument('--kills', type=int, default=5, help='recorder SIGKILLs (0: none)')
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
@@ -87,6 +149,15 @@ def main() -> None:
             hours = p['scenario.duration_min'] / 60.0
             print(f'Bag size, {c} loop: {size / hours / 1024:.1f} KiB per simulated hour '
                   '(1-min control period, zstd chunks)')
+        if args.kills:
+            flush_s = FLUSH_S
+            lost = []
+            for k in range(args.kills):
+                (tmp / f'kill{k}').mkdir()
+                lost.append(kill_loss(tmp / f'kill{k}', 0.1 + 0.8 * k / max(1, args.kills - 1)))
+            print(f'Recorder SIGKILL (paced x120, flush period {flush_s:g} s), {args.kills} kills:'
+                  f' lost median {np.median(lost):.3f} s, max {max(lost):.3f} s = '
+                  f'{max(lost) / flush_s:.2f}x the flush period (bound {flush_s + 0.05:g} s)')
 
 
 if __name__ == '__main__':

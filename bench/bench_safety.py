@@ -3,10 +3,11 @@
 For each real-time factor, N trials: a loop without recorder (pump with its supervisor,
 controller, patient) paced at that factor, the controller SIGKILLed once the pump delivers,
 at a varied phase; the latency is the pump's own log stamp of "controller liveliness lost"
-minus the kill's wall time. Prints min / median / p90 / max and how many trials were
-within the 1 s target. The test suite keeps functional bounds (every kill caught by
-liveliness ≤ 3 s, median ≤ 1 s); the strict per-trial target lives here, where the
-machine's load is printed next to it. Not a test.
+minus the kill's wall time. Prints min / median / p90 / max, how many trials were within
+the 1 s target, and the median as a multiple of the liveliness lease (the floor: no pump
+can know sooner). The test suite checks the behaviour only (every kill caught by
+liveliness, before the command watchdog: test_adversary); the timing targets live here,
+where the machine's load is printed next to them. Not a test.
 
     python bench/bench_safety.py [--trials 10] [--rates 1,10]
 """
@@ -26,7 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
 
 from fluid_ros import blas, graph
-from fluid_ros.graph import launcher
+from fluid_ros.graph import domains, launcher
 from fluid_ros.run import scenarios, schema
 
 
@@ -49,10 +50,11 @@ def trial(rate: float, phase_s: float) -> float | None:
     from std_msgs.msg import Float64
 
     from fluid_ros.nodes import common as c
-    with tempfile.TemporaryDirectory() as d:
+    with tempfile.TemporaryDirectory() as d, \
+            domains.reserve(10, graph.DOMAIN_ID_RANGE[1]) as reserved:   # this trial's only
         tmp = Path(d)
         params = _params(tmp, rate)
-        domain = graph.random_domain_id()
+        domain = reserved.domain_id
         env = launcher.ros_env(domain)
         procs = {}
         for _, exe in graph.loop_processes('rhc', record=False):
@@ -109,7 +111,8 @@ def main() -> None:
         p90 = ok[min(len(ok) - 1, int(round(0.9 * (len(ok) - 1))))]
         print(f'x{rate:g}: SIGKILL → safe state  min {ok[0]:.3f}  median '
               f'{statistics.median(ok):.3f}  p90 {p90:.3f}  max {ok[-1]:.3f} s; '
-              f'{sum(x <= 1.0 for x in ok)}/{len(got)} within 1 s'
+              f'{sum(x <= 1.0 for x in ok)}/{len(got)} within 1 s; median '
+              f'{statistics.median(ok) / graph.COMMAND_LEASE_S:.2f}x the lease'
               + (f'; {missed} not noticed' if missed else ''))
 
 

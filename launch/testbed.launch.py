@@ -1,8 +1,9 @@
 """ros2 launch fluid_ros testbed.launch.py [scenario:=paper] [rhc:=true] [pid:=true] [live:=false].
 
-Further arguments: ``out:=DIR`` (the bags), ``live_port:=8765``.
+Further arguments: ``out:=DIR`` (the bags), ``live_port:=8765``, ``live_host:=127.0.0.1``.
 
-The same graph as ``fluid-ros launch`` (the node table is ``fluid_ros.graph``): per
+The same graph as ``fluid-ros launch``: both start the nodes of ``fluid_ros.graph.loop_launch``
+(executables, namespaces, remappings, parameters; a test compares the two). Per
 controller one loop (recorder, pump with its supervisor in one process, controller,
 patient) in its own namespace with its own sim clock, all nodes reading
 ``share/fluid_ros/config/<scenario>.yaml``. DDS stays on this machine unless the user
@@ -29,33 +30,33 @@ from launch_ros.substitutions import FindPackageShare
 from fluid_ros import graph
 
 
+def _on(context, name: str) -> bool:
+    return LaunchConfiguration(name).perform(context).lower() in ('true', '1')
+
+
+def _node(spec: graph.NodeLaunch, params_file: str) -> Node:
+    """One node of graph.loop_launch / graph.live_launch: the same as fluid-ros launch's."""
+    return Node(package='fluid_ros', executable=spec.executable,
+                namespace=spec.namespace or None, remappings=list(spec.remappings),
+                parameters=[params_file, dict(spec.parameters)])
+
+
 def _loops(context, *args, **kwargs):
     params = PathJoinSubstitution([FindPackageShare('fluid_ros'), 'config',
-                                   [LaunchConfiguration('scenario'), '.yaml']])
+                                   [LaunchConfiguration('scenario'), '.yaml']]).perform(context)
     out = LaunchConfiguration('out').perform(context)
+    loops = tuple(ns for ns in graph.CONTROLLER_NODE if _on(context, ns))
     actions, patients = [], []
-    for ns in graph.CONTROLLER_NODE:
-        if LaunchConfiguration(ns).perform(context).lower() not in ('true', '1'):
-            continue
-        remap = [(graph.CLOCK, f'/{ns}{graph.CLOCK}')]
-        sim = {'use_sim_time': True}
-        extra = {graph.RECORDER: [{'recorder.output_dir': f'{out}/{ns}/bag',
-                                   'recorder.params_file': params.perform(context)}],
-                 graph.PUMP: [params, {'pump.command_source': graph.CONTROLLER_NODE[ns]}],
-                 graph.PATIENT: [params, {'graph.expect_recorder': True}]}
-        for name, exe in graph.loop_processes(ns, record=True):
-            node = Node(package='fluid_ros', executable=exe, namespace=ns, remappings=remap,
-                        parameters=extra.get(name, [params]) + ([] if name == graph.PATIENT
-                                                                else [sim]))
+    if _on(context, 'live') and loops:         # first: a client sees every loop from its start
+        actions.append(_node(graph.live_launch(
+            loops, LaunchConfiguration('live_host').perform(context),
+            int(LaunchConfiguration('live_port').perform(context))), params))
+    for ns in loops:
+        for spec in graph.loop_launch(ns, True, f'{out}/{ns}/bag', params):
+            node = _node(spec, params)
             actions.append(node)
-            if name == graph.PATIENT:
+            if spec.name == graph.PATIENT:
                 patients.append(node)
-    loops = [ns for ns in graph.CONTROLLER_NODE
-             if LaunchConfiguration(ns).perform(context).lower() in ('true', '1')]
-    if LaunchConfiguration('live').perform(context).lower() in ('true', '1') and loops:
-        actions.append(Node(package='fluid_ros', executable=graph.LIVE, parameters=[
-            params, {'live.loops': loops,
-                     'live.port': int(LaunchConfiguration('live_port').perform(context))}]))
     finished = set()
 
     def on_exit(event, _context):
@@ -80,7 +81,9 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('live', default_value='false',
                               description='serve the loops to Foxglove (msg_docs/live.md)'),
         DeclareLaunchArgument('live_port', default_value='8765',
-                              description='live: WebSocket port on 127.0.0.1'),
+                              description='live: WebSocket port'),
+        DeclareLaunchArgument('live_host', default_value='127.0.0.1',
+                              description='live: address to bind (this machine only)'),
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                    default_value='LOCALHOST')),

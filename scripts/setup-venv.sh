@@ -8,7 +8,7 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 venv="${FLUID_ROS_VENV:-$root/.venv}"
 py="${PYTHON:-python3}"
-extras="test,bench"
+extras="test,bench,trial,live"   # everything: the tests use the trial and live extras too
 if [ -n "${ROS_DISTRO:-}" ] && "$py" -c 'import rclpy' 2>/dev/null; then
   echo "setup-venv: using the ROS 2 $ROS_DISTRO install's rclpy" >&2
   [ -x "$venv/bin/python" ] || "$py" -m venv --system-site-packages "$venv"

@@ -12,6 +12,23 @@ from fluid_ros.run import factory, scenarios
 
 blas.single_thread()        # tests run single-threaded BLAS like everything else
 
+
+@pytest.fixture(autouse=True)
+def _release_the_tests_domains():
+    """Release the ROS domain ids this test reserved (rosutil.fresh_domain) at its end.
+
+    Session and module fixtures are set up before this one, so ids they reserved are older
+    than the mark and stay held. rosutil imports rclpy: it is looked up, never imported, so
+    the core tests run without ROS.
+    """
+    rosutil = sys.modules.get('rosutil')
+    mark = len(rosutil.HELD) if rosutil is not None else 0
+    yield
+    rosutil = sys.modules.get('rosutil')
+    if rosutil is not None:
+        rosutil.release_since(mark)
+
+
 @pytest.fixture(scope='session')
 def paper() -> dict:
     return scenarios.load('paper')
@@ -25,6 +42,20 @@ def paper_noise() -> dict:
 @pytest.fixture(scope='session')
 def model(paper):
     return factory.controller_model(paper)
+
+
+def wait_until(cond, timeout_s: float, poll_s: float = 0.05) -> bool:
+    """Poll ``cond`` until it holds; ``timeout_s`` is only the failure bound. Returns cond().
+
+    For a state no message announces here: a file's line, a socket, the process table.
+    """
+    import time
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() >= deadline:
+            return bool(cond())
+        time.sleep(poll_s)
+    return True
 
 
 def fluid_ros_command() -> list[str]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import random
 import signal
 import subprocess
 import time
@@ -14,24 +13,32 @@ from typing import Any, Callable, Iterator
 from rclpy.executors import SingleThreadedExecutor
 
 from fluid_ros import graph
-from fluid_ros.graph import launcher
+from fluid_ros.graph import domains, launcher
 from fluid_ros.run import scenarios, schema
 
-_used: dict[int, None] = {}      # the domains this run gave out, oldest first
+# The domains this run reserved (fluid_ros/graph/domains.py), oldest first: conftest's
+# autouse fixture releases a test's own at its end; a session or module fixture's (reserved
+# before the test's fixture starts) stay held until the run ends.
+HELD: list[domains.Reservation] = []
+FRESH_TIMEOUT_S = 300.0     # every id held by other suites: wait this long for one [s]
 
 
 def fresh_domain() -> int:
-    """A domain id no other test of this run used (and unlikely for a parallel run).
+    """A ROS domain id reserved on this host until the end of the test that asked for it.
 
-    Once every id of graph.DOMAIN_ID_RANGE (1 on) has been given out, the one given out
-    longest ago, whose test has long ended: the suite starts more than 101 graphs, and
-    waiting for an unused id then looped for ever (seen: a clean-clone run hung).
+    No other test, suite or launch on the host holds it meanwhile (an exclusive lock per id,
+    graph/domains.py); if all are taken, waits until one is free. The old scheme handed out
+    ids least recently used, so two suites on one host could share one.
     """
-    free = [d for d in range(1, graph.DOMAIN_ID_RANGE[1] + 1) if d not in _used]
-    d = random.SystemRandom().choice(free) if free else next(iter(_used))
-    _used.pop(d, None)
-    _used[d] = None
-    return d
+    r = domains.reserve(1, graph.DOMAIN_ID_RANGE[1], timeout_s=FRESH_TIMEOUT_S)
+    HELD.append(r)
+    return r.domain_id
+
+
+def release_since(mark: int) -> None:
+    """Release the reservations made since ``len(HELD)`` was ``mark`` (newest first)."""
+    while len(HELD) > mark:
+        HELD.pop().release()
 
 
 def env_for(domain: int) -> dict[str, str]:
@@ -140,6 +147,66 @@ def spin_until(ex: SingleThreadedExecutor, cond: Callable[[], bool], timeout_s: 
         if cond():
             return True
     return cond()
+
+
+def handshake(ex: SingleThreadedExecutor, pub: Any, msg: Any, answered: Callable[[], bool],
+              timeout_s: float = 30.0, every_s: float = 0.2) -> bool:
+    """Publish ``msg`` every ``every_s`` until ``answered()``: the peer acts on this writer.
+
+    A node obeys a writer only once its ROS graph has named it (common.GuardedInput), which
+    no other event shows; an answer to a harmless first message does.
+    """
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        pub.publish(msg)
+        if spin_until(ex, answered, every_s):
+            return True
+    return answered()
+
+
+def heartbeats(node: Any, status: str) -> list[int]:
+    """Publication stamps [ns, system clock] of a node's heartbeats, e.g. 't/controller: control'.
+
+    The heartbeat is the 1 Hz status with an ``events`` count (nodes/common.py), published by
+    the node's own executor: N of them stamped after an instant prove its executor ran for
+    N − 1 heartbeat periods since, every other timer of it (its start-up checks) included,
+    however loaded the machine. The writer's stamp, not the arrival: /diagnostics is
+    transient-local, and old statuses can arrive late.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from fluid_ros.nodes import common as c
+    out: list[int] = []
+
+    def on_diag(msg: Any, info: Any) -> None:
+        if any(st.name == status and any(kv.key == 'events' for kv in st.values)
+               for st in msg.status):
+            out.append(info['source_timestamp'])
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, c.QOS_DIAG)
+    return out
+
+
+def wait_for_heartbeats(ex: SingleThreadedExecutor, beats: list[int], n: int,
+                        timeout_s: float = 60.0) -> bool:
+    """Spin until ``n`` heartbeats (of :func:`heartbeats`) were published after this call."""
+    since_ns = time.time_ns()
+    return spin_until(ex, lambda: sum(t > since_ns for t in beats) >= n, timeout_s)
+
+
+def call(ex: SingleThreadedExecutor, client: Any, request: Any, attempts: int = 3,
+         timeout_s: float = 20.0) -> Any:
+    """A service's answer to ``request``, sent again if none came within ``timeout_s``.
+
+    ``service_is_ready`` covers the request path only: a reply sent before the server's
+    response writer matched this client is lost, so a silent call is repeated (for the
+    idempotent, refused requests the tests send) instead of waiting a guessed settle time
+    before the first.
+    """
+    for _ in range(attempts):
+        fut = client.call_async(request)
+        if spin_until(ex, fut.done, timeout_s):
+            return fut.result()
+    raise AssertionError(f'no answer from {client.srv_name} in {attempts} calls')
 
 
 def peer(node: Any, ex: SingleThreadedExecutor, name: str, namespace: str = '/t') -> Any:

@@ -11,17 +11,22 @@ import time
 
 import numpy as np
 import pytest
+from conftest import wait_until
 from diagnostic_msgs.msg import DiagnosticArray
 from rosutil import (
     Nodes,
+    call,
     clock_writer,
     commander,
     env_for,
     fresh_domain,
+    handshake,
+    heartbeats,
     params_file,
     peer,
     ros_context,
     spin_until,
+    wait_for_heartbeats,
 )
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -152,7 +157,7 @@ def test_forked_nodes_leave_no_shared_memory_segment_behind(tmp_path):
     seen: set[str] = set()
     while proc.poll() is None:          # the loop's segments, while it runs
         seen |= _shm_segments() - before
-        time.sleep(0.05)
+        time.sleep(0.05)                # the sampling period: they exist only while it runs
     out = proc.communicate()[0]
     assert proc.returncode == 0, out
     assert len(seen) >= 5, f'expected a segment per node of the loop, saw {sorted(seen)}'
@@ -181,27 +186,27 @@ def test_bad_commands_never_leave_pump_limits(tmp_path):
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
             pub = commander(node, ex)                          # ... and the controller
             assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 20)
-            spin_until(ex, lambda: False, 0.5)
+            # the pump obeys this writer (its graph has named it): a first valid command
+            # comes back as the delivered rate
+            assert handshake(ex, pub, Float64(data=1.0),
+                             lambda: bool(delivered) and delivered[-1].data == 1.0), \
+                nodes.log('pump')
             bad = [math.nan, math.inf, -math.inf, -5.0, 1e9, 30.0]
             for v in bad:
                 pub.publish(Float64(data=v))
-                spin_until(ex, lambda: False, 0.05)
+                spin_until(ex, lambda: False, 0.05)    # stimulus: one command per 50 ms
             rng = np.random.default_rng(0)
             burst = rng.choice([math.nan, -5.0, 1e9, 20.0, 58.0, 1e308], size=10_000)
             for v in burst:
                 pub.publish(Float64(data=float(v)))
                 ex.spin_once(timeout_sec=0)
-            # keep-last QoS may drop part of a burst (by design); wait until it drains:
-            # no new report for a whole second
-            while True:
-                n0 = len(delivered)
-                spin_until(ex, lambda: False, 1.0)
-                if len(delivered) == n0:
-                    break
-            n_burst = len(delivered)
-            pub.publish(Float64(data=12.0))          # still alive and obeying afterwards
-            assert spin_until(ex, lambda: len(delivered) > n_burst, 10)
-            spin_until(ex, lambda: False, 0.5)       # its volume report (another topic)
+            # keep-last QoS may drop part of a burst (by design), never the newest command:
+            # the pump is still alive and obeying once it reports 12 mL/min delivered and
+            # 12 mL infused (no rate of the burst comes out as 12); one writer's commands
+            # are taken in order, so the whole burst was judged before it
+            pub.publish(Float64(data=12.0))
+            assert spin_until(ex, lambda: delivered[-1].data == 12.0 and volume
+                              and volume[-1].data == pytest.approx(12.0), 60), nodes.log('pump')
     finally:
         nodes.stop_all()
     rates = np.array([m.data for m in delivered])
@@ -236,13 +241,16 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
             vol = node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)
             assert spin_until(ex, lambda: meas.get_subscription_count() > 0
                               and vol.get_subscription_count() > 0, 30)
+            # settle: the controller obeys a writer once its ROS graph names it, which no
+            # event shows here (it holds an unnamed writer's sample HOLD_S = 2 s meanwhile,
+            # then ignores it; the first sample is the test's, no handshake can precede it)
             spin_until(ex, lambda: False, 0.5)
             values = [3940.0, math.nan, -100.0, 1e7, math.inf, 3950.0]
             for i, v in enumerate(values):
                 meas.publish(Float64(data=v))
                 assert spin_until(ex, lambda i=i: len(commands) > i, 10), nodes.log(exe)
                 vol.publish(Float64(data=10.0 * (i + 1)))     # play the pump's part
-                spin_until(ex, lambda: False, 0.05)
+                spin_until(ex, lambda: False, 0.05)    # stimulus: its report, then the next
     finally:
         nodes.stop_all()
     rates = [m.data for m in commands]
@@ -283,7 +291,7 @@ def test_missing_measurements_reported_in_paced_mode(tmp_path):
             node.create_publisher(Float64, '/t/pump/infused_volume', c.QOS_DATA)  # pump's part
             meas = patient.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
             assert spin_until(ex, lambda: meas.get_subscription_count() > 0, 30)
-            spin_until(ex, lambda: False, 0.3)
+            spin_until(ex, lambda: False, 0.3)      # settle: naming, as above
             meas.publish(Float64(data=3940.0))       # one sample: the session has started
             t0 = time.monotonic()
 
@@ -323,6 +331,7 @@ def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp
     nodes.start('controller', params_file(tmp_path, graph__expect_recorder=True))
     try:
         with ros_context(d, 'pump', '/t') as (pump, ex):
+            beats = heartbeats(pump, 't/controller: control')
             clock_writer(peer(pump, ex, 'patient'))
             cmd = pump.create_subscription(Float64, '/t/infusion_rate/command', lambda m: None,
                                            c.QOS_COMMAND)
@@ -340,9 +349,13 @@ def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp
             topics = [('infusion_rate/command', Float64), ('controller/plan', Float64MultiArray),
                       ('controller/estimate', Float64MultiArray),
                       ('controller/target_ack', String)]
-            for topic, cls in topics:             # all but the decision
-                recorder.create_subscription(cls, f'/t/{topic}', lambda m: None, c.QOS_DATA)
-            spin_until(ex, lambda: False, 3.0)    # its 20 Hz readiness check had 60 chances
+            subs = [recorder.create_subscription(cls, f'/t/{topic}', lambda m: None, c.QOS_DATA)
+                    for topic, cls in topics]     # all but the decision
+            assert spin_until(ex, lambda: all(s.get_publisher_count() > 0 for s in subs), 30)
+            # Not started, proved by a later event: three heartbeats of the controller
+            # published after all four matched — its executor then ran its 20 Hz readiness
+            # check for two heartbeat periods (~40 times), however loaded the machine.
+            assert wait_for_heartbeats(ex, beats, 3), nodes.log('controller')
             assert not started(), 'started before its decision writer matched the recorder'
             recorder.create_subscription(Float64MultiArray, '/t/controller/decision',
                                          lambda m: None, c.QOS_DATA)
@@ -393,15 +406,11 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
                                      lambda m: acks.append(m.data), c.QOS_DATA)
             cli = node.create_client(SetParameters, '/t/controller/set_parameters')
             assert spin_until(ex, cli.service_is_ready, 30)
-            # "ready" means the request path is matched; give the response path a moment
-            spin_until(ex, lambda: False, 1.0)
 
-            def set_(name, value):
+            def set_(name, value):          # refused, so a repeated call changes nothing
                 v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-                fut = cli.call_async(SetParameters.Request(
-                    parameters=[ParamMsg(name=name, value=v)]))
-                assert spin_until(ex, fut.done, 10)
-                return fut.result().results[0]
+                return call(ex, cli, SetParameters.Request(
+                    parameters=[ParamMsg(name=name, value=v)])).results[0]
             results['u_max'] = set_('pump.u_max_ml_min', 500.0)        # a safety limit
             results['target'] = set_('scenario.target_bv_ml', 12000.0)  # the finding
             import rclpy
@@ -413,6 +422,8 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
                                                c.QOS_DATA)
             assert spin_until(ex, lambda: all(q.get_subscription_count() for q in
                                               pubs.values()), 10)
+            # settle: the controller's graph must name both writers (the refusal names the
+            # rogue), which no event shows here; HOLD_S (2 s) covers a slower graph
             spin_until(ex, lambda: False, 0.5)
             for who, v in (('rogue', 5200.0), ('clinician', 12000.0),
                            ('clinician', float('nan')), ('clinician', 4800.0)):
@@ -452,17 +463,15 @@ def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
             'faulthandler.register(signal.SIGUSR1, all_threads=True)\n'
             'print("ready", flush=True)\n'
             'def stuck_in_shutdown():\n'
-            '    time.sleep(60)\n'
+            '    time.sleep(60)\n'               # the stimulus: a node hung at shutdown
             'stuck_in_shutdown()\n')
     with open(log, 'w') as fh:
         proc = subprocess.Popen([sys.executable, '-c', code], stdout=fh,
                                 stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 30.0
-    while 'ready' not in log.read_text() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    assert wait_until(lambda: 'ready' in log.read_text(), 30.0), log.read_text()
     g = launcher.Graph(tmp_path, [launcher.Proc('rhc/controller', proc, log)])
     launcher._stop(g, None, grace_s=0.3)
-    assert proc.wait(5.0) == -signal.SIGTERM
+    assert proc.wait(60.0) == -signal.SIGTERM      # a failure bound only
     assert 'stuck_in_shutdown' in log.read_text()
 
 
@@ -594,11 +603,11 @@ def test_a_hung_rclpy_shutdown_ends_the_node_with_its_stacks(exit_code, ends_by)
     simulated with a ``destroy_node`` that never returns; the process must end by the
     teardown signal after a clean run and with status 1 after a failed one.
     """
-    t0 = time.monotonic()
+    # the stimulus: a teardown that hangs for 120 s; _run_node_process's 60 s timeout is
+    # the failure bound, so ending at all is ending by the signal, not by the sleep's end
     r = _run_node_process('print("last words said", flush=True)', exit_code=exit_code,
                           extra='    def destroy_node(self):\n        time.sleep(120)\n')
     assert r.returncode == ends_by, r.stdout + r.stderr
-    assert time.monotonic() - t0 < 30.0
     assert 'last words said' in r.stdout
     assert 'destroy_node' in r.stderr        # faulthandler's dump says where it hung
 

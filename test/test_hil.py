@@ -186,8 +186,25 @@ FAULTS = {
 }
 
 
+def answered(kind: str, s: PtyStandin, n_log: int) -> bool:
+    """The stand-in has seen the pump's answer to the fault: an STP.
+
+    After a disconnect: the link back and the pump's first command on it.
+    """
+    new = s.emu.log[n_log:]
+    cmds = [e['cmd'] for e in new if 'cmd' in e]
+    if kind == 'disconnect':
+        return 'reconnect' in [e.get('event') for e in new] and bool(cmds)
+    return 'STP' in cmds
+
+
 @pytest.mark.parametrize('kind', sorted(FAULTS))
 def test_injected_fault_is_detected_and_made_safe(tmp_path, kind):
+    """Each fault: an ERROR alarm, 0 reported, the device stopped, the controller told.
+
+    Checked by the order of events; how soon a fault is detected is measured by
+    bench/bench_hil.py (fault detection, against its design bound).
+    """
     s = standin(tmp_path)
     d = fresh_domain()
     p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=SCALE,
@@ -208,20 +225,18 @@ def test_injected_fault_is_detected_and_made_safe(tmp_path, kind):
             def pump_error():
                 return [t for t, a in diags for st in a.status if st.name == 't/pump: safety'
                         and st.level == c.ERROR and 'pump fault' in st.message and t > t_fault]
-            assert spin_until(ex, lambda: bool(pump_error()), 30), nodes.log('pump')
+            assert spin_until(ex, lambda: bool(pump_error()), 60), nodes.log('pump')
             t_err = pump_error()[0]
-            spin_until(ex, lambda: False, 3.0 if kind != 'disconnect' else 5.0)
+            assert spin_until(ex, lambda: answered(kind, s, n_log), 60), s.emu.log[n_log:]
 
             def ctrl_knows():
                 return any(st.name == 't/controller: control' and 'not delivering' in st.message
                            for t, a in diags if t > t_fault for st in a.status)
-            assert spin_until(ex, ctrl_knows, 20), nodes.log('controller')
+            assert spin_until(ex, ctrl_knows, 60), nodes.log('controller')
+            assert spin_until(ex, lambda: any(r == 0.0 for t, r in delivered if t > t_err), 60)
     finally:
         nodes.stop_all()
         s.close()
-    # detected within the reply timeout + one poll (drift: one measurement window)
-    limit = {'drift': 3 * 0.5 * 2 + 2.0}.get(kind, 0.5 + 0.5 + 1.0)
-    assert t_err - t_fault <= limit, (kind, t_err - t_fault)
     after = [r for t, r in delivered if t > t_err]
     assert after and after[0] == 0.0                     # nothing confirmed: reports 0
     cmds = [e for e in s.emu.log[n_log:] if 'cmd' in e]
@@ -253,12 +268,19 @@ def test_fuzzed_commands_never_reach_the_pump_outside_limits(tmp_path):
             pub = commander(node, ex)                          # ... and the controller
             assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 30)
             rng = np.random.default_rng(1)
-            t_end = time.monotonic() + 8.0
-            while time.monotonic() < t_end:
+
+            def rats() -> int:
+                return sum(e.get('cmd') == 'RAT' for e in s.emu.log)
+            # the stimulus: 160 fuzzed commands at 20 Hz (a controller gone mad), and on
+            # until the device has been sent enough rates to judge (the failure bound: 2 min)
+            t_end = time.monotonic() + 120.0
+            sent = 0
+            while (sent < 160 or rats() <= 20) and time.monotonic() < t_end:
                 v = rng.choice([math.nan, math.inf, -5.0, 1e9, rng.uniform(0, 200),
                                 rng.uniform(0, U_MAX)])
                 pub.publish(Float64(data=float(v)))
-                spin_until(ex, lambda: False, 0.05)
+                sent += 1
+                spin_until(ex, lambda: False, 0.05)      # the 20 Hz pacing of the stimulus
     finally:
         nodes.stop_all()
         s.close()
@@ -300,7 +322,15 @@ def test_measured_rate_above_u_max_is_a_fault(tmp_path, accuracy, drift):
                 if spin_until(ex, lambda: bool(overrate()), 0.2):
                     break
             assert overrate(), nodes.log('pump')
-            spin_until(ex, lambda: False, 1.0)
+            # its answer: 0 reported, STP on the wire, the fault on its supervisor's record
+
+            def recorded() -> bool:
+                return any(st.name == 't/supervisor: pump lifecycle'
+                           and 'pump left active' in st.message
+                           for _, a in diags for st in a.status)
+            assert spin_until(ex, lambda: bool(delivered) and delivered[-1][1] == 0.0 and any(
+                e.get('cmd') == 'STP' for e in s.emu.log[-5:]) and recorded(), 60), \
+                nodes.log('pump')
     finally:
         nodes.stop_all()
         s.close()

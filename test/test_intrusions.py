@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 import pytest
-from rosutil import env_for, fresh_domain, peer, ros_context, spin_until, timed
+from conftest import wait_until
+from rosutil import call, env_for, fresh_domain, peer, ros_context, spin_until, timed
 from std_msgs.msg import Float64, String
 
 from fluid_ros.graph import orphans
@@ -114,11 +115,8 @@ def test_a_strangers_use_sim_time_false_is_refused(tmp_path, reference):
     def attack(node, ex):
         cli = node.create_client(SetParameters, '/rhc/pump/set_parameters')
         assert spin_until(ex, cli.service_is_ready, 30)
-        spin_until(ex, lambda: False, 0.5)        # the response path matches a moment later
-        fut = cli.call_async(SetParameters.Request(
-            parameters=[Parameter('use_sim_time', value=False).to_parameter_msg()]))
-        assert spin_until(ex, fut.done, 10)
-        results.append(fut.result().results[0])
+        results.append(call(ex, cli, SetParameters.Request(      # refused: safe to repeat
+            parameters=[Parameter('use_sim_time', value=False).to_parameter_msg()])).results[0])
 
     rc, log, out = under_attack(tmp_path, attack)
     assert results and not results[0].successful and 'read-only' in results[0].reason
@@ -137,7 +135,7 @@ def test_a_strangers_clock_is_refused(tmp_path, reference, jump_s):
         pub = node.create_publisher(Clock, '/rhc/clock', c.QOS_CLOCK)
         assert spin_until(ex, lambda: bool(now), 10)
         t_end = time.monotonic() + 3.0
-        while time.monotonic() < t_end:             # 3 s at 100 Hz
+        while time.monotonic() < t_end:             # the stimulus: a forged clock, 3 s at 100 Hz
             ns = max(0, int((now[-1] + jump_s) * 1e9))
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = ns // 10**9, ns % 10**9
@@ -162,15 +160,10 @@ def test_a_strangers_lifecycle_transitions_are_refused(tmp_path, reference):
         cli = node.create_client(ChangeState, '/rhc/pump/change_state')
         state = node.create_client(GetState, '/rhc/pump/get_state')
         assert spin_until(ex, lambda: cli.service_is_ready() and state.service_is_ready(), 30)
-        spin_until(ex, lambda: False, 0.5)
         for t in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP,
-                  Transition.TRANSITION_ACTIVE_SHUTDOWN):
-            fut = cli.call_async(ChangeState.Request(transition=Transition(id=t)))
-            assert spin_until(ex, fut.done, 10)
-            answers.append(fut.result().success)
-        fut = state.call_async(GetState.Request())
-        assert spin_until(ex, fut.done, 10)
-        answers.append(fut.result().current_state.label)
+                  Transition.TRANSITION_ACTIVE_SHUTDOWN):       # refused: safe to repeat
+            answers.append(call(ex, cli, ChangeState.Request(transition=Transition(id=t))).success)
+        answers.append(call(ex, state, GetState.Request()).current_state.label)
 
     rc, log, out = under_attack(tmp_path, attack)
     assert answers == [False, False, False, 'active'], answers
@@ -183,7 +176,7 @@ def test_an_impostor_controller_that_exits_does_not_stop_the_pump(tmp_path, refe
         impostor = peer(node, ex, 'controller', '/rhc')
         pub = impostor.create_publisher(Float64, '/rhc/infusion_rate/command', c.QOS_COMMAND)
         t_end = time.monotonic() + 2.0
-        while time.monotonic() < t_end:
+        while time.monotonic() < t_end:             # the stimulus: 2 s of commands at 20 Hz
             pub.publish(Float64(data=58.0))
             spin_until(ex, lambda: False, 0.05)
         ex.remove_node(impostor)
@@ -203,6 +196,8 @@ def target_requests(values: list[float]) -> tuple[Callable[[Any, Any], None], li
                                  lambda m: acks.append(m.data), c.QOS_DATA)
         pub = node.create_publisher(Float64, '/rhc/controller/target_request', c.QOS_DATA)
         assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 30)
+        # settle: the controller's graph must name this writer (each refusal names it),
+        # which no event shows here; HOLD_S (2 s) covers a slower graph
         spin_until(ex, lambda: False, 0.5)
         for v in values:
             n = len(acks)
@@ -322,9 +317,8 @@ def test_no_orphans_when_the_launcher_is_killed(tmp_path, spawn):
     assert len(started) >= 4, started          # patient, controller, pump, recorder (+ server)
     proc.kill()
     proc.communicate()
-    deadline = time.monotonic() + 15.0
-    while _launch_processes(proc.pid, logs) and time.monotonic() < deadline:
-        time.sleep(0.1)
+    # the process table says when they are gone (no event here); 60 s: the failure bound
+    wait_until(lambda: not _launch_processes(proc.pid, logs), 60.0, poll_s=0.1)
     left = _launch_processes(proc.pid, logs)
     assert not left, [_cmdline(p) for p in left]
     pump_log = (out / 'logs' / 'rhc_pump.log').read_text()
@@ -367,12 +361,14 @@ def test_a_strangers_records_are_filed_apart_and_never_reach_the_summary(tmp_pat
         end = node.create_publisher(Float64MultiArray, '/rhc/patient/session_end', c.QOS_DATA)
         assert spin_until(ex, lambda: step.get_subscription_count() > 0
                           and end.get_subscription_count() > 0, 30)
-        spin_until(ex, lambda: False, 1.0)              # the graph names this node meanwhile
+        # settle: the recorder files a writer its graph has not named yet as the loop's (by
+        # design, recorder.filed_under), and no event shows the naming here
+        spin_until(ex, lambda: False, 1.0)
         for k in range(20):
             step.publish(c.multi_array(*record_schema.step_array(k, 9999.0, 9999.0, 58.0, 0.0)))
-            spin_until(ex, lambda: False, 0.02)
+            spin_until(ex, lambda: False, 0.02)         # the stimulus: a forged record, 50 Hz
+        # (no wait after: these writers live until the launch has ended)
         end.publish(c.multi_array(*record_schema.end_array(20.0, 9999.0, 1e6, 1.0, 0)))
-        spin_until(ex, lambda: False, 0.5)
 
     rc, log, out = under_attack(tmp_path, attack)
     got = summary(out)

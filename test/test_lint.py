@@ -1,4 +1,7 @@
-"""Lint runs as a test (ruff with ament_flake8/ament_pep257-equivalent rules, ruff.toml)."""
+"""Lint runs as a test (ruff with ament_flake8/ament_pep257-equivalent rules, ruff.toml).
+
+Where rclpy may be imported is test_layers.py's check (every module, lazy imports too).
+"""
 
 import shutil
 import subprocess
@@ -13,10 +16,3 @@ def test_ruff_clean():
     r = subprocess.run([ruff, 'check', '--no-cache', str(ROOT)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
 
-
-def test_core_does_not_import_rclpy():
-    core = [p for p in (ROOT / 'fluid_ros').glob('*.py')]
-    assert core
-    for p in core:
-        text = p.read_text(encoding='utf-8')
-        assert 'import rclpy' not in text and 'from rclpy' not in text, p.name

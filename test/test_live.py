@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from rosutil import env_for, fresh_domain
 
-from fluid_ros.io import live, record_schema, records
+from fluid_ros.io import live, records
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOL = 'foxglove.sdk.v1'
@@ -46,7 +46,7 @@ async def foxglove_client(port: int, topics: list[str], want: int,
             ws = await websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL],
                                           max_size=None)
             break
-        except OSError:
+        except OSError:         # not listening yet: no event says when, so poll
             assert time.monotonic() - t0 < timeout_s, 'the live view never listened'
             await asyncio.sleep(0.2)
     info: dict = {}
@@ -123,19 +123,24 @@ def test_sim_timeline_stamps_by_publication_not_arrival():
     assert tl.at(99) is None
 
 
-def test_record_and_plan_payloads_refuse_wrong_layouts():
-    labels = list(record_schema.STEP_FIELDS)
+# msg_docs/topics.md: the field names, then a last dim `fields` (bags before it: names only)
+STEP = ['t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min', 'hemorrhage_ml_min']
+
+
+@pytest.mark.parametrize('labels', [STEP + ['fields'], STEP], ids=['layout', 'older-layout'])
+def test_record_and_plan_payloads_refuse_wrong_layouts(labels):
     p = live.record_payload('patient/step', labels, [1.0, 2.0, float('nan'), 4.0, 5.0])
     assert p == {'t_min': 1.0, 'true_bv_ml': 2.0, 'measured_bv_ml': None,
                  'delivered_ml_min': 4.0, 'hemorrhage_ml_min': 5.0}
     json.dumps(p, allow_nan=False)          # valid JSON: NaN became null
     with pytest.raises(ValueError):
-        live.record_payload('patient/step', labels[::-1], [1.0] * 5)
+        live.record_payload('patient/step', STEP[::-1] + labels[5:], [1.0] * 5)
     with pytest.raises(ValueError):
         live.record_payload('patient/step', labels, [1.0] * 4)
-    plan = live.plan_payload(['header', 'u_ml_min', 'bv_pred_ml'],
-                             [10.0, 0.5, 2.0, 1.0, 2.0, 4000.0, 4001.0])
+    plan_labels = ['header', 'u_ml_min', 'bv_pred_ml'] + (['values'] if labels != STEP else [])
+    plan = live.plan_payload(plan_labels, [10.0, 0.5, 2.0, 1.0, 2.0, 4000.0, 4001.0])
     assert plan['t_min'] == [10.0, 10.5] and plan['u_ml_min'] == [1.0, 2.0]
+    assert plan['bv_pred_ml'] == [4000.0, 4001.0]
     with pytest.raises(ValueError):
         live.plan_payload(['header'], [10.0, 0.5, 3.0, 1.0])
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -181,35 +182,133 @@ def test_a_dask_cluster_gives_the_same_patients(reference_trial, tmp_path):
     assert rows(out) == rows(reference_trial)
 
 
-@pytest.mark.slow
-def test_a_killed_trial_resumes_to_the_same_result(reference_trial, tmp_path):
-    out = tmp_path / 'killed'
-    proc = subprocess.Popen(EXE + ['trial', '--cohort', 'trauma', '--patients', '8',
-                                   '--seed', '5', '--jobs', '1', '--out', str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    journal = out / trial.JOURNAL
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (
-            not journal.exists() or journal.read_text().count('\n') < 3):
-        time.sleep(0.05)
+TRIAL_8 = ['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5']
+
+
+def start_held(out: Path, point: str, jobs: int) -> tuple[subprocess.Popen, Path, Path]:
+    """A reference-sized trial that parks at ``point`` (trial.HOLD_ENV: test-only hook)."""
+    hold, err = out.parent / f'{out.name}.hold', out.parent / f'{out.name}.stderr'
+    env = dict(os.environ, **{trial.HOLD_ENV: f'{point}:{hold}'})
+    with err.open('w') as fh:
+        proc = subprocess.Popen(EXE + TRIAL_8 + ['--jobs', str(jobs), '--out', str(out)],
+                                env=env, stdout=subprocess.DEVNULL, stderr=fh, text=True)
+    return proc, hold, err
+
+
+def wait_for(what: str, ready, proc: subprocess.Popen, bound_s: float = 300.0) -> None:
+    """Until ``ready()`` (a state the trial writes to a file); the bound is a failure bound."""
+    end = time.monotonic() + bound_s
+    while not ready():
+        assert proc.poll() is None, f'the trial ended ({proc.returncode}) before {what}'
+        assert time.monotonic() < end, f'{what}: not within {bound_s} s'
+        time.sleep(0.02)
+
+
+def journal_patients(out: Path) -> list[int]:
+    return [json.loads(ln)['patient'] for ln in (out / trial.JOURNAL).read_text().splitlines()]
+
+
+def interrupt(proc: subprocess.Popen, err: Path) -> str:
+    """SIGINT, as a terminal's Ctrl-C would send it; the trial's stderr."""
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert 'resume' in err
-    done = journal.read_text().count('\n')
-    assert 3 <= done < 8
-    with journal.open('a') as fh:        # and a torn line, as a crash mid-write leaves
-        fh.write('{"patient": 99, "resul')
-    r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5', '--jobs', '1',
-             '--out', str(out)])
-    assert r.returncode == 2 and '--resume' in r.stderr
-    r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5', '--jobs', '1',
-             '--out', str(out), '--resume'])
+    # not waiting for the held patient (it would hold for trial.HOLD_MAX_S): the interrupt
+    # ends the pool's workers
+    proc.wait(timeout=120)
+    return err.read_text()
+
+
+def assert_resumes_to(out: Path, reference: Path) -> None:
+    r = cli(TRIAL_8 + ['--jobs', '1', '--out', str(out), '--resume'])
     assert r.returncode == 0, r.stderr
-    assert rows(out) == rows(reference_trial)
+    assert rows(out) == rows(reference)
     a = json.loads((out / 'trial.json').read_text())
-    b = json.loads((reference_trial / 'trial.json').read_text())
+    b = json.loads((reference / 'trial.json').read_text())
     assert stable(a) == stable(b)
+
+
+@pytest.mark.slow
+def test_a_trial_interrupted_mid_cohort_resumes_to_the_same_result(reference_trial, tmp_path):
+    """SIGINT while patient 3 runs and 0–2 are journaled: 130, the hint, then the same trial."""
+    out = tmp_path / 'killed'
+    proc, hold, err = start_held(out, 'patient=3', jobs=1)
+    try:
+        # one worker takes the patients in order: 0, 1, 2 done, 3 running (held), 4–7 queued
+        wait_for('patient 3 held', lambda: 'holding patient=3' in
+                 (hold.read_text() if hold.exists() else ''), proc)
+        wait_for('patients 0-2 journaled', lambda: len(journal_patients(out)) == 3, proc)
+        text = interrupt(proc, err)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, text
+    assert 'interrupted: 3 of 8 patients recorded' in text and 'finish with --resume' in text
+    assert 'Traceback' not in text, text
+    assert journal_patients(out) == [0, 1, 2]           # the held patient was not recorded
+    with (out / trial.JOURNAL).open('a') as fh:          # and a torn line, as a crash leaves
+        fh.write('{"patient": 99, "resul')
+    r = cli(TRIAL_8 + ['--jobs', '1', '--out', str(out)])
+    assert r.returncode == 2 and '--resume' in r.stderr
+    assert_resumes_to(out, reference_trial)
+
+
+@pytest.mark.slow
+def test_a_trial_interrupted_while_aggregating_says_so_and_resumes(reference_trial, tmp_path):
+    """SIGINT after the last patient, mid-aggregation: 130, the hint; a resume reruns none."""
+    out = tmp_path / 'aggregating'
+    proc, hold, err = start_held(out, 'aggregate', jobs=2)
+    try:
+        wait_for('the aggregation held', lambda: 'holding aggregate' in
+                 (hold.read_text() if hold.exists() else ''), proc)
+        text = interrupt(proc, err)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, text
+    assert 'interrupted: 8 of 8 patients recorded' in text and 'finish with --resume' in text
+    assert 'Traceback' not in text, text
+    assert not (out / 'trial.json').exists()            # the aggregation never finished
+    journal = (out / trial.JOURNAL).read_bytes()
+    assert sorted(journal_patients(out)) == list(range(8))
+    assert_resumes_to(out, reference_trial)
+    assert (out / trial.JOURNAL).read_bytes() == journal  # no patient was run again
+
+
+@pytest.mark.slow
+def test_a_trial_on_dask_interrupted_mid_cohort_resumes(reference_trial, tmp_path, monkeypatch):
+    """--scheduler: SIGINT while patient 3 holds and the rest are journaled: 130, the hint."""
+    distributed = pytest.importorskip('distributed')
+    out = tmp_path / 'dask-killed'
+    hold = tmp_path / 'dask.hold'
+    monkeypatch.setenv(trial.HOLD_ENV, f'patient=3:{hold}')     # the workers inherit it
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as lc:
+        monkeypatch.delenv(trial.HOLD_ENV)
+        err = tmp_path / 'dask.stderr'
+        with err.open('w') as fh:
+            proc = subprocess.Popen(EXE + TRIAL_8 + ['--scheduler', lc.scheduler_address,
+                                                     '--out', str(out)],
+                                    stdout=subprocess.DEVNULL, stderr=fh, text=True)
+        try:
+            wait_for('patient 3 held', lambda: 'holding patient=3' in
+                     (hold.read_text() if hold.exists() else ''), proc)
+            wait_for('the other 7 journaled', lambda: (out / trial.JOURNAL).exists()
+                     and len(journal_patients(out)) == 7, proc)
+            text = interrupt(proc, err)
+        finally:
+            proc.kill()
+    assert proc.returncode == 130, text
+    assert 'interrupted: 7 of 8 patients recorded' in text and 'finish with --resume' in text
+    assert 'Traceback' not in text, text
+    assert sorted(journal_patients(out)) == [0, 1, 2, 4, 5, 6, 7]
+    assert_resumes_to(out, reference_trial)
+
+
+def test_the_hold_hook_is_inert_unless_named(tmp_path, monkeypatch):
+    """trial.hold returns at once when the variable is unset or names another point."""
+    monkeypatch.delenv(trial.HOLD_ENV, raising=False)
+    trial.hold('aggregate')
+    monkeypatch.setenv(trial.HOLD_ENV, f'patient=3:{tmp_path / "h"}')
+    trial.hold('patient=2')
+    trial.hold('aggregate')
+    assert not (tmp_path / 'h').exists()
 
 
 def test_one_patient_reruns_exactly(reference_trial, tmp_path):

@@ -65,6 +65,9 @@ def _params(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
         raise ParameterError('--pump serial drives one physical pump: name one controller')
     if args.live and not 0 < args.live_port <= 65535:
         raise ParameterError(f'--live-port: {args.live_port} is not a TCP port')
+    if args.live:
+        from fluid_ros.io import live
+        live.require_foxglove('--live')          # before any node starts
     return params, names
 
 

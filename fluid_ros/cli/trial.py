@@ -70,8 +70,8 @@ def _check_resume(out: Path, meta: dict[str, Any], resume: bool) -> None:
 
 
 def _run_cohort(co: cohort.Cohort, args: argparse.Namespace, names: list[str],
-                out: Path) -> bool:
-    """Every patient not yet in the journal, with a progress bar; False if interrupted."""
+                out: Path) -> None:
+    """Every patient not yet in the journal, with a progress bar (KeyboardInterrupt passes)."""
     client = None
     if args.scheduler:
         executor, client = trial.dask_executor(args.scheduler)
@@ -84,18 +84,27 @@ def _run_cohort(co: cohort.Cohort, args: argparse.Namespace, names: list[str],
     try:
         trial.run(co, range(args.patients), names, args.seed, out, executor, bar.update)
     except KeyboardInterrupt:
-        bar.close()
-        print(f'interrupted: {len(trial.repair_journal(out / trial.JOURNAL))} of '
-              f'{args.patients} patients recorded in {out}; finish with --resume',
-              file=sys.stderr)
-        executor.shutdown(wait=False, cancel_futures=True)
-        return False
+        if client is None:
+            trial.stop_local_workers(executor)     # exit now, not after the running patients
+            executor.shutdown(wait=False, cancel_futures=True)
+        else:
+            executor.shutdown(wait=False)          # Dask's: cancels its futures (no keyword)
+            client.close()
+        raise
     finally:
         bar.close()
     executor.shutdown(wait=True)
     if client is not None:
         client.close()
-    return True
+
+
+def _interrupted(out: Path, patients: int) -> int:
+    """The one message of an interrupted trial, wherever it was: exit status 130."""
+    done = len(trial.repair_journal(out / trial.JOURNAL))
+    left = ' (it reruns no patient)' if done >= patients else ''
+    print(f'interrupted: {done} of {patients} patients recorded in {out}; finish with '
+          f'--resume{left}', file=sys.stderr)
+    return 130
 
 
 def run(args: argparse.Namespace) -> int:
@@ -104,15 +113,27 @@ def run(args: argparse.Namespace) -> int:
     names = controllers(args.controllers)
     if args.patients < 1:
         raise ParameterError('--patients: must be at least 1')
+    if args.scheduler:
+        trial.require_dask()                # before anything is written
     out = out_dir(args.out)
     if args.patient is not None:
         return _one_patient(co, args, names, out)
-    _check_resume(out, {'cohort': co.name, 'cohort_source': co.source,
-                        'patients': args.patients, 'seed': args.seed, 'controllers': names},
-                  args.resume)
+    # Interrupted anywhere from here on (patients, aggregation, report): 130 and the resume
+    # hint. The journal is complete up to its last whole line, and a resume redoes only what
+    # is missing: the patients not in it, then the whole aggregation and report.
+    try:
+        _check_resume(out, {'cohort': co.name, 'cohort_source': co.source,
+                            'patients': args.patients, 'seed': args.seed,
+                            'controllers': names}, args.resume)
+        return _trial(co, args, names, out)
+    except KeyboardInterrupt:
+        return _interrupted(out, args.patients)
+
+
+def _trial(co: cohort.Cohort, args: argparse.Namespace, names: list[str], out: Path) -> int:
+    """The patients, then the aggregates, figures and report."""
     t0 = time.monotonic()
-    if not _run_cohort(co, args, names, out):
-        return 130
+    _run_cohort(co, args, names, out)
     wall = time.monotonic() - t0
     result, figs = trial.aggregate(out, co.name, args.patients, args.seed, names, wall)
     result['wall_s'] = wall

@@ -71,6 +71,54 @@ def loop_processes(controller: str, record: bool = True) -> tuple[tuple[str, str
     return tuple(procs)
 
 
+@dataclass(frozen=True)
+class NodeLaunch:
+    """One node process as every launch path starts it.
+
+    ``fluid-ros launch`` and ``launch/testbed.launch.py`` both build theirs from
+    :func:`loop_launch`, so they cannot start different graphs. ``parameters`` are set on
+    top of the effective parameter file (``use_sim_time`` included).
+    """
+
+    name: str                                   # the node's role (PATIENT, PUMP, ...)
+    executable: str
+    namespace: str                              # '/rhc'; '' for a node outside the loops
+    remappings: tuple[tuple[str, str], ...] = ()
+    parameters: tuple[tuple[str, object], ...] = ()
+
+
+def follows_the_clock(exe: str) -> bool:
+    """Whether a node of this executable runs on sim time: all but the patient, which owns it."""
+    return exe != PATIENT
+
+
+def loop_launch(controller: str, record: bool, bag_dir: str,
+                params_file: str) -> tuple[NodeLaunch, ...]:
+    """The processes of one loop, in start order, with their remappings and parameters.
+
+    Every node of a loop waits for its recorder when there is one (``graph.expect_recorder``:
+    a node that did not lost the session's first decision to the race with the recorder's
+    subscriptions); the pump obeys the loop's controller only; the recorder writes to
+    ``bag_dir`` and keeps ``params_file`` in the bag.
+    """
+    ns = f'/{controller}'
+    expect = (('graph.expect_recorder', record),)
+    extra: dict[str, tuple[tuple[str, object], ...]] = {
+        RECORDER: (('recorder.output_dir', bag_dir), ('recorder.params_file', params_file)),
+        PUMP: (('pump.command_source', CONTROLLER_NODE[controller]),) + expect,
+        CONTROLLER_NODE[controller]: expect, PATIENT: expect}
+    return tuple(NodeLaunch(name, exe, ns, ((CLOCK, f'{ns}{CLOCK}'),),
+                            extra.get(name, ()) + ((('use_sim_time', True),)
+                                                   if follows_the_clock(exe) else ()))
+                 for name, exe in loop_processes(controller, record))
+
+
+def live_launch(loops: tuple[str, ...], host: str, port: int) -> NodeLaunch:
+    """The Foxglove live view of ``loops`` (outside every loop: wall time, no namespace)."""
+    return NodeLaunch(LIVE, LIVE, '', (), (('live.loops', list(loops)), ('live.host', host),
+                                          ('live.port', int(port))))
+
+
 # ----- QoS (plain data; nodes/common.py builds rclpy profiles from it) -----
 @dataclass(frozen=True)
 class Qos:
@@ -159,10 +207,19 @@ FASTDDS_PROFILE = Path(__file__).with_name('loopback.fastdds.xml')
 DOMAIN_ID_RANGE = (0, 101)
 
 
+_RESERVED_DOMAINS: list = []    # random_domain_id's reservations, held until the process ends
+
+
 def random_domain_id(lo: int = 10) -> int:
-    """A random ROS domain id in [lo, 101] (per-run isolation; scripts pick the same range)."""
-    import random
-    return random.SystemRandom().randint(lo, DOMAIN_ID_RANGE[1])
+    """A random ROS domain id in [lo, 101], reserved on this host for the life of the process.
+
+    Per-run isolation: no other fluid_ros run or test suite on the host gets it meanwhile
+    (graph/domains.py; scripts pick the same range). Waits for a free id if all are taken.
+    """
+    from fluid_ros.graph import domains
+    r = domains.reserve(lo, DOMAIN_ID_RANGE[1])
+    _RESERVED_DOMAINS.append(r)
+    return r.domain_id
 
 
 def check_domain_id(value: int | str) -> int:

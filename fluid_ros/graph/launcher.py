@@ -221,15 +221,37 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
     return env
 
 
+def command(spec: graph.NodeLaunch, params_file: Path) -> list[str]:
+    """Command line of one node (graph.NodeLaunch), the way ``ros2 run`` passes --ros-args."""
+    cmd = [sys.executable, '-m', 'fluid_ros.nodes', spec.executable, '--ros-args']
+    if spec.namespace:
+        cmd += ['-r', f'__ns:={spec.namespace}']
+    for src, dst in spec.remappings:
+        cmd += ['-r', f'{src}:={dst}']
+    cmd += ['--params-file', str(params_file)]
+    for name, value in spec.parameters:
+        cmd += ['-p', f'{name}:={_ros_value(value)}']
+    return cmd
+
+
+def _ros_value(value: Any) -> str:
+    """A parameter value as ``-p name:=value`` takes it (YAML)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_ros_value(v) for v in value) + ']'
+    return str(value)
+
+
 def node_command(exe: str, namespace: str, params_file: Path,
                  extra: Sequence[str] = ()) -> list[str]:
-    """Command line of one node, the way ``ros2 run`` would pass --ros-args."""
-    cmd = [sys.executable, '-m', 'fluid_ros.nodes', exe, '--ros-args',
-           '-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock',
-           '--params-file', str(params_file)]
-    if exe != graph.PATIENT:           # the patient owns time; everyone else follows it
-        cmd += ['-p', 'use_sim_time:=true']
-    return cmd + list(extra)
+    """Command line of one node of a loop in ``namespace``, plus ``extra`` ``--ros-args``.
+
+    Its clock remapped, sim time unless it is the patient (tests, benchmarks).
+    """
+    spec = graph.NodeLaunch(exe, exe, namespace, ((graph.CLOCK, f'{namespace}{graph.CLOCK}'),),
+                            (('use_sim_time', True),) if graph.follows_the_clock(exe) else ())
+    return command(spec, params_file) + list(extra)
 
 
 def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
@@ -273,22 +295,13 @@ def _start_nodes(g: Graph, spawn_node: Spawner, params_file: Path, controllers: 
                  live: tuple[str, int] | None) -> None:
     """Start the live view (if any), then every loop's processes (graph.loop_processes)."""
     if live is not None:
-        loops = ','.join(controllers)
-        cmd = [sys.executable, '-m', 'fluid_ros.nodes', graph.LIVE, '--ros-args',
-               '--params-file', str(params_file), '-p', f'live.loops:=[{loops}]',
-               '-p', f'live.host:={live[0]}', '-p', f'live.port:={live[1]}']
+        cmd = command(graph.live_launch(tuple(controllers), *live), params_file)
         spawn_node(g, f'{graph.LIVE}/{graph.LIVE}', cmd, out / 'logs' / f'{graph.LIVE}.log', env)
     for ctrl in controllers:
-        ns = f'/{ctrl}'
-        expect = ['-p', f'graph.expect_recorder:={str(record).lower()}']
-        extras = {graph.RECORDER: ['-p', f'recorder.output_dir:={out / ctrl / "bag"}',
-                                   '-p', f'recorder.params_file:={params_file}'],
-                  graph.PUMP: ['-p', f'pump.command_source:={graph.CONTROLLER_NODE[ctrl]}',
-                               *expect],
-                  graph.CONTROLLER_NODE[ctrl]: expect, graph.PATIENT: expect}
-        for name, exe in graph.loop_processes(ctrl, record):
-            cmd = node_command(exe, ns, params_file, extras.get(name, []))
-            spawn_node(g, f'{ctrl}/{name}', cmd, out / 'logs' / f'{ctrl}_{name}.log', env)
+        for spec in graph.loop_launch(ctrl, record, str(out / ctrl / 'bag'), str(params_file)):
+            cmd = command(spec, params_file)
+            spawn_node(g, f'{ctrl}/{spec.name}', cmd, out / 'logs' / f'{ctrl}_{spec.name}.log',
+                       env)
 
 
 RECORDER_DRAIN_TIMEOUT_S = 15.0

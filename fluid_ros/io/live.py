@@ -19,9 +19,11 @@ import time
 from typing import Any, Iterable, Mapping
 
 from fluid_ros import graph
+from fluid_ros.errors import ParameterError
 from fluid_ros.io import record_schema
 
 DEFAULT_HOST, DEFAULT_PORT = '127.0.0.1', 8765
+LIVE_EXTRA = "pip install 'fluid_ros[live]'"     # foxglove-sdk is setup.py's extra 'live'
 FLUSH_PERIOD_S = 0.1     # the view is sent at 10 Hz (LiveView.flush says why)
 
 NUMBER = {'type': 'number'}
@@ -82,13 +84,17 @@ def finite(x: float) -> float | None:
 
 def record_payload(rel: str, labels: list[str], data: Iterable[float]) -> dict[str, Any]:
     """A record (records.py layout) as {field: value}; ValueError if its layout is wrong."""
+    data = list(data)
     values = record_schema.parse_array(labels, data, RECORD_TOPICS[rel])    # NaN left out
-    return {k: finite(values[k]) if k in values else None for k in labels}
+    return {k: finite(values[k]) if k in values else None
+            for k in record_schema.field_labels(labels, len(data))}
 
 
 def plan_payload(labels: list[str], data: list[float]) -> dict[str, Any]:
     """``controller/plan`` ([t0, dt, n, u…, bv…], record_schema.plan_array) as named series."""
-    if labels[:1] != ['header'] or len(data) < 3:
+    # this layout (size-1 dims naming the parts, then ``values``) or the older one: both
+    # begin with the header's dimension
+    if labels[:1] != [record_schema.PLAN_PARTS[0]] or len(data) < 3:
         raise ValueError(f'controller/plan: layout {labels} is not record_schema.plan_array')
     t0, dt, n = float(data[0]), float(data[1]), int(data[2])
     if len(data) != 3 + 2 * n:
@@ -124,11 +130,21 @@ class SimTimeline:
         return self._t[i - 1] if i else None
 
 
+def require_foxglove(what: str) -> None:
+    """ParameterError naming the extra if foxglove-sdk is not installed (nothing imported)."""
+    import importlib.util
+    if importlib.util.find_spec('foxglove') is None:
+        raise ParameterError(f'{what}: the live view needs foxglove-sdk, which is not '
+                             f'installed ({LIVE_EXTRA})')
+
+
 class LiveView:
     """A foxglove-sdk WebSocket server and the channels of the loops it shows."""
 
     def __init__(self, loops: Iterable[str], host: str = DEFAULT_HOST,
                  port: int = DEFAULT_PORT) -> None:
+        require_foxglove('live')
+        # imported here only: no other process (and no fork server) loads it
         import foxglove
         self._ctx = foxglove.Context()         # ours alone: nothing else logs to this server
         self._pending: list[tuple[str, dict[str, Any], int]] = []

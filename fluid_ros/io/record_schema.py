@@ -1,7 +1,8 @@
 """The run's typed records: std_msgs/Float64MultiArray, one labelled dimension per field.
 
-Each record is one flat array of float64; dimension i is labelled with field i's name
-(size 1, stride = fields left), so a bag is self-describing and Foxglove plots
+Each record is one flat array of float64, n values; dimension i < n is labelled with field
+i's name (size 1), and a last dimension ``fields`` (size n) runs over them, so a bag is
+self-describing, the layout obeys std_msgs/MultiArrayLayout's stride rule, and Foxglove plots
 ``/rhc/patient/step.data[1]``. NaN: not available (e.g. no plan, no measurement). The
 fields are documented in msg_docs/topics.md; the nodes publish them, ``io.records``
 reads them back. May import ``graph`` (topic names) and ``control`` (decisions).
@@ -10,7 +11,7 @@ reads them back. May import ``graph`` (topic names) and ``control`` (decisions).
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -24,9 +25,13 @@ STATUS_LEVEL = {OK: LEVEL_OK, DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}
 
 
 # ----- the run's records: std_msgs/Float64MultiArray, one labelled dimension per field -----
-# Each record is one flat array of float64; dimension i is labelled with field i's name
-# (size 1, stride = fields left), so a bag is self-describing and Foxglove plots
-# ``/rhc/patient/step.data[1]``. NaN: not available (e.g. no plan, no measurement).
+# std_msgs/MultiArrayLayout.msg: dim[i].stride = dim[i].size · dim[i+1].stride (the product
+# of the sizes of dims i..end), dim[0].stride = the array's length. A record's n values, each
+# named, as a 1×…×1×n array: dims 0..n−1 are field i's name with size 1 (stride n), the last
+# dim ``fields`` (size n, stride n) runs over them; dim[i].label stays field i's name, as in
+# the bags recorded before this layout (n dims, size 1, stride n − i: off the rule), which
+# the readers still read.
+FIELDS_DIM = 'fields'
 STEP_FIELDS = ('t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min',
                'hemorrhage_ml_min')
 
@@ -44,13 +49,18 @@ ESTIMATE_FIELDS = ('t_min', 'estimate_bv_ml', 'estimate_loss_ml_min')
 
 STATUS_NAME = {v: k for k, v in STATUS_CODE.items()}
 
+# controller/plan: its parts in order, and the dimension that runs over its values
+PLAN_PARTS = ('header', 'u_ml_min', 'bv_pred_ml')
+PLAN_VALUES_DIM = 'values'
 
-Layout = list[tuple[str, int, int]]
+
+Layout = list[tuple[str, int, int]]     # (label, size, stride) per dimension, outermost first
 
 
 def record_array(fields: tuple[str, ...], values: Mapping[str, Any]) -> tuple[Layout, list[float]]:
     """(dims, data) of one record: a float per field, NaN for a missing or None value."""
-    dims = [(name, 1, len(fields) - i) for i, name in enumerate(fields)]
+    n = len(fields)
+    dims = [(name, 1, n) for name in fields] + [(FIELDS_DIM, n, n)]
     return dims, [_float(values.get(name)) for name in fields]
 
 
@@ -58,13 +68,26 @@ def _float(v: Any) -> float:
     return float('nan') if v is None else float(v)
 
 
-def parse_array(labels: list[str], data: Any, fields: tuple[str, ...]) -> dict[str, float]:
+def field_labels(labels: Sequence[str], n_values: int) -> list[str]:
+    """The field names of a record's dimension labels: this layout's, or the older one's.
+
+    This layout ends in the ``fields`` dimension (n + 1 labels for n values); the older one
+    had just the n names.
+    """
+    names = list(labels)
+    if len(names) == n_values + 1 and names[-1] == FIELDS_DIM:
+        names.pop()
+    return names
+
+
+def parse_array(labels: Sequence[str], data: Any, fields: tuple[str, ...]) -> dict[str, float]:
     """A record's fields by label; NaN (not available) left out. ValueError if malformed."""
     data = [float(x) for x in data]
-    if len(labels) != len(data) or labels[:len(fields)] != list(fields):
-        raise ValueError(f'record layout {labels} does not match {list(fields)} '
+    names = field_labels(labels, len(data))
+    if len(names) != len(data) or names[:len(fields)] != list(fields):
+        raise ValueError(f'record layout {list(labels)} does not match {list(fields)} '
                          f'({len(data)} values)')
-    return {k: v for k, v in zip(labels, data) if not math.isnan(v)}
+    return {k: v for k, v in zip(names, data) if not math.isnan(v)}
 
 
 def step_array(t_min: float, true_bv_ml: float, measured_bv_ml: float,
@@ -109,13 +132,18 @@ def estimate_array(dec: Decision) -> tuple[Layout, list[float]] | None:
                                           'estimate_loss_ml_min': dec.estimate_loss_ml_min})
 
 
-def plan_array(plan: Any, samples_per_min: int = 1) -> tuple[list[tuple[str, int, int]],
-                                                             list[float]]:
-    """``controller/plan`` layout: dims and data [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]."""
+def plan_array(plan: Any, samples_per_min: int = 1) -> tuple[Layout, list[float]]:
+    """``controller/plan`` layout: dims and data [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n].
+
+    The three parts (3, n, n values) are not a tensor, so, as for the records, size-1 dims
+    name them in order (``header``, ``u_ml_min``, ``bv_pred_ml``) and a last dim ``values``
+    (size 3 + 2n) runs over the data: the stride rule holds, and n is data[2].
+    """
     n = max(2, int(round(plan.horizon_min * samples_per_min)) + 1)
     dt = plan.horizon_min / (n - 1)
     t = plan.t0_min + dt * np.arange(n)
-    dims = [('header', 3, 3 + 2 * n), ('u_ml_min', n, n), ('bv_pred_ml', n, n)]
+    size = 3 + 2 * n
+    dims = [(part, 1, size) for part in PLAN_PARTS] + [(PLAN_VALUES_DIM, size, size)]
     data = [plan.t0_min, dt, float(n), *map(float, plan.u_ml_min(t)), *map(float, plan.bv_ml(t))]
     return dims, data
 

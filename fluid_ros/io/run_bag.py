@@ -49,7 +49,7 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
     Serialised with rosbags' ROS 2 Kilted typestore (byte-identical CDR to rclpy's);
     log times are sim time, t = 0 at the session start.
     """
-    # Long (57 lines) on purpose: one message per topic per period, in the order a recorder
+    # Long (60 lines) on purpose: one message per topic per period, in the order a recorder
     # receives them; the two writers are closures over the bag.
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_KILTED)
@@ -95,9 +95,12 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
         put_array(graph.STEP, step_array(st.t_min, st.true_bv_ml, st.measured_bv_ml,
                                          st.delivered_ml_min, st.hemorrhage_ml_min), t_ns)
     t_end = int(round(run.final_t_min * 60e9))
+    infused_ml = run.steps[-1].infused_ml if run.steps else 0.0
     put('patient/blood_volume_true', run.final_true_bv_ml, t_end)
-    put_array(graph.SESSION_END, end_array(run.final_t_min, run.final_true_bv_ml,
-                                           run.steps[-1].infused_ml if run.steps else 0.0,
+    put_array(graph.SESSION_END, end_array(run.final_t_min, run.final_true_bv_ml, infused_ml,
                                            0.0), t_end)
+    # the pump stops at the session end and reports it, as the graph's pump does
+    put('pump/infused_volume', infused_ml, t_end)
+    put('pump/infusion_rate', 0.0, t_end)
     w.close()
     return Path(path)

@@ -11,6 +11,9 @@ memory: the BV and dose bands are per-minute histograms.
 
 A patient whose run raises, or whose controller's solver failed, is recorded with its
 status and reason and never stops the trial.
+
+Test-only: ``FLUID_ROS_TRIAL_HOLD`` (:func:`hold`) parks a trial at a point a test names, so
+the test can interrupt it exactly there. Nothing sets it outside test/test_trial.py.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import concurrent.futures as cf
 import json
 import math
 import os
+import time
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
@@ -36,6 +40,29 @@ METRICS = ('final_bv_ml', 'final_error_pct', 'overshoot_pct', 'settling_time_min
            'peak_rate_ml_min', 'first_dose_ml_min', 'bound_violations')
 JOURNAL = 'patients.jsonl'
 
+# Test-only hook: "POINT:PATH" holds the trial at POINT ("patient=I": patient I's run, in its
+# worker; "aggregate": the aggregation, after its first patient's rows). There it appends
+# "holding POINT" to PATH and waits (a signal still interrupts it) for at most HOLD_MAX_S.
+HOLD_ENV = 'FLUID_ROS_TRIAL_HOLD'
+HOLD_MAX_S = 600.0
+
+
+def hold(point: str) -> None:
+    """Test-only: wait here if ``FLUID_ROS_TRIAL_HOLD`` names ``point`` (else return at once).
+
+    So a test can interrupt a trial in a state it chose and knows it is in (the line in
+    PATH), instead of sending its signal after a guessed delay. Bounded (``HOLD_MAX_S``):
+    a variable left set can delay a trial, never stop it.
+    """
+    want, _, path = os.environ.get(HOLD_ENV, '').partition(':')
+    if want != point or not path:
+        return
+    with open(path, 'a', encoding='utf-8') as fh:
+        fh.write(f'holding {point} pid {os.getpid()}\n')
+    end = time.monotonic() + HOLD_MAX_S
+    while time.monotonic() < end:
+        time.sleep(0.05)             # SIGINT raises KeyboardInterrupt here, as anywhere
+
 
 def run_patient(index: int, params: Mapping[str, Any],
                 controllers: Sequence[str]) -> dict[str, Any]:
@@ -44,6 +71,7 @@ def run_patient(index: int, params: Mapping[str, Any],
     Top-level and picklable: this is what a pool or Dask worker executes.
     """
     blas.single_thread()                          # a Dask worker has no initializer
+    hold(f'patient={index}')                      # test-only (HOLD_ENV); unset: returns
     out: dict[str, Any] = {'patient': index, 'results': {}}
     try:
         out['reachable'] = bool(reachability.target_reachable(params)['target_reachable'])
@@ -135,8 +163,35 @@ def local_executor(jobs: int) -> cf.Executor:
                                   initializer=blas.single_thread)
 
 
+def stop_local_workers(executor: cf.Executor) -> None:
+    """An interrupted trial: end the local pool's workers now, abandoning their patients.
+
+    Only the parent writes the journal, so a killed worker loses nothing recorded; a resume
+    runs its patient again. Without this the interpreter's exit would wait for every
+    running (and already queued) patient to finish.
+    """
+    terminate = getattr(executor, 'terminate_workers', None)      # Python ≥ 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for proc in list((getattr(executor, '_processes', None) or {}).values()):
+        proc.terminate()                  # the pool then shuts itself down as broken
+
+
+TRIAL_EXTRA = "pip install 'fluid_ros[trial]'"     # dask + distributed: setup.py's 'trial'
+
+
+def require_dask() -> None:
+    """ParameterError naming the extra if Dask's distributed is not installed (no import)."""
+    import importlib.util
+    if importlib.util.find_spec('distributed') is None:
+        raise ParameterError(f'--scheduler: a Dask cluster needs dask and distributed, which '
+                             f'are not installed ({TRIAL_EXTRA})')
+
+
 def dask_executor(address: str) -> tuple[cf.Executor, Any]:
     """An executor on a running Dask scheduler (``tcp://host:8786``) and its client."""
+    require_dask()
     from distributed import Client
     client = Client(address, timeout=30)
     return client.get_executor(pure=False), client
@@ -149,7 +204,7 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
 
     At most ``max_in_flight`` patients are queued at once, so memory stays flat in N.
     """
-    # Long (50 lines) on purpose: submission, journal and retry of a trial's patients share one
+    # Long (54 lines) on purpose: submission, journal and retry of a trial's patients share one
     # bounded window of futures.
     out.mkdir(parents=True, exist_ok=True)
     path = out / JOURNAL
@@ -189,9 +244,13 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
                 n += 1
                 if progress is not None:
                     progress(1)
-    finally:
+    except KeyboardInterrupt:       # the owner ends the pool (stop_local_workers): a future
+        raise                       # cancelled here would crash its manager (CPython 3.11)
+    except BaseException:
         for fut in pending:
             fut.cancel()
+        raise
+    finally:
         journal.close()
     return n
 
@@ -328,7 +387,7 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
     One pass (a trial can be larger than memory): each patient's rows and every tally.
     The paired differences are the first controller minus the second, per patient.
     """
-    # Long (49 lines) on purpose: the one pass writes the rows and feeds the tallies.
+    # Long (51 lines) on purpose: the one pass writes the rows and feeds the tallies.
     import csv
     tally = {c: _Tally() for c in controllers}
     paired: dict[str, list[float]] = {m: [] for m in METRICS}
@@ -349,6 +408,8 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
                 w.writerow(_csv_row(rec, c, r, param_keys))
                 if tally[c].add(r, rec.get('reachable')):
                     ok[c] = r
+            if seen == 1:
+                hold('aggregate')           # test-only (HOLD_ENV); unset: returns
             if len(controllers) >= 2 and controllers[0] in ok and controllers[1] in ok:
                 a, b = ok[controllers[0]], ok[controllers[1]]
                 for m in METRICS:
