@@ -204,6 +204,18 @@ def wait_for(what: str, ready, proc: subprocess.Popen, bound_s: float = 300.0) -
         time.sleep(0.02)
 
 
+def holding(hold: Path, point: str):
+    """Whether the trial wrote that it holds at ``point`` (trial.hold's line)."""
+    return lambda: f'holding {point}' in (hold.read_text() if hold.exists() else '')
+
+
+def assert_interrupted(proc: subprocess.Popen, text: str, recorded: int) -> None:
+    """Exit 130 with the resume hint naming how many of the 8 patients are recorded."""
+    assert proc.returncode == 130, text
+    assert f'interrupted: {recorded} of 8 patients recorded' in text, text
+    assert 'finish with --resume' in text and 'Traceback' not in text, text
+
+
 def journal_patients(out: Path) -> list[int]:
     return [json.loads(ln)['patient'] for ln in (out / trial.JOURNAL).read_text().splitlines()]
 
@@ -233,15 +245,12 @@ def test_a_trial_interrupted_mid_cohort_resumes_to_the_same_result(reference_tri
     proc, hold, err = start_held(out, 'patient=3', jobs=1)
     try:
         # one worker takes the patients in order: 0, 1, 2 done, 3 running (held), 4–7 queued
-        wait_for('patient 3 held', lambda: 'holding patient=3' in
-                 (hold.read_text() if hold.exists() else ''), proc)
+        wait_for('patient 3 held', holding(hold, 'patient=3'), proc)
         wait_for('patients 0-2 journaled', lambda: len(journal_patients(out)) == 3, proc)
         text = interrupt(proc, err)
     finally:
         proc.kill()
-    assert proc.returncode == 130, text
-    assert 'interrupted: 3 of 8 patients recorded' in text and 'finish with --resume' in text
-    assert 'Traceback' not in text, text
+    assert_interrupted(proc, text, 3)
     assert journal_patients(out) == [0, 1, 2]           # the held patient was not recorded
     with (out / trial.JOURNAL).open('a') as fh:          # and a torn line, as a crash leaves
         fh.write('{"patient": 99, "resul')
@@ -256,14 +265,11 @@ def test_a_trial_interrupted_while_aggregating_says_so_and_resumes(reference_tri
     out = tmp_path / 'aggregating'
     proc, hold, err = start_held(out, 'aggregate', jobs=2)
     try:
-        wait_for('the aggregation held', lambda: 'holding aggregate' in
-                 (hold.read_text() if hold.exists() else ''), proc)
+        wait_for('the aggregation held', holding(hold, 'aggregate'), proc)
         text = interrupt(proc, err)
     finally:
         proc.kill()
-    assert proc.returncode == 130, text
-    assert 'interrupted: 8 of 8 patients recorded' in text and 'finish with --resume' in text
-    assert 'Traceback' not in text, text
+    assert_interrupted(proc, text, 8)
     assert not (out / 'trial.json').exists()            # the aggregation never finished
     journal = (out / trial.JOURNAL).read_bytes()
     assert sorted(journal_patients(out)) == list(range(8))
@@ -287,16 +293,13 @@ def test_a_trial_on_dask_interrupted_mid_cohort_resumes(reference_trial, tmp_pat
                                                      '--out', str(out)],
                                     stdout=subprocess.DEVNULL, stderr=fh, text=True)
         try:
-            wait_for('patient 3 held', lambda: 'holding patient=3' in
-                     (hold.read_text() if hold.exists() else ''), proc)
+            wait_for('patient 3 held', holding(hold, 'patient=3'), proc)
             wait_for('the other 7 journaled', lambda: (out / trial.JOURNAL).exists()
                      and len(journal_patients(out)) == 7, proc)
             text = interrupt(proc, err)
         finally:
             proc.kill()
-    assert proc.returncode == 130, text
-    assert 'interrupted: 7 of 8 patients recorded' in text and 'finish with --resume' in text
-    assert 'Traceback' not in text, text
+    assert_interrupted(proc, text, 7)
     assert sorted(journal_patients(out)) == [0, 1, 2, 4, 5, 6, 7]
     assert_resumes_to(out, reference_trial)
 
