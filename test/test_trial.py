@@ -185,13 +185,25 @@ def test_a_dask_cluster_gives_the_same_patients(reference_trial, tmp_path):
 TRIAL_8 = ['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5']
 
 
+def default_sigint() -> None:
+    """In the child before exec: SIGINT's default disposition, whatever the suite's was.
+
+    A suite started in the background (``cmd &``, nohup, some CI runners) has SIGINT ignored,
+    children inherit that, and Python then installs no KeyboardInterrupt handler: the trial
+    swallowed the test's interrupt (seen: a fresh-clone run, exit 0 where 130 was due, and
+    here a hang until the held patient's bound).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_held(out: Path, point: str, jobs: int) -> tuple[subprocess.Popen, Path, Path]:
     """A reference-sized trial that parks at ``point`` (trial.HOLD_ENV: test-only hook)."""
     hold, err = out.parent / f'{out.name}.hold', out.parent / f'{out.name}.stderr'
     env = dict(os.environ, **{trial.HOLD_ENV: f'{point}:{hold}'})
     with err.open('w') as fh:
         proc = subprocess.Popen(EXE + TRIAL_8 + ['--jobs', str(jobs), '--out', str(out)],
-                                env=env, stdout=subprocess.DEVNULL, stderr=fh, text=True)
+                                env=env, stdout=subprocess.DEVNULL, stderr=fh, text=True,
+                                preexec_fn=default_sigint)
     return proc, hold, err
 
 
@@ -291,7 +303,8 @@ def test_a_trial_on_dask_interrupted_mid_cohort_resumes(reference_trial, tmp_pat
         with err.open('w') as fh:
             proc = subprocess.Popen(EXE + TRIAL_8 + ['--scheduler', lc.scheduler_address,
                                                      '--out', str(out)],
-                                    stdout=subprocess.DEVNULL, stderr=fh, text=True)
+                                    stdout=subprocess.DEVNULL, stderr=fh, text=True,
+                                    preexec_fn=default_sigint)
         try:
             wait_for('patient 3 held', holding(hold, 'patient=3'), proc)
             wait_for('the other 7 journaled', lambda: (out / trial.JOURNAL).exists()
