@@ -23,9 +23,10 @@ def plant_tf(model, h_min: float):
 def pid_tf(gains: PidGains, h_min: float, integral: str):
     """C(z) of the discrete PID, written from its difference equations.
 
-    ``integral``: 'backward' (ki·h·z/(z−1), the law tune() and margins() assume) or
-    'forward' (ki·h/(z−1), what PidController runs: its integral is updated after the
-    output). Derivative filtered, on the measurement (the loop is the same).
+    ``integral``: 'forward' (ki·h/(z−1), what PidController runs: its integral is updated
+    after the output) or 'backward' (ki·h·z/(z−1), the law tune() and margins() wrongly
+    assumed until the oracle showed it: the paper PID then ran at a 46.6° phase margin, not
+    60°). Derivative filtered, on the measurement (the loop is the same).
     """
     z = control.tf([1, 0], [1], h_min)
     td = gains.kd / gains.kp
@@ -54,8 +55,8 @@ def test_auto_tuning_meets_its_margins(model):
     assert m['ms'] <= 1.6
     assert m['gain_margin_db'] > 6.0
     assert m['crossover_rad_min'] > 0
-    # the same targets, met by the loop tune() designs as python-control computes it
-    ref = oracle_margins(pid_tf(gains, 1.0, 'backward') * plant_tf(model, 1.0))
+    # the same targets, met by the loop the controller runs, as python-control computes it
+    ref = oracle_margins(pid_tf(gains, 1.0, 'forward') * plant_tf(model, 1.0))
     assert ref['phase_margin_deg'] == pytest.approx(60.0, abs=1.0)
     assert ref['ms'] <= 1.6 and ref['ms'] == pytest.approx(m['ms'], rel=1e-3)
     assert all(g > 6.0 for g in ref['upper_gain_margins_db'])
@@ -78,10 +79,6 @@ def test_the_oracles_pid_is_the_law_the_controller_runs(paper):
         assert (np.max(np.abs(sim_u - u)) < 1e-9) == same, integral
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'control/pid.py: tune() and margins() model a backward-Euler integral (ki·h·z/(z−1)) but '
-    'PidController integrates forward (ki·h/(z−1), the integral updated after the output): '
-    'the paper PID as run has a 46.6° phase margin (crossover 0.337 rad/min), not 60°'))
 def test_the_loop_as_run_meets_the_design_phase_margin(paper):
     ctrl = factory.controller('pid', paper)
     model, h = factory.controller_model(paper), ctrl.period_min
@@ -136,7 +133,7 @@ def test_pid_holds_on_bad_measurement(paper):
 def test_margins_agree_with_python_control(model, pm):
     """margins() against python-control on the loop tune() designs (its numerics: grid, ω_c)."""
     gains, ours = tune(model, 1.0, phase_margin_deg=pm, ms_max=2.0)
-    ref = oracle_margins(pid_tf(gains, 1.0, 'backward') * plant_tf(model, 1.0))
+    ref = oracle_margins(pid_tf(gains, 1.0, 'forward') * plant_tf(model, 1.0))
     assert ours['phase_margin_deg'] == pytest.approx(ref['phase_margin_deg'], abs=0.2)
     assert ours['crossover_rad_min'] == pytest.approx(ref['crossover_rad_min'], rel=0.01)
     assert ours['ms'] == pytest.approx(ref['ms'], rel=0.01)

@@ -69,10 +69,12 @@ def _pid_response(kp: float, ki: float, kd: float, n_filter: float, h: float,
 
     The loop transfer is the same whether the derivative acts on the error or,
     as in the controller, on the measurement (that only changes the set-point path).
+    The integral is the controller's: updated after the output (forward Euler), so the
+    rate at t_k holds the errors before t_k only, ki·h·z⁻¹/(1 − z⁻¹).
     ``zi`` = e^{−jωh} if the caller has it already (a fixed frequency grid).
     """
     zi = np.exp(-1j * omega * h) if zi is None else zi
-    c = kp + ki * h / (1.0 - zi)
+    c = kp + ki * h * zi / (1.0 - zi)
     if np.any(np.asarray(kd) > 0.0):        # scalars, or one candidate per ω (tune)
         td = kd / kp
         a = td / (td + n_filter * h)

@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 3600000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 602
+  message_count: 604
   topics_with_message_count:
   - topic_metadata:
       name: /rhc/patient/blood_volume
@@ -96,6 +96,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
     message_count: 60
   - topic_metadata:
+      name: /rhc/controller/target_ack
+      type: std_msgs/msg/String
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 100
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+    message_count: 0
+  - topic_metadata:
       name: /rhc/pump/infusion_rate
       type: std_msgs/msg/Float64
       serialization_format: cdr
@@ -116,7 +138,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-    message_count: 60
+    message_count: 61
   - topic_metadata:
       name: /rhc/pump/infused_volume
       type: std_msgs/msg/Float64
@@ -138,7 +160,29 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-    message_count: 60
+    message_count: 61
+  - topic_metadata:
+      name: /rhc/pump/stop
+      type: std_msgs/msg/String
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 100
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+    message_count: 0
   - topic_metadata:
       name: /rhc/controller/plan
       type: std_msgs/msg/Float64MultiArray
@@ -259,6 +303,6 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 3600000000000
-    message_count: 602
+    message_count: 604
   custom_data: {}
   ros_distro: kilted
