@@ -212,8 +212,9 @@ class PumpNode(c.FluidNode, LifecycleNode):
             try:
                 self.safety.infused_ml = max(self.safety.infused_ml,
                                              self.backend.read_volume_ml())
-            except ne.ProtocolError as exc:
+            except ne.ProtocolError as exc:       # the session's volume is unverified
                 self.diagnose(c.ERROR, f'cannot read the volume after the stop: {exc}')
+                self.exit_code = max(self.exit_code, c.EXIT_FAULT)
                 return None
         return self.safety.infused_ml
 
