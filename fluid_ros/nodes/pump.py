@@ -290,7 +290,9 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.rate = 0.0
         if report:
             self.publish_report(0.0)
-        self.diagnose(level, f'{why}: pump stopped, commands ignored until activated')
+        until = 'for the rest of the run' if self.session_over or self.stopped else \
+            'until activated'
+        self.diagnose(level, f'{why}: pump stopped, commands ignored {until}')
 
     # ----- helpers -----
     def sim_s(self) -> float:
