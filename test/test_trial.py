@@ -16,6 +16,7 @@ import sys
 import time
 import tracemalloc
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -221,6 +222,20 @@ def holding(hold: Path, point: str):
     return lambda: f'holding {point}' in (hold.read_text() if hold.exists() else '')
 
 
+def interrupt_held(out: Path, point: str, jobs: int,
+                   *states: tuple[str, Callable[[], bool]]) -> tuple[subprocess.Popen, str]:
+    """A trial held at ``point``, interrupted once it holds and every state is reached."""
+    proc, hold, err = start_held(out, point, jobs=jobs)
+    try:
+        wait_for(f'{point} held', holding(hold, point), proc)
+        for what, ready in states:
+            wait_for(what, ready, proc)
+        text = interrupt(proc, err)
+    finally:
+        proc.kill()
+    return proc, text
+
+
 def assert_interrupted(proc: subprocess.Popen, text: str, recorded: int) -> None:
     """Exit 130 with the resume hint naming how many of the 8 patients are recorded."""
     assert proc.returncode == 130, text
@@ -254,14 +269,9 @@ def assert_resumes_to(out: Path, reference: Path) -> None:
 def test_a_trial_interrupted_mid_cohort_resumes_to_the_same_result(reference_trial, tmp_path):
     """SIGINT while patient 3 runs and 0–2 are journaled: 130, the hint, then the same trial."""
     out = tmp_path / 'killed'
-    proc, hold, err = start_held(out, 'patient=3', jobs=1)
-    try:
-        # one worker takes the patients in order: 0, 1, 2 done, 3 running (held), 4–7 queued
-        wait_for('patient 3 held', holding(hold, 'patient=3'), proc)
-        wait_for('patients 0-2 journaled', lambda: len(journal_patients(out)) == 3, proc)
-        text = interrupt(proc, err)
-    finally:
-        proc.kill()
+    # one worker takes the patients in order: 0, 1, 2 done, 3 running (held), 4–7 queued
+    proc, text = interrupt_held(out, 'patient=3', 1, (
+        'patients 0-2 journaled', lambda: len(journal_patients(out)) == 3))
     assert_interrupted(proc, text, 3)
     assert journal_patients(out) == [0, 1, 2]           # the held patient was not recorded
     with (out / trial.JOURNAL).open('a') as fh:          # and a torn line, as a crash leaves
@@ -275,12 +285,7 @@ def test_a_trial_interrupted_mid_cohort_resumes_to_the_same_result(reference_tri
 def test_a_trial_interrupted_while_aggregating_says_so_and_resumes(reference_trial, tmp_path):
     """SIGINT after the last patient, mid-aggregation: 130, the hint; a resume reruns none."""
     out = tmp_path / 'aggregating'
-    proc, hold, err = start_held(out, 'aggregate', jobs=2)
-    try:
-        wait_for('the aggregation held', holding(hold, 'aggregate'), proc)
-        text = interrupt(proc, err)
-    finally:
-        proc.kill()
+    proc, text = interrupt_held(out, 'aggregate', 2)
     assert_interrupted(proc, text, 8)
     assert not (out / 'trial.json').exists()            # the aggregation never finished
     journal = (out / trial.JOURNAL).read_bytes()

@@ -92,6 +92,17 @@ def follows_the_clock(exe: str) -> bool:
     return exe != PATIENT
 
 
+def loop_node(name: str, exe: str, namespace: str,
+              parameters: tuple[tuple[str, object], ...] = ()) -> NodeLaunch:
+    """A node of the loop in ``namespace``, on the loop's clock; ``parameters`` first.
+
+    Every node but the patient, who owns that clock, runs on sim time.
+    """
+    return NodeLaunch(name, exe, namespace, ((CLOCK, f'{namespace}{CLOCK}'),),
+                      parameters + ((('use_sim_time', True),) if follows_the_clock(exe)
+                                    else ()))
+
+
 def loop_launch(controller: str, record: bool, bag_dir: str,
                 params_file: str) -> tuple[NodeLaunch, ...]:
     """The processes of one loop, in start order, with their remappings and parameters.
@@ -107,9 +118,7 @@ def loop_launch(controller: str, record: bool, bag_dir: str,
         RECORDER: (('recorder.output_dir', bag_dir), ('recorder.params_file', params_file)),
         PUMP: (('pump.command_source', CONTROLLER_NODE[controller]),) + expect,
         CONTROLLER_NODE[controller]: expect, PATIENT: expect}
-    return tuple(NodeLaunch(name, exe, ns, ((CLOCK, f'{ns}{CLOCK}'),),
-                            extra.get(name, ()) + ((('use_sim_time', True),)
-                                                   if follows_the_clock(exe) else ()))
+    return tuple(loop_node(name, exe, ns, extra.get(name, ()))
                  for name, exe in loop_processes(controller, record))
 
 

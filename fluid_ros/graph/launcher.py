@@ -249,9 +249,7 @@ def node_command(exe: str, namespace: str, params_file: Path,
 
     Its clock remapped, sim time unless it is the patient (tests, benchmarks).
     """
-    spec = graph.NodeLaunch(exe, exe, namespace, ((graph.CLOCK, f'{namespace}{graph.CLOCK}'),),
-                            (('use_sim_time', True),) if graph.follows_the_clock(exe) else ())
-    return command(spec, params_file) + list(extra)
+    return command(graph.loop_node(exe, exe, namespace), params_file) + list(extra)
 
 
 def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,

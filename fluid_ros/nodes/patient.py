@@ -37,6 +37,7 @@ from fluid_ros import graph
 from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
 from fluid_ros.patient.body import Patient
+from fluid_ros.pump.safety import VOLUME_SLACK_ML
 from fluid_ros.run import factory
 
 # After the session end the patient stays until its messages are delivered [s]: for the
@@ -56,9 +57,8 @@ TICK_S = 0.02
 LOCKSTEP_TICK_S = 0.1
 NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they are
 # paced: the volume the patient accepts from the pump's reports is at most
-# u_max × (sim time since the start) × (1 + this) + VOLUME_SLACK_ML (the report's rounding)
+# u_max × (sim time since the start) × (1 + this) + VOLUME_SLACK_ML (pump/safety.py)
 VOLUME_TOLERANCE = 0.01    # the pump's stated accuracy (pump.stated_accuracy's default)
-VOLUME_SLACK_ML = 0.1      # the pump's 0.1 mL/min resolution over one minute: assumed
 
 
 class PatientNode(c.FluidNode):

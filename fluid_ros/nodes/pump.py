@@ -63,7 +63,12 @@ from fluid_ros.nodes import common as c
 from fluid_ros.nodes.supervisor import SupervisorNode
 from fluid_ros.pump import ne1000 as ne
 from fluid_ros.pump.authority import controller_alive
-from fluid_ros.pump.safety import PumpBackend, PumpSafety, SimulatedPumpBackend
+from fluid_ros.pump.safety import (
+    VOLUME_SLACK_ML,
+    PumpBackend,
+    PumpSafety,
+    SimulatedPumpBackend,
+)
 from fluid_ros.pump.sim_clock import credit_min
 from fluid_ros.run import factory
 
@@ -79,10 +84,6 @@ COMMAND_HOLD_S = c.HOLD_S
 STOP = graph.PUMP_STOP              # anyone may stop the pump (std_msgs/String: the reason)
 STOP_LINGER_S = 0.5                 # after a stop: the 0 report leaves before the process ends
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
-# The device's volume after the session's stop may differ from the session's by the pump's
-# stated accuracy × the volume plus this: the 0.1 mL/min rate resolution over one minute
-# (the same slack as the patient's, nodes/patient.py): assumed.
-VOLUME_SLACK_ML = 0.1
 
 
 class PumpNode(c.FluidNode, LifecycleNode):
@@ -196,6 +197,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         session_ml = rec.get('infused_ml')
         if session_ml is None or device_ml is None:
             return
+        # the device may differ from the session by the stated accuracy plus the slack
         tol = self.params['pump.stated_accuracy'] * max(device_ml, session_ml) + VOLUME_SLACK_ML
         if abs(device_ml - session_ml) > tol:
             self.diagnose(c.ERROR, f'volume mismatch: the pump delivered {device_ml:.3f} mL, '

@@ -18,6 +18,11 @@ from typing import Callable
 
 from fluid_ros.errors import ParameterError, require_range
 
+# Slack on any comparison of a reported volume with another account of it [mL]: the pump's
+# 0.1 mL/min rate resolution over one minute (assumed). The patient's bound on the pump's
+# volume reports and the pump's check of its volume at the session end both use it.
+VOLUME_SLACK_ML = 0.1
+
 
 @dataclass(frozen=True)
 class PumpLimits:
