@@ -161,3 +161,67 @@ def test_moving_horizon_option(paper):
                                          ('rhc.horizon_min', 30.0)])
     s = sim.summary(sim.run(p, 'rhc'), p)
     assert abs(s['final_error_pct']) <= 1.0 and s['bound_violations'] == 0
+
+
+# ---------------------------------------------------------- shared structure (run.trial speed)
+def _trauma(i):
+    from fluid_ros.run import cohort
+    return cohort.load('trauma', {}).sample(0, i)
+
+
+def _fresh_process_state():
+    """Forget every shared transcription structure, as a new worker process has none."""
+    from fluid_ros.ocp.rbf_galerkin import transcription
+    transcription._SHARED.clear()
+
+
+def test_a_cohorts_controllers_share_one_structure_but_not_their_warm_start():
+    a, b = _trauma(0), _trauma(1)
+    assert a['scenario.initial_bv_ml'] != b['scenario.initial_bv_ml']    # V_B0 differs
+    ra, rb = factory.controller('rhc', a), factory.controller('rhc', b)
+    assert ra.ocp._terms is rb.ocp._terms and ra.ocp._workspaces is rb.ocp._workspaces
+    assert ra.ocp.qp is not rb.ocp.qp and ra.ocp.model != rb.ocp.model
+    other = factory.controller('rhc', {**a, 'rhc.r_rate_change': 0.25})   # another QP
+    assert other.ocp._terms is not ra.ocp._terms
+
+
+def test_a_patients_run_does_not_depend_on_the_patients_run_before_it():
+    """Bit for bit: patient 3 in a fresh process, and after patients 0–2 in the same one."""
+    _fresh_process_state()
+    alone = sim.run(_trauma(3), 'rhc')
+    _fresh_process_state()
+    for i in range(3):
+        sim.run(_trauma(i), 'rhc')
+    after = sim.run(_trauma(3), 'rhc')
+    for k, v in alone.series().items():
+        assert np.array_equal(v, after.series()[k], equal_nan=True), k
+    assert all(np.array_equal(x.plan.u_nodes_ml_min, y.plan.u_nodes_ml_min)
+               for x, y in zip(alone.decisions, after.decisions) if x.plan is not None)
+
+
+def _drive(controllers, inputs):
+    """Step the controllers in turn, period by period, on recorded inputs; their rates."""
+    rates = [[] for _ in controllers]
+    for k in range(len(inputs[0][0])):
+        for c, (z, infused, applied), out in zip(controllers, inputs, rates):
+            out.append(c.step(float(k), z[k], infused[k],
+                              applied_rate_ml_min=applied[k - 1] if k else None).rate_ml_min)
+    return [np.array(r) for r in rates]
+
+
+def test_controllers_stepped_in_turn_answer_as_each_alone():
+    """Two RHCs sharing workspaces, interleaved step by step, dose as each run alone."""
+    params = [_trauma(0), _trauma(1)]
+    inputs = []
+    for p in params:
+        s = sim.run(p, 'pid').series()               # a realistic measurement record
+        inputs.append((s['measured_bv_ml'], s['infused_ml'], s['delivered_ml_min']))
+    alone = []
+    for p, inp in zip(params, inputs):
+        _fresh_process_state()
+        alone += _drive([factory.controller('rhc', p)], [inp])
+    _fresh_process_state()
+    together = _drive([factory.controller('rhc', p) for p in params], inputs)
+    assert not np.array_equal(alone[0], alone[1])
+    for a, t in zip(alone, together):
+        assert np.array_equal(a, t)

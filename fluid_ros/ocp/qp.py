@@ -52,17 +52,58 @@ _DAQP_EXIT = {1: 'optimal', 2: 'soft optimal', -1: 'infeasible', -2: 'cycling',
               -3: 'unbounded', -4: 'iteration limit', -5: 'non-convex', -6: 'overdetermined'}
 
 
+class Workspace:
+    """One DAQP workspace (factorised H) and what its solves need to know of it."""
+
+    __slots__ = ('model', 'eq', 'sense', 'offset', 'solved', 'user')
+
+    def __init__(self, model: Any, eq: bytes, sense: NDArray[np.int32],
+                 offset: NDArray[np.intp]) -> None:
+        self.model, self.eq, self.sense, self.offset = model, eq, sense, offset
+        self.solved = False          # has solved since its set-up
+        self.user: object = None     # the solver (its token) that solved in it last
+
+
+class WorkspacePool:
+    """DAQP workspaces by key (bounded LRU), for one constraint matrix A.
+
+    Shared by every :class:`DaqpSolver` of the same QP structure (e.g. every RHC of a
+    cohort whose controllers believe the same model: transcription.py), so a factorisation
+    is paid once per process, not once per controller. A workspace keeps no state between
+    solves that a solve does not reset: each update hands DAQP the constraint types, which
+    rebuilds the working set from them (DAQP's update_ldp), so what it solved before for
+    another controller does not change an answer.
+    """
+
+    MAX_MODELS = 256
+
+    def __init__(self) -> None:
+        self.entries: OrderedDict[Any, Workspace] = OrderedDict()
+        self.a: FloatArray | None = None
+
+    def adopt(self, a: FloatArray) -> None:
+        """Workspaces belong to one A: another A empties the pool."""
+        if a is not self.a:
+            self.entries.clear()
+            self.a = a
+
+    def add(self, key: Any, ws: Workspace) -> None:
+        self.entries[key] = ws
+        if len(self.entries) > self.MAX_MODELS:
+            self.entries.popitem(last=False)
+
+
 class DaqpSolver:
     """DAQP's own dense API behind the call signature of a CasADi conic function.
 
     DAQP factorises H at set-up (most of its time), and a receding horizon sees the
     same H again at the same horizon, target and urgency (``key``): one workspace is
-    kept per key (bounded LRU), and each solve only updates f and the bounds. The warm
-    start is the previous solve's active set, whatever its key: a workspace that solved
-    last still holds it (DAQP's own hot start); another one is handed it as ``sense``
-    flags (1 active, +2 at the lower bound, 5 equality). A call without ``x0`` (the first
-    solve, the cold retry) starts from no active set, and from a fresh workspace for its key
-    unless that one has not solved yet (e.g. set up by ``prepare``).
+    kept per key (a :class:`WorkspacePool`, possibly shared), and each solve only updates f
+    and the bounds. The warm start is the previous solve's active set, whatever its key: a
+    workspace this solver solved in last still holds it (DAQP's own hot start); another one
+    is handed it as ``sense`` flags (1 active, +2 at the lower bound, 5 equality). A call
+    without ``x0`` (a controller's first solve) starts from no active set; the cold retry
+    after a failure (``fresh``) also from a new workspace for its key.
 
     The warm start matters where the active set persists: on the 180-min mismatch
     scenario cold starts take 3.8× as many iterations (bench/bench_core.py counts both);
@@ -71,20 +112,16 @@ class DaqpSolver:
     """
 
     ACTIVE, LOWER, EQUALITY = 1, 2, 5
-    MAX_MODELS = 256
     # The warm start's constraint types in two table look-ups: a multiplier's sign class
     # (0: < 0, 1: 0 or −0, 2: > 0 or NaN; searchsorted on these edges) plus 3 on equality rows
     # indexes ``_SENSE``: inactive, active, active at the lower bound, or an equality.
     _SIGN_EDGES = np.array([0.0, np.nextafter(0.0, 1.0)])
     _SENSE = np.array([ACTIVE + LOWER, 0, ACTIVE] + [EQUALITY] * 3, dtype=np.int32)
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, pool: WorkspacePool | None = None) -> None:
         self.n = n
-        # key → (workspace, which rows are equalities (bytes), DAQP's constraint types,
-        # 3 on the equality rows (``_SENSE``'s offset))
-        self._models: OrderedDict[Any, tuple[Any, bytes, NDArray[np.int32],
-                                             NDArray[np.intp]]] = OrderedDict()
-        self._solved: set[Any] = set()       # keys whose workspace has solved since set-up
+        self._pool = pool if pool is not None else WorkspacePool()
+        self._token = object()                      # marks the workspaces it solved in last
         self._a: FloatArray | None = None
         self._lam: FloatArray | None = None         # the last solve's multipliers
         self._last_key: Any = None
@@ -97,40 +134,42 @@ class DaqpSolver:
         """CasADi's conic signature; :meth:`solve_stacked` with the bounds stacked."""
         return self.solve_stacked(h, np.array(g, dtype=np.float64), a,
                                   np.concatenate([lbx, lba]), np.concatenate([ubx, uba]), key,
-                                  cold=x0 is None)
+                                  cold=x0 is None, fresh=x0 is None)
 
     def solve_stacked(self, h: FloatArray, g: FloatArray, a: FloatArray, lo: FloatArray,
-                      hi: FloatArray, key: Any = None, cold: bool = False) -> dict[str, Any]:
+                      hi: FloatArray, key: Any = None, cold: bool = False,
+                      fresh: bool = False) -> dict[str, Any]:
         """Solve with DAQP's bounds layout: [x; Ax] between ``lo`` and ``hi``.
 
-        ``h`` is only read when the key has no workspace yet. ``cold``: no active set, and
-        a fresh workspace for the key unless its workspace has never solved (a prepared one).
+        ``h`` is only read when the key has no workspace yet. ``cold``: no active set;
+        ``fresh``: and a new workspace for the key unless its workspace has never solved (a
+        prepared one). Otherwise an existing workspace is updated, whoever solved in it: its
+        answer is the one a prepared workspace gives (``WorkspacePool``).
         """
         if a is not self._a:
             self._adopt(a)
         eq = lo == hi
+        entries = self._pool.entries
+        ws = entries.get(key) if key is not None else None
         if cold:
             self._lam = None
-            if key in self._solved:
-                self._models.pop(key, None)
-                self._solved.discard(key)
-        entry = self._models.get(key) if key is not None else None
-        if entry is None or entry[1] != eq.tobytes():
+            if fresh and ws is not None and ws.solved:
+                del entries[key]
+                ws = None
+        if ws is None or ws.eq != eq.tobytes():
             sense, offset = self._types(eq)
-            model = self._setup(h, g, a, hi, lo, eq, (sense, offset), self._warm(sense, offset),
-                                key)
+            ws = self._setup(h, g, a, hi, lo, eq, (sense, offset), self._warm(sense, offset),
+                             key)
         else:
-            model, _, sense, offset = entry
-            self._models.move_to_end(key)
+            entries.move_to_end(key)
             # g, lo and hi are fresh arrays per solve: DAQP may keep them (no copies)
-            if key == self._last_key and self._lam is not None:
-                # the same workspace solved last: it still holds that working set
-                model.update(f=g, bupper=hi, blower=lo)
+            if key == self._last_key and self._lam is not None and ws.user is self._token:
+                # this solver solved in this workspace last: it still holds that working set
+                ws.model.update(f=g, bupper=hi, blower=lo)
             else:
-                model.update(f=g, bupper=hi, blower=lo, sense=self._warm(sense, offset))
-        x, fval, flag, info = model.solve()
-        if key is not None:
-            self._solved.add(key)
+                ws.model.update(f=g, bupper=hi, blower=lo, sense=self._warm(ws.sense, ws.offset))
+        x, fval, flag, info = ws.model.solve()
+        ws.solved, ws.user = True, self._token
         lam = self._lam = info['lam']
         self._last_key = key
         self._stats = {'success': flag >= 1, 'return_status': _DAQP_EXIT.get(flag, str(flag)),
@@ -155,31 +194,28 @@ class DaqpSolver:
     def _setup(self, h: FloatArray, g: FloatArray, a: FloatArray, bu: FloatArray,
                bl: FloatArray, eq: NDArray[np.bool_],
                types: tuple[NDArray[np.int32], NDArray[np.intp]], warm: NDArray[np.int32],
-               key: Any) -> Any:
+               key: Any) -> Workspace:
         model = daqp.Model()
         model.settings = {'primal_tol': 1e-9}
         # DAQP takes writable C buffers; the transcription's H and A are read-only
         model.setup(np.array(h, dtype=np.float64, order='C'), np.array(g, dtype=np.float64),
                     np.array(a, dtype=np.float64, order='C'), bu, bl, warm)
+        ws = Workspace(model, eq.tobytes(), *types)
         if key is not None:
-            self._models[key] = (model, eq.tobytes(), *types)
-            self._solved.discard(key)
-            if len(self._models) > self.MAX_MODELS:
-                self._solved.discard(self._models.popitem(last=False)[0])
-        return model
+            self._pool.add(key, ws)
+        return ws
 
     def _adopt(self, a: FloatArray) -> None:
         """Another transcription (another A): no workspace and no active set applies."""
-        if a is not self._a:
-            self._models.clear()
-            self._solved.clear()
-            self._a, self._lam, self._last_key = a, None, None
+        self._pool.adopt(a)
+        self._a, self._lam, self._last_key = a, None, None
 
     def prepare(self, qp: dict[str, Any]) -> None:
         """Set up (factorise) the workspace of ``qp['key']`` ahead of its first solve."""
-        if qp['key'] in self._models:
+        if qp['a'] is not self._a:
+            self._adopt(qp['a'])
+        if qp['key'] in self._pool.entries:
             return
-        self._adopt(qp['a'])
         eq = qp['lo'] == qp['hi']
         types = self._types(eq)
         self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], eq, types, types[0],
@@ -190,10 +226,11 @@ class DaqpSolver:
         return self._stats
 
 
-def make_solver(n: int, m: int, name: str) -> ca.Function | DaqpSolver:
-    """DAQP, or a CasADi conic (QP) function for dense H (n×n) and A (m×n)."""
+def make_solver(n: int, m: int, name: str,
+                pool: WorkspacePool | None = None) -> ca.Function | DaqpSolver:
+    """DAQP (its workspaces in ``pool``), or a CasADi conic (QP) function for dense H and A."""
     if name == 'daqp':
-        return DaqpSolver(n)
+        return DaqpSolver(n, pool)
     sp = {'h': ca.Sparsity.dense(n, n), 'a': ca.Sparsity.dense(m, n)}
     opts: dict[str, Any] = {'print_time': False, 'error_on_fail': False}
     if name == 'ipopt':
@@ -217,18 +254,20 @@ class VerifiedQp:
     """One QP structure (A fixed, n unknowns), solved with a warm start and verified.
 
     ``C_all`` = [I; A]: the product that checks every constraint of an answer at once.
+    ``pool``: DAQP's workspaces, shared with other VerifiedQps of the same A (else its own).
     """
 
-    def __init__(self, a: FloatArray, name: str) -> None:
+    def __init__(self, a: FloatArray, name: str, pool: WorkspacePool | None = None) -> None:
         self.name = name
         self._a = a
         self._c_all = np.vstack([np.eye(a.shape[1]), a])
         self._c_all.setflags(write=False)
         n, m = a.shape[1], a.shape[0]
-        with quiet_stdout():   # qpOASES prints a licence banner on first use
-            self._fn = make_solver(n, m, name)
-            self._fn(h=np.eye(n), g=np.zeros(n), a=np.zeros(a.shape), lba=-np.ones(m),
-                     uba=np.ones(m), lbx=-np.ones(n), ubx=np.ones(n))
+        self._fn = make_solver(n, m, name, pool)
+        if not isinstance(self._fn, DaqpSolver):   # (a DAQP call would adopt the zero A)
+            with quiet_stdout():   # qpOASES prints a licence banner on first use
+                self._fn(h=np.eye(n), g=np.zeros(n), a=np.zeros(a.shape), lba=-np.ones(m),
+                         uba=np.ones(m), lbx=-np.ones(n), ubx=np.ones(n))
         self._backup: ca.Function | None = None      # IPOPT, built on first need
         self.reset_warm_start()
 
@@ -259,7 +298,7 @@ class VerifiedQp:
             # the cost) can exhaust qpOASES' recalculations: a cold retry; then the same QP
             # with IPOPT (interior point: no working set). Every answer is verified.
             try:
-                sol, x = self._solve_checked(self._fn, qp, False)
+                sol, x = self._solve_checked(self._fn, qp, False, fresh=True)
             except SolverFailure:
                 if self.name == 'ipopt':
                     raise
@@ -272,11 +311,11 @@ class VerifiedQp:
         return x, float(sol['cost']), solver
 
     def _solve_checked(self, fn: ca.Function | DaqpSolver, qp: dict[str, Any],
-                       warm: bool) -> tuple[dict[str, Any], FloatArray]:
+                       warm: bool, fresh: bool = False) -> tuple[dict[str, Any], FloatArray]:
         try:
             if isinstance(fn, DaqpSolver):      # its own layout: no argument dict to build
                 sol = fn.solve_stacked(qp['h'], qp['g'], qp['a'], qp['lo'], qp['hi'],
-                                       qp['key'], cold=not warm)
+                                       qp['key'], cold=not warm, fresh=fresh)
                 x = sol['x']                    # DAQP's own 1-D float64 array
             else:
                 lo, hi, n = qp['lo'], qp['hi'], qp['a'].shape[1]     # CasADi's names

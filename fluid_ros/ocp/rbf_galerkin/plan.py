@@ -18,6 +18,9 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 FIDELITY_GAUSS_POINTS = 8     # per interval of the plan check's grid (Plan.fidelity_ml)
+# The states' unit in the condensed QP, y = X / Y_UNIT_ML: fixed, so that no term depends on
+# the patient (V_B0 only normalises eq. 7; V_B = V_B0 + X1 is all the QP needs of it)
+Y_UNIT_ML = 1000.0
 
 
 @dataclass
@@ -46,7 +49,7 @@ class Plan:
 
     @property
     def state_coeffs(self) -> FloatArray:
-        """State coefficients [c₁; c₂] of the trial expansion, shape (2, N), y-units."""
+        """State coefficients [c₁; c₂] of the trial expansion, shape (2, N), y = X/Y_UNIT_ML."""
         if self._state_coeffs is None:
             X, ub, y20, v = self._state_map
             self._state_coeffs = (X @ np.concatenate([ub, (y20, v)])).reshape(2, -1)
@@ -86,8 +89,7 @@ class Plan:
         """Planned state (X1 [mL], X2 [mL/min]) at t, shape (n, 2)."""
         tau = np.atleast_1d(self.tau(t_min))
         S = self._ocp.state_basis(tau)
-        y = np.asarray(self.x0)[None, :] / self._ocp.model.V_B0_ml + (S @ self.state_coeffs.T)
-        return y * self._ocp.model.V_B0_ml
+        return np.asarray(self.x0)[None, :] + Y_UNIT_ML * (S @ self.state_coeffs.T)
 
     def bv_ml(self, t_min: ArrayLike) -> FloatArray:
         """Predicted blood volume V_B(t) [mL]."""
@@ -139,8 +141,7 @@ class Plan:
             # the raw expansion: the prediction was made under it (transcription fidelity)
             w_q = (c_q @ self.u_nodes_ml_min - v_ml_min).reshape(n_grid - 1, -1)
             exact = model.response_sampled(self.x0, w_q, self.horizon_min / (n_grid - 1))
-            predicted = model.V_B0_ml + self.x0[0] + model.V_B0_ml * (s_grid @
-                                                                      self.state_coeffs[0])
+            predicted = model.V_B0_ml + self.x0[0] + Y_UNIT_ML * (s_grid @ self.state_coeffs[0])
             self._fidelity[key] = float(np.max(np.abs(predicted
                                                       - model.blood_volume_ml(exact))))
         return self._fidelity[key]

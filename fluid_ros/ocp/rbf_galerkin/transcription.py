@@ -45,11 +45,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from fluid_ros.errors import ParameterError, require_range
 from fluid_ros.ocp.problem import CostWeights, OcpBounds
-from fluid_ros.ocp.qp import SOLVERS, VerifiedQp
+from fluid_ros.ocp.qp import SOLVERS, VerifiedQp, WorkspacePool
 from fluid_ros.ocp.rbf_galerkin.basis import RBF_NAMES, rbf, rbf_dtau
 from fluid_ros.ocp.rbf_galerkin.guard import choose_epsilon, interpolation_condition
 from fluid_ros.ocp.rbf_galerkin.node_sets import NODE_FAMILIES, nodes
-from fluid_ros.ocp.rbf_galerkin.plan import Plan
+from fluid_ros.ocp.rbf_galerkin.plan import Y_UNIT_ML, Plan
 from fluid_ros.patient.physiology import BighamianModel, gauss_legendre
 
 FloatArray = NDArray[np.float64]
@@ -97,14 +97,14 @@ class _HorizonTerms:
     """Everything of the condensed QP that depends on the horizon alone (h = T/2).
 
     The state coefficients are affine in ū and in the two per-step scalars
-    y₂₀ = X2(t0)/V_B0 and v̂: [c₁; c₂] = X [ū; y₂₀; v̂] (see ``_build``), and the relative
-    tracking error at the quadrature points for ū = 0 is e₀ = c₀ + s y₂₀ S_q a₁ + s v̂ S_q b₁
-    (a₁, b₁ the y₂₀ and v̂ columns of c₁'s map).
+    y₂₀ = X2(t0)/Y and v̂ (Y = ``Y_UNIT_ML``): [c₁; c₂] = X [ū; y₂₀; v̂] (see ``_build``),
+    and the relative tracking error at the quadrature points for ū = 0 is
+    e₀ = c₀ + s y₂₀ S_q a₁ + s v̂ S_q b₁ (a₁, b₁ the y₂₀ and v̂ columns of c₁'s map).
     """
 
     X: FloatArray           # (2N, N+2): [c₁; c₂] from [ū; y₂₀; v̂]
     X_end: FloatArray       # (N+2,): S(τ=1) c₁ from [ū; y₂₀; v̂] (terminal cost)
-    H_track: FloatArray     # tracking Hessian / s² (s = V_B0/V*)
+    H_track: FloatArray     # tracking Hessian / s² (s = Y/V*)
     H_reg: FloatArray       # r_rate and dose-change terms
     H_relaxed: FloatArray   # r_rate term alone (the urgency rule drops the dose change)
     G4: FloatArray          # (4, N): g = [2hq s c₀, 2hq s² y₂₀, 2hq s² v̂, −2h r u_ss] · G4
@@ -112,6 +112,8 @@ class _HorizonTerms:
 
 
 HORIZON_CACHE_SIZE = 256    # distinct horizons kept (a shrinking session has one per step)
+SHARED_CACHE_SIZE = 8       # distinct structures kept (a cohort's controllers share one)
+_SHARED: OrderedDict[tuple[Any, ...], dict[str, Any]] = OrderedDict()
 
 
 def _quadratic(C: tuple[tuple[float, ...], ...], z: tuple[float, ...]) -> float:
@@ -137,6 +139,26 @@ class RbfGalerkinOcp:
                  weights: CostWeights | None = None) -> None:
         settings = settings or TranscriptionSettings()
         self.model, self.bounds, self.weights = model, bounds, weights or CostWeights()
+        # Everything but the model's V_B0 and the warm start is shared (per process) by the
+        # transcriptions of the same settings, K, α, bounds and weights: a cohort's RHCs
+        # all believe the nominal model, so their bases, horizon terms and DAQP
+        # factorisations are computed once, not once per patient (bench/bench_trial.py).
+        key = (settings, model.K_per_min, model.alpha, bounds, self.weights)
+        shared = _SHARED.get(key)
+        if shared is None:
+            self._discretise(settings)
+            shared = {k: v for k, v in vars(self).items()
+                      if k not in ('model', 'bounds', 'weights')}
+            _SHARED[key] = shared
+            if len(_SHARED) > SHARED_CACHE_SIZE:
+                _SHARED.popitem(last=False)
+        else:
+            _SHARED.move_to_end(key)
+            self.__dict__.update(shared)
+        self.qp = VerifiedQp(self._A_base, self.settings.solver, self._workspaces)
+
+    def _discretise(self, settings: TranscriptionSettings) -> None:
+        """The bases, ε, the quadrature and the condensed QP's pieces (``_build``)."""
         n = settings.n_nodes
         self.tau_nodes = nodes(settings.node_family, n)
         if settings.epsilon is None:
@@ -168,6 +190,9 @@ class RbfGalerkinOcp:
             raise ParameterError(
                 f'rhc.epsilon={eps:g}: the RBF-Galerkin transcription is singular with this '
                 f'shape parameter ({exc}); use a smaller ε or 0 (the guard chooses)') from None
+        for arr in vars(self).values():          # shared between transcriptions: read-only
+            if isinstance(arr, np.ndarray):
+                arr.setflags(write=False)
 
     # ----- basis evaluation (numpy) -----
     def _phi(self, tau: FloatArray) -> FloatArray:
@@ -250,8 +275,8 @@ class RbfGalerkinOcp:
         With h = T/2, β = α/(1+α), ū = u/u_max the nodal control, the Galerkin
         equations of the two states (test functions ϑ_k, weights w_q) read
 
-            D c₁ − h G c₂ = h (y₂₀ g + (u_max W ū − v̂ g)/V_B0)
-            (D + hK G) c₂ = −hK y₂₀ g − hKβ (u_max W ū − v̂ g)/V_B0
+            D c₁ − h G c₂ = h (y₂₀ g + (u_max W ū − v̂ g)/Y)
+            (D + hK G) c₂ = −hK y₂₀ g − hKβ (u_max W ū − v̂ g)/Y
 
         with D_kj = Σ w_q ϑ_k ψ̃_j', G_kj = Σ w_q ϑ_k ψ̃_j, g_k = Σ w_q ϑ_k and
         W_kj = Σ w_q ϑ_k ℓ_j. They are square and solved for the state
@@ -309,7 +334,7 @@ class RbfGalerkinOcp:
         self._check_bases: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
         self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
             OrderedDict()
-        self.qp = VerifiedQp(self._A_base, s.solver)
+        self._workspaces = WorkspacePool()
 
     def parameters(self, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
                    horizon_min: float, v_hat_ml_min: float = 0.0,
@@ -351,13 +376,13 @@ class RbfGalerkinOcp:
             self._terms.move_to_end(h)
             return terms
         mdl, w, n = self.model, self.weights, self.settings.n_nodes
-        vb0, K, beta = mdl.V_B0_ml, mdl.K_per_min, mdl.alpha / (1.0 + mdl.alpha)
-        Wu = self._W * (self._u_scale / vb0)             # ū → projected w/V_B0
+        y_unit, K, beta = Y_UNIT_ML, mdl.K_per_min, mdl.alpha / (1.0 + mdl.alpha)
+        Wu = self._W * (self._u_scale / y_unit)          # ū → projected w/Y
         gv = self._gvec
         # right-hand sides of the Galerkin equations per unit ū (columns), y₂₀ and v̂
         X2 = np.linalg.solve(self._D + h * K * self._G,
-                             -h * K * np.column_stack([beta * Wu, gv, -beta * gv / vb0]))
-        X1 = np.linalg.solve(self._D, h * (self._G @ X2 + np.column_stack([Wu, gv, -gv / vb0])))
+                             -h * K * np.column_stack([beta * Wu, gv, -beta * gv / y_unit]))
+        X1 = np.linalg.solve(self._D, h * (self._G @ X2 + np.column_stack([Wu, gv, -gv / y_unit])))
         F1, a1, b1 = X1[:, :n], X1[:, n], X1[:, n + 1]
         SF1, Sa1, Sb1 = self._Sq @ F1, self._Sq @ a1, self._Sq @ b1
         WSF1 = self.w_q[:, None] * SF1
@@ -380,7 +405,7 @@ class RbfGalerkinOcp:
     def qp_matrices(self, p: Sequence[float], relax: bool = False) -> dict[str, Any]:
         """Numeric H, g, A and bounds of the condensed QP for parameters p.
 
-        With s = V_B0/V*, c₀ = (X1(t0) − (V* − V_B0))/V* and the horizon terms of
+        With s = Y/V*, c₀ = (X1(t0) − (V* − V_B0))/V* and the horizon terms of
         :meth:`_horizon`, the relative tracking error at the quadrature points is
         e(ū) = c₀ + s S_q c₁ = s S_q F₁ ū + e₀: g is linear in θ = (c₀, s y₂₀, s v̂, u_ss)
         through one matrix per (horizon, target, urgency) (:meth:`_key_terms`), so the
@@ -395,9 +420,9 @@ class RbfGalerkinOcp:
         vb0 = self.model.V_B0_ml
         h = horizon / 2.0
         T = self._horizon(h)
-        s = vb0 / target
+        s = Y_UNIT_ML / target
         c0 = (x1 - (target - vb0)) / target
-        y20 = x2 / vb0
+        y20 = x2 / Y_UNIT_ML
         key = (h, target, relax)                  # what H depends on (DAQP's workspace key)
         H, g_map, const_terms = self._key_terms(key, T, s)
         # r_rate weighs the dose above the one that holds the target against the loss v̂
