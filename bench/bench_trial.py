@@ -6,12 +6,13 @@ directory (pool start-up included):
 
 * N = --big patients with --jobs 2: wall time (min / median / max) and peak RSS of the
   trial's whole process tree (client + workers, summed; /proc sampled every 0.1 s);
-* whether patients.csv is byte-identical between the trees (same seed);
+* whether patients.csv is byte-identical between the trees (same seed), and if not, how many
+  rows differ and by how much;
 * --jobs 1 against --jobs 2 at N = --scaling (the speed-up);
-* the per-phase CPU per patient (median ms): the draw, the reachability oracle, and per
-  controller its construction, its closed loop and its metrics, measured by one harness
-  on both trees (the same calls, timed from outside), and the client's own CPU per patient
-  (the trial process alone).
+* the per-phase CPU per patient (mean and median ms over the N = --big patients, as each
+  worker measured it: the journal's ``cpu_ms``): the draw, the reachability oracle, and per
+  controller its construction, its closed loop and its metrics; and the client's own CPU per
+  patient (the trial process alone, /proc).
 
 Not a test: numbers vary with machine load, hence the interleaving and the ratios.
 
@@ -21,8 +22,10 @@ Not a test: numbers vary with machine load, hence the interleaving and the ratio
 from __future__ import annotations
 
 import argparse
+import csv
 import hashlib
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -34,28 +37,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = os.sysconf('SC_PAGE_SIZE')
 TICK = os.sysconf('SC_CLK_TCK')
-
-# Per-phase harness, run under each tree: the same public calls a trial's worker makes.
-HARNESS = r"""
-import json, sys, time
-from fluid_ros import blas
-blas.single_thread()
-from fluid_ros.run import clairvoyant, cohort, factory, reachability, sim
-n = int(sys.argv[1]); co = cohort.load('trauma', {}); out = {}
-def lap(name, t):
-    now = time.process_time(); out.setdefault(name, []).append(1e3 * (now - t)); return now
-for i in range(n + 1):
-    t = time.process_time()
-    p = co.sample(0, i); t = lap('sample', t)
-    reachability.target_reachable(p); t = lap('reachability', t)
-    for c in ('rhc', 'pid', clairvoyant.NAME):
-        ctrl = clairvoyant.controller(p) if c == clairvoyant.NAME else factory.controller(c, p)
-        t = lap(c + '.build', t)
-        run = sim.run(p, c, controller=ctrl); t = lap(c + '.run', t)
-        sim.summary(run, p, verify_plans=False); t = lap(c + '.metrics', t)
-print(json.dumps({k: sorted(v[1:])[len(v[1:]) // 2] for k, v in out.items()}))
-"""
-
 
 def tree_of(rev: str, tmp: Path) -> Path:
     """A checkout of ``rev`` (git worktree) under ``tmp``."""
@@ -93,8 +74,22 @@ def tree_rss_and_cpu(pid: int) -> tuple[int, float]:
     return rss, cpu
 
 
-def trial(tree: Path, n: int, jobs: int, keep: Path | None = None) -> tuple[float, int, float]:
-    """One trial run: (wall [s], peak tree RSS [bytes], client CPU [s]); csv kept in ``keep``."""
+def phases(journal: Path) -> dict[str, list[float]]:
+    """Each phase's CPU [ms] per patient, from the workers' own laps (``cpu_ms``)."""
+    out: dict[str, list[float]] = {}
+    with journal.open(encoding='utf-8') as fh:
+        for line in fh:
+            for k, v in json.loads(line).get('cpu_ms', {}).items():
+                out.setdefault(k, []).append(v)
+    return out
+
+
+def trial(tree: Path, n: int, jobs: int, keep: Path | None = None
+          ) -> tuple[float, int, float, dict[str, list[float]]]:
+    """One trial run: (wall [s], peak tree RSS [bytes], client CPU [s], phases [ms]).
+
+    The csv is kept in ``keep``.
+    """
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / 'out'
         t0 = time.monotonic()
@@ -112,7 +107,27 @@ def trial(tree: Path, n: int, jobs: int, keep: Path | None = None) -> tuple[floa
             raise SystemExit(f'trial failed ({tree}): {proc.stderr.read()[-2000:]}')
         if keep is not None:
             keep.write_bytes((out / 'patients.csv').read_bytes())
-    return wall, peak, cpu
+        laps = phases(out / 'patients.jsonl')
+    return wall, peak, cpu, laps
+
+
+def csv_difference(a: Path, b: Path) -> str:
+    """How two patients.csv differ: rows, and the largest |Δ| per numeric column."""
+    ra, rb = (list(csv.reader(p.open(encoding='utf-8'))) for p in (a, b))
+    if ra[0] != rb[0] or len(ra) != len(rb):
+        return 'different columns or row counts'
+    worst: dict[str, float] = {}
+    rows = 0
+    for x, y in zip(ra[1:], rb[1:]):
+        rows += x != y
+        for name, u, v in zip(ra[0], x, y):
+            if u != v:
+                try:
+                    worst[name] = max(worst.get(name, 0.0), abs(float(u) - float(v)))
+                except ValueError:
+                    worst[name] = math.inf
+    return (f'{rows} of {len(ra) - 1} rows differ; max |Δ|: '
+            + ', '.join(f'{k} {v:.3g}' for k, v in sorted(worst.items())))
 
 
 def stats(xs: list[float], unit: str = 's') -> str:
@@ -126,7 +141,6 @@ def main() -> None:
     ap.add_argument('--reps', type=int, default=3)
     ap.add_argument('--big', type=int, default=10000)
     ap.add_argument('--scaling', type=int, default=1000)
-    ap.add_argument('--phase-patients', type=int, default=40)
     ap.add_argument('--baseline', default=None, metavar='REV')
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
@@ -134,7 +148,8 @@ def main() -> None:
         trees = {'current': ROOT}
         if args.baseline:
             trees[f'baseline {args.baseline}'] = tree_of(args.baseline, tmp)
-        big: dict[str, list[tuple[float, int, float]]] = {k: [] for k in trees}
+        big: dict[str, list[tuple[float, int, float, dict[str, list[float]]]]] = \
+            {k: [] for k in trees}
         scale: dict[str, dict[int, list[float]]] = {k: {1: [], 2: []} for k in trees}
         for rep in range(args.reps):                    # interleaved, tree by tree
             for name, tree in trees.items():
@@ -143,29 +158,35 @@ def main() -> None:
                     scale[name][jobs].append(trial(tree, args.scaling, jobs)[0])
         print(f'trauma cohort, RHC + PID, seed 0, {args.reps} runs per tree, interleaved')
         for name in trees:
-            walls = [w for w, _, _ in big[name]]
+            walls = [w for w, *_ in big[name]]
             print(f'{name}: N = {args.big}, --jobs 2: {stats(walls)}')
             print(f'{name}:   peak RSS (client + workers): '
-                  f'{stats([r / 2**20 for _, r, _ in big[name]], "MB")}')
+                  f'{stats([r / 2**20 for _, r, *_ in big[name]], "MB")}')
             print(f'{name}:   client CPU per patient: '
-                  f'{1e3 * statistics.median(c for _, _, c in big[name]) / args.big:.2f} ms')
+                  f'{1e3 * statistics.median(c for _, _, c, _ in big[name]) / args.big:.2f} ms')
             one, two = (statistics.median(scale[name][j]) for j in (1, 2))
             print(f'{name}: N = {args.scaling}: --jobs 1 {one:.2f} s, --jobs 2 {two:.2f} s: '
                   f'1 → 2 workers {one / two:.2f}×')
-        digests = {hashlib.sha256(p.read_bytes()).hexdigest()[:16] for p in tmp.glob('*.csv')}
+        csvs = sorted(tmp.glob('*.csv'))
+        digests = {hashlib.sha256(p.read_bytes()).hexdigest()[:16] for p in csvs}
         print(f'patients.csv: {len(digests)} distinct digest(s) over every run and tree '
               f'({"identical" if len(digests) == 1 else "DIFFERENT"})')
+        if len(digests) > 1:
+            print(f'  {csvs[0].name} vs {csvs[-1].name}: {csv_difference(csvs[0], csvs[-1])}')
         if len(trees) > 1:
-            cur, base = (statistics.median(w for w, _, _ in big[k]) for k in trees)
+            cur, base = (statistics.median(w for w, *_ in big[k]) for k in trees)
             print(f'current / baseline wall at N = {args.big}: {cur / base:.2f}')
-        print(f'per-phase CPU per patient, median of {args.phase_patients} (ms):')
-        for name, tree in trees.items():
-            r = subprocess.run([sys.executable, '-c', HARNESS, str(args.phase_patients)],
-                               env=env_for(tree), capture_output=True, text=True, check=True)
-            phases = json.loads(r.stdout)
-            total = sum(phases.values())
-            print(f'  {name}: ' + ', '.join(f'{k} {v:.2f}' for k, v in phases.items())
-                  + f'; sum {total:.1f}')
+        print(f'per-phase CPU per patient, mean (median) over N = {args.big}, first run (ms):')
+        for name in trees:
+            laps = big[name][0][3]
+            if not laps:
+                print(f'  {name}: not recorded (this tree writes no cpu_ms)')
+                continue
+            total = sum(statistics.fmean(v) for v in laps.values())
+            print(f'  {name}: ' + ', '.join(f'{k} {statistics.fmean(v):.2f} '
+                                             f'({statistics.median(v):.2f})'
+                                             for k, v in laps.items())
+                  + f'; sum of means {total:.1f}')
         for tree in trees.values():
             if tree != ROOT:
                 subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force',

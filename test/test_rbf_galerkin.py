@@ -205,3 +205,40 @@ def test_the_warm_start_hands_daqp_the_solved_active_set():
     again = solver.solve_stacked(H, g, A, lo, hi, key='second')      # fresh workspace, warm
     assert solver.stats()['success'] and solver.stats()['iter_count'] <= 1 < cold_iters
     assert np.allclose(again['x'], first['x'], atol=1e-9)
+
+
+def test_a_shared_workspace_answers_as_a_new_one_whoever_solved_in_it_before():
+    """DAQP workspaces shared by controllers (qp.WorkspacePool) keep no history in answers.
+
+    Bit for bit: a problem solved in a workspace where another solver solved other problems
+    first, cold and warm-started, equals the same sequence on workspaces of its own.
+    """
+    from fluid_ros.ocp.qp import DaqpSolver, WorkspacePool
+    rng = np.random.default_rng(5)
+    n, m = 8, 6
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + np.eye(n)
+    A = rng.normal(size=(m, n))
+
+    def problem():
+        lo = np.r_[-0.3 * np.ones(n), -rng.uniform(0.2, 0.8, m)]
+        hi = np.r_[0.3 * np.ones(n), rng.uniform(0.2, 0.8, m)]
+        lo[n] = hi[n] = rng.uniform(-0.1, 0.1)                 # an equality row
+        return 5.0 * rng.normal(size=n), lo, hi
+
+    first, second, other = problem(), problem(), problem()
+
+    def sequence(solver):
+        a = solver.solve_stacked(H, *first[:1], A, *first[1:], key='a', cold=True)
+        b = solver.solve_stacked(H, *second[:1], A, *second[1:], key='b')     # warm
+        return a['x'], b['x']
+
+    own = sequence(DaqpSolver(n))
+    pool = WorkspacePool()
+    stranger = DaqpSolver(n, pool)
+    for key in ('a', 'b'):                       # another controller's problems, both keys
+        stranger.solve_stacked(H, other[0], A, other[1], other[2], key=key)
+    shared = sequence(DaqpSolver(n, pool))
+    assert pool.entries['a'].user is not stranger._token          # it did solve in them
+    for x, y in zip(own, shared):
+        assert np.array_equal(x, y)

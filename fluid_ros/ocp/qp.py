@@ -156,18 +156,19 @@ class DaqpSolver:
             if fresh and ws is not None and ws.solved:
                 del entries[key]
                 ws = None
+        hot = False
         if ws is None or ws.eq != eq.tobytes():
-            sense, offset = self._types(eq)
-            ws = self._setup(h, g, a, hi, lo, eq, (sense, offset), self._warm(sense, offset),
-                             key)
+            ws = self._setup(h, g, a, hi, lo, eq, key)
         else:
             entries.move_to_end(key)
-            # g, lo and hi are fresh arrays per solve: DAQP may keep them (no copies)
-            if key == self._last_key and self._lam is not None and ws.user is self._token:
-                # this solver solved in this workspace last: it still holds that working set
-                ws.model.update(f=g, bupper=hi, blower=lo)
-            else:
-                ws.model.update(f=g, bupper=hi, blower=lo, sense=self._warm(ws.sense, ws.offset))
+            # this solver solved in this workspace last: it still holds that working set
+            hot = key == self._last_key and self._lam is not None and ws.user is self._token
+        # Every solve updates its workspace, a new one too: an answer does not depend on
+        # whether it was set up now, prepared, or solved in (g, lo, hi: fresh arrays, kept)
+        if hot:
+            ws.model.update(f=g, bupper=hi, blower=lo)
+        else:
+            ws.model.update(f=g, bupper=hi, blower=lo, sense=self._warm(ws.sense, ws.offset))
         x, fval, flag, info = ws.model.solve()
         ws.solved, ws.user = True, self._token
         lam = self._lam = info['lam']
@@ -192,15 +193,15 @@ class DaqpSolver:
         return self._SENSE.take(self._SIGN_EDGES.searchsorted(lam, 'right') + offset)
 
     def _setup(self, h: FloatArray, g: FloatArray, a: FloatArray, bu: FloatArray,
-               bl: FloatArray, eq: NDArray[np.bool_],
-               types: tuple[NDArray[np.int32], NDArray[np.intp]], warm: NDArray[np.int32],
-               key: Any) -> Workspace:
+               bl: FloatArray, eq: NDArray[np.bool_], key: Any) -> Workspace:
+        """A workspace for H (factorised now), without an active set; kept under ``key``."""
+        sense, offset = self._types(eq)
         model = daqp.Model()
         model.settings = {'primal_tol': 1e-9}
         # DAQP takes writable C buffers; the transcription's H and A are read-only
         model.setup(np.array(h, dtype=np.float64, order='C'), np.array(g, dtype=np.float64),
-                    np.array(a, dtype=np.float64, order='C'), bu, bl, warm)
-        ws = Workspace(model, eq.tobytes(), *types)
+                    np.array(a, dtype=np.float64, order='C'), bu, bl, sense)
+        ws = Workspace(model, eq.tobytes(), sense, offset)
         if key is not None:
             self._pool.add(key, ws)
         return ws
@@ -214,12 +215,9 @@ class DaqpSolver:
         """Set up (factorise) the workspace of ``qp['key']`` ahead of its first solve."""
         if qp['a'] is not self._a:
             self._adopt(qp['a'])
-        if qp['key'] in self._pool.entries:
-            return
-        eq = qp['lo'] == qp['hi']
-        types = self._types(eq)
-        self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], eq, types, types[0],
-                    qp['key'])
+        if qp['key'] not in self._pool.entries:
+            self._setup(qp['h'], qp['g'], qp['a'], qp['hi'], qp['lo'], qp['lo'] == qp['hi'],
+                        qp['key'])
 
     def stats(self) -> dict[str, Any]:
         """As ``casadi.Function.stats()``: success, return_status, iter_count."""

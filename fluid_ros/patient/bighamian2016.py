@@ -57,6 +57,7 @@ class Bighamian2016(PatientFamily):
         # what a colloid or blood does: the same K, no distribution (α = 0)
         self.retained = BighamianModel(self.model.K_per_min, 0.0, self.model.V_B0_ml)
         self._crystalloid = start.fluid == 'crystalloid'
+        self._rows: dict[float, tuple[FloatArray, FloatArray, FloatArray]] = {}
 
     def initial_state(self) -> FloatArray:
         """At rest at V_B(0), with V_RBC = H(0)·V_B(0)."""
@@ -80,29 +81,55 @@ class Bighamian2016(PatientFamily):
         x = np.asarray(x, dtype=float)
         out = np.empty(np.broadcast_shapes(x.shape, np.shape(rate_ml_min) + (3,)))
         out[..., :2] = self._volume(x, rate_ml_min, bleed_ml_min, h_min)
-        rbc = np.broadcast_to(x[..., 2], out.shape[:-1])
+        rbc: Any = np.broadcast_to(x[..., 2], out.shape[:-1])
         if bleed_ml_min > 0.0 or self.start.infused_hct > 0.0:
             # RK4 in V_RBC with V_B(s) from the exact ZOH at the substep times (no feedback
             # of V_RBC into V_B: eq. 7 does not see red cells)
+            bv = self._substep_bv(x, rate_ml_min, bleed_ml_min, h_min)
+            if bv.ndim == 1:     # one patient: on Python floats, numpy's per-call cost is most
+                bvs, rbc, rate = bv.tolist(), float(rbc), float(rate_ml_min)  # of 40 evaluations
+            else:
+                bvs, rate = list(np.moveaxis(bv, -1, 0)), rate_ml_min
             dt = h_min / _RBC_SUBSTEPS
-
-            def bv(s: float) -> Any:
-                return self.model.V_B0_ml + self._volume(x, rate_ml_min, bleed_ml_min,
-                                                         s)[..., 0]
-
-            def f(r: Any, b: Any) -> Any:
-                return self.rbc_rate(r, b, rate_ml_min, bleed_ml_min)
-
-            b0 = bv(0.0)
+            f = self.rbc_rate
             for j in range(_RBC_SUBSTEPS):
-                bm, b1 = bv((j + 0.5) * dt), bv((j + 1) * dt)
-                k1 = f(rbc, b0)
-                k2 = f(rbc + 0.5 * dt * k1, bm)
-                k3 = f(rbc + 0.5 * dt * k2, bm)
-                k4 = f(rbc + dt * k3, b1)
+                b0, bm, b1 = bvs[2 * j], bvs[2 * j + 1], bvs[2 * j + 2]
+                k1 = f(rbc, b0, rate, bleed_ml_min)
+                k2 = f(rbc + 0.5 * dt * k1, bm, rate, bleed_ml_min)
+                k3 = f(rbc + 0.5 * dt * k2, bm, rate, bleed_ml_min)
+                k4 = f(rbc + dt * k3, b1, rate, bleed_ml_min)
                 rbc = rbc + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                b0 = b1
         out[..., 2] = rbc
+        return out
+
+    def _substep_bv(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
+                    h_min: float) -> FloatArray:
+        """V_B [mL] at s = j·h/(2·substeps), j = 0 … 2·substeps, by eq. (7)'s exact ZOH.
+
+        (..., 2·substeps + 1): one product with the first rows of Φ(s) and Γ(s), cached per h.
+        """
+        rows = self._rows.get(h_min)
+        if rows is None:
+            dt = h_min / _RBC_SUBSTEPS
+            zoh = [(self.model.zoh(0.5 * j * dt), self.retained.zoh(0.5 * j * dt))
+                   for j in range(2 * _RBC_SUBSTEPS + 1)]
+            rows = self._rows[h_min] = (np.array([m[0][0] for m, _ in zoh]),
+                                        np.array([m[1][0] for m, _ in zoh]),
+                                        np.array([r[1][0] for _, r in zoh]))
+        phi0, gam0, gam0_retained = rows
+        u = np.asarray(rate_ml_min, dtype=float)[..., None]
+        bv = self.model.V_B0_ml + x[..., :2] @ phi0.T
+        if self._crystalloid:
+            return bv + (u - bleed_ml_min) * gam0
+        return bv - bleed_ml_min * gam0 + u * gam0_retained
+
+    def step_volume(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
+                    h_min: float) -> FloatArray:
+        """(X1, X2) stepped exactly, the red cells left as they were (eq. 7 does not see them)."""
+        x = np.asarray(x, dtype=float)
+        out = np.empty(np.broadcast_shapes(x.shape, np.shape(rate_ml_min) + (3,)))
+        out[..., :2] = self._volume(x, rate_ml_min, bleed_ml_min, h_min)
+        out[..., 2] = x[..., 2]
         return out
 
     def bolus(self, x: FloatArray, volume_ml: float) -> FloatArray:

@@ -28,12 +28,16 @@ class Patient:
         """Every ``family.OUTPUTS`` value now (NaN where the family has none)."""
         return self.family.outputs(self.x)
 
-    def advance(self, rate_ml_min: float, dt_min: float) -> None:
-        """Integrate for ``dt`` [min] under a constant infusion rate [mL/min]."""
+    def advance(self, rate_ml_min: float, dt_min: float, volume_only: bool = False) -> None:
+        """Integrate for ``dt`` [min] under a constant infusion rate [mL/min].
+
+        ``volume_only``: only V_B must be right (``PatientFamily.step_volume``).
+        """
         t_end = self.t_min + dt_min
         cuts = [self.t_min, *self.bleed.breakpoints_between(self.t_min, t_end), t_end]
+        step = self.family.step_volume if volume_only else self.family.step
         for a, b in zip(cuts[:-1], cuts[1:]):
-            self.x = self.family.step(self.x, rate_ml_min, self.bleed.rate_ml_min(a), b - a)
+            self.x = step(self.x, rate_ml_min, self.bleed.rate_ml_min(a), b - a)
         self.t_min = t_end
 
     def receive_bolus(self, volume_ml: float) -> None:

@@ -112,6 +112,15 @@ class PatientFamily(ABC):
              h_min: float) -> FloatArray:
         """State after h [min] of constant infusion (scalar or batch) and bleed [mL/min]."""
 
+    def step_volume(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
+                    h_min: float) -> FloatArray:
+        """:meth:`step` where only V_B must be right (the oracles: run.reachability).
+
+        A family whose other states do not feed back into V_B may leave them behind (e.g.
+        bighamian2016's red cells); by default, the full step.
+        """
+        return self.step(x, rate_ml_min, bleed_ml_min, h_min)
+
     @abstractmethod
     def bolus(self, x: FloatArray, volume_ml: float) -> FloatArray:
         """State after an instantaneous infusion of ``volume_ml`` [mL].

@@ -47,8 +47,13 @@ def _qp(n: int, h: float) -> tuple[VerifiedQp, np.ndarray]:
     return VerifiedQp(a, 'daqp'), a
 
 
-def schedule(params: Mapping[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-    """(u [mL/min] per period, info: iterations, predicted final V_B, solver)."""
+def schedule(params: Mapping[str, Any], affine: tuple[np.ndarray, np.ndarray] | None = None
+             ) -> tuple[np.ndarray, dict[str, Any]]:
+    """(u [mL/min] per period, info: iterations, predicted final V_B, solver).
+
+    ``affine``: the patient's ``reachability.bv_affine`` around no dose, if computed already
+    (the first linearisation).
+    """
     p = params
     n, h = reachability.periods(p), p['scenario.control_period_min']
     target, u_max = p['scenario.target_bv_ml'], p['pump.u_max_ml_min']
@@ -64,7 +69,8 @@ def schedule(params: Mapping[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
     u = np.zeros(n)
     info: dict[str, Any] = {'iterations': 0}
     for it in range(1, MAX_ITERATIONS + 1):
-        c, G = reachability.bv_affine(p, around=u)
+        c, G = affine if it == 1 and affine is not None else \
+            reachability.bv_affine(p, around=u)
         Gs, r0 = G[1:] / target, (c[1:] - G[1:] @ u - target) / target   # e = Gs u' + r0
         H = 2.0 * (Gs.T @ (wk[:, None] * Gs) + reg)
         f = 2.0 * Gs.T @ (wk * r0)
@@ -117,9 +123,13 @@ class ScheduleController(Controller):
         return {'name': NAME, **self.info}
 
 
-def controller(params: Mapping[str, Any]) -> ScheduleController:
-    """The clairvoyant reference for these parameters (raises SolverFailure if no QP)."""
-    u, info = schedule(params)
+def controller(params: Mapping[str, Any],
+               affine: tuple[np.ndarray, np.ndarray] | None = None) -> ScheduleController:
+    """The clairvoyant reference for these parameters (raises SolverFailure if no QP).
+
+    ``affine``: as :func:`schedule`.
+    """
+    u, info = schedule(params, affine)
     if not np.all(np.isfinite(u)):
         raise SolverFailure('clairvoyant: non-finite schedule')
     return ScheduleController(u, params, info)

@@ -31,7 +31,8 @@ TOLERANCE_PCT = 0.5      # the offset-free criterion (README): |error| ≤ 0.5 %
 def simulate_bv(params: Mapping[str, Any], doses: np.ndarray) -> np.ndarray:
     """V_B(t_k), k = 0 … n [mL], of the true patient under each row of per-period rates.
 
-    ``doses`` is (m, n) [mL/min]: m dosings stepped at once (the families step batches).
+    ``doses`` is (m, n) [mL/min]: m dosings stepped at once (the families step batches),
+    V_B alone (``PatientFamily.step_volume``).
     """
     p = params
     h = p['scenario.control_period_min']
@@ -41,7 +42,7 @@ def simulate_bv(params: Mapping[str, Any], doses: np.ndarray) -> np.ndarray:
     bv = np.empty((doses.shape[0], doses.shape[1] + 1))
     bv[:, 0] = pat.family.blood_volume_ml(pat.x)
     for k in range(doses.shape[1]):
-        pat.advance(doses[:, k], h)
+        pat.advance(doses[:, k], h, volume_only=True)
         bv[:, k + 1] = pat.family.blood_volume_ml(pat.x)
     return bv
 
@@ -67,21 +68,17 @@ def bv_affine(params: Mapping[str, Any], around: np.ndarray | None = None
     return c, (bv[1:] - c).T
 
 
-def final_bv_affine(params: Mapping[str, Any]) -> tuple[float, np.ndarray]:
-    """(c, g) with V_B(t_end) ≈ c + g·u for per-period rates u [mL/min] (true patient)."""
-    c, G = bv_affine(params)
-    return float(c[-1]), G[-1]
-
-
-def target_reachable(params: Mapping[str, Any]) -> dict[str, Any]:
+def target_reachable(params: Mapping[str, Any],
+                     affine: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
     """Whether V* can be met at t_end by any admissible dosing, and the reachable range.
 
     The extreme dosings come from the linear map (the box corners by the sign of g, or the
     cap's LPs); their final V_B is then *simulated* on the true family, so the range's ends
-    are attained by an admissible dosing whatever the family.
+    are attained by an admissible dosing whatever the family. ``affine``: the patient's
+    :func:`bv_affine` if already computed (a trial shares it with the clairvoyant).
     """
     p = params
-    _, g = final_bv_affine(p)
+    g = (affine or bv_affine(p))[1][-1]
     lo_u, hi_u = p['pump.u_min_ml_min'], p['pump.u_max_ml_min']
     h = p['scenario.control_period_min']
     cap = factory.volume_cap(p)

@@ -86,15 +86,17 @@ def run_patient(index: int, params: Mapping[str, Any],
     hold(f'patient={index}')                      # test-only (HOLD_ENV); unset: returns
     out: dict[str, Any] = {'patient': index, 'results': {}}
     lap = CpuLaps()
+    affine = None                 # V_B's map from the dose: the oracle's and the reference's
     try:
-        out['reachable'] = bool(reachability.target_reachable(params)['target_reachable'])
+        affine = reachability.bv_affine(params)
+        out['reachable'] = bool(reachability.target_reachable(params, affine)['target_reachable'])
     except Exception as exc:  # noqa: BLE001 - reported per patient, never fatal
         out['reachable'] = None
         out['reachable_error'] = f'{type(exc).__name__}: {exc}'
     lap('reachability')
     for c in (*controllers, clairvoyant.NAME):
         try:
-            ctrl = clairvoyant.controller(params) if c == clairvoyant.NAME else \
+            ctrl = clairvoyant.controller(params, affine) if c == clairvoyant.NAME else \
                 factory.controller(c, params)
             lap(f'{c}.build')
             run = sim.run(params, c, controller=ctrl)
@@ -150,6 +152,20 @@ def draw_and_run(cohort: Cohort, seed: int, index: int,
     rec['params'] = sampled_params(params, cohort)
     rec['cpu_ms'] = {**lap.ms, **rec['cpu_ms']}
     return rec
+
+
+def journal_line(cohort: Cohort, seed: int, index: int, controllers: Sequence[str]) -> str:
+    """:func:`draw_and_run`'s record as its journal line, encoded in the worker.
+
+    So the client only writes the line: encoding it there was the client's largest cost
+    per patient (bench/bench_trial.py's client CPU).
+    """
+    return encode(draw_and_run(cohort, seed, index, controllers))
+
+
+def encode(record: Mapping[str, Any]) -> str:
+    """One journal line (JSON, no newline)."""
+    return json.dumps(record, allow_nan=True, separators=(',', ':'))
 
 
 def _result(run: sim.Run, params: Mapping[str, Any]) -> dict[str, Any]:
@@ -242,8 +258,9 @@ class Journal:
         self.fh = path.open('a', encoding='utf-8')
         self.unsynced, self.synced_at = 0, time.monotonic()
 
-    def write(self, record: Mapping[str, Any]) -> None:
-        self.fh.write(json.dumps(record, allow_nan=True, separators=(',', ':')) + '\n')
+    def write(self, record: Mapping[str, Any] | str) -> None:
+        """Append one record, or its line already encoded (:func:`encode`)."""
+        self.fh.write((record if isinstance(record, str) else encode(record)) + '\n')
         self.fh.flush()
         self.unsynced += 1
         if self.unsynced >= self.SYNC_EVERY or time.monotonic() - self.synced_at >= self.SYNC_S:
@@ -322,7 +339,7 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
                 i = next(it, None)
                 if i is None:
                     break
-                pending.add(executor.submit(draw_and_run, cohort, seed, i, tuple(controllers)))
+                pending.add(executor.submit(journal_line, cohort, seed, i, tuple(controllers)))
             if not pending:
                 break
             finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)

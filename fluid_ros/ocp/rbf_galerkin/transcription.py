@@ -284,7 +284,7 @@ class RbfGalerkinOcp:
         ū alone: N unknowns, box bounds at the nodes, linear bounds at the
         inner check points, û(−1) = u_prev and the volume integral.
         """
-        # Long (64 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
+        # Long (65 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
         # its pieces only make sense together.
         n = self.settings.n_nodes
         self._u_scale = self.bounds.u_max_ml_min
@@ -335,6 +335,7 @@ class RbfGalerkinOcp:
         self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
             OrderedDict()
         self._workspaces = WorkspacePool()
+        self._prepared: set[tuple[float, float, float | None]] = set()   # (T, V*, Δ) done
 
     def parameters(self, x0: ArrayLike, u_prev_ml_min: float, target_bv_ml: float,
                    horizon_min: float, v_hat_ml_min: float = 0.0,
@@ -513,10 +514,12 @@ class RbfGalerkinOcp:
         E.g. every step of a shrinking session: the horizon terms, DAQP's factorisation
         and (given the control period Δ) the basis of the first dose and of û(t0 + Δ)
         (Plan.mean_rate_ml_min), so that no step pays for them; other horizons and targets
-        stay lazy.
+        stay lazy. Shared (``_SHARED``): a cohort's next controller finds them done.
         """
         for T in np.atleast_1d(np.asarray(horizons_min, dtype=float)):
-            if T > 0.0:
+            done = (float(T), float(target_bv_ml), period_min)
+            if T > 0.0 and done not in self._prepared:
+                self._prepared.add(done)
                 self._horizon(float(T) / 2.0)
                 if period_min is not None:
                     self.gauss_basis(float(T), 0.0, min(period_min, float(T)))
