@@ -85,17 +85,19 @@ def phases(journal: Path) -> dict[str, list[float]]:
 
 
 def trial(tree: Path, n: int, jobs: int, keep: Path | None = None
-          ) -> tuple[float, int, float, dict[str, list[float]]]:
-    """One trial run: (wall [s], peak tree RSS [bytes], client CPU [s], phases [ms]).
+          ) -> tuple[float, int, float, dict[str, list[float]], float]:
+    """One trial run: (wall, peak tree RSS, client CPU, phases, the patients' wall).
 
-    The csv is kept in ``keep``.
+    In s, bytes, s, ms per patient and phase, s; the patients' wall is trial.json's (without
+    start-up, aggregation and report). The csv is kept in ``keep``.
     """
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / 'out'
         t0 = time.monotonic()
         proc = subprocess.Popen([sys.executable, '-m', 'fluid_ros.cli', 'trial', '--cohort',
                                  'trauma', '--patients', str(n), '--jobs', str(jobs), '--out',
-                                 str(out)], env=env_for(tree), stdout=subprocess.DEVNULL,
+                                 str(out)], env=env_for(tree), cwd=tree,   # -m: cwd first
+                                stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
         peak, cpu = 0, 0.0
         while proc.poll() is None:
@@ -108,7 +110,8 @@ def trial(tree: Path, n: int, jobs: int, keep: Path | None = None
         if keep is not None:
             keep.write_bytes((out / 'patients.csv').read_bytes())
         laps = phases(out / 'patients.jsonl')
-    return wall, peak, cpu, laps
+        patients_s = json.loads((out / 'trial.json').read_text())['wall_s']
+    return wall, peak, cpu, laps, patients_s
 
 
 def csv_difference(a: Path, b: Path) -> str:
@@ -148,25 +151,30 @@ def main() -> None:
         trees = {'current': ROOT}
         if args.baseline:
             trees[f'baseline {args.baseline}'] = tree_of(args.baseline, tmp)
-        big: dict[str, list[tuple[float, int, float, dict[str, list[float]]]]] = \
+        big: dict[str, list[tuple[float, int, float, dict[str, list[float]], float]]] = \
             {k: [] for k in trees}
-        scale: dict[str, dict[int, list[float]]] = {k: {1: [], 2: []} for k in trees}
+        scale: dict[str, dict[int, list[tuple[float, float]]]] = \
+            {k: {1: [], 2: []} for k in trees}
         for rep in range(args.reps):                    # interleaved, tree by tree
             for name, tree in trees.items():
                 big[name].append(trial(tree, args.big, 2, tmp / f'{name}-{rep}.csv'))
                 for jobs in (1, 2):
-                    scale[name][jobs].append(trial(tree, args.scaling, jobs)[0])
+                    r = trial(tree, args.scaling, jobs)
+                    scale[name][jobs].append((r[0], r[4]))
         print(f'trauma cohort, RHC + PID, seed 0, {args.reps} runs per tree, interleaved')
         for name in trees:
             walls = [w for w, *_ in big[name]]
             print(f'{name}: N = {args.big}, --jobs 2: {stats(walls)}')
+            print(f'{name}:   of which the patients (trial.json wall_s): '
+                  f'{stats([r[4] for r in big[name]])}')
             print(f'{name}:   peak RSS (client + workers): '
                   f'{stats([r / 2**20 for _, r, *_ in big[name]], "MB")}')
             print(f'{name}:   client CPU per patient: '
-                  f'{1e3 * statistics.median(c for _, _, c, _ in big[name]) / args.big:.2f} ms')
-            one, two = (statistics.median(scale[name][j]) for j in (1, 2))
-            print(f'{name}: N = {args.scaling}: --jobs 1 {one:.2f} s, --jobs 2 {two:.2f} s: '
-                  f'1 → 2 workers {one / two:.2f}×')
+                  f'{1e3 * statistics.median(r[2] for r in big[name]) / args.big:.2f} ms')
+            for i, what in ((0, 'whole run'), (1, 'patients alone')):
+                one, two = (statistics.median(w[i] for w in scale[name][j]) for j in (1, 2))
+                print(f'{name}: N = {args.scaling}, {what}: --jobs 1 {one:.2f} s, --jobs 2 '
+                      f'{two:.2f} s: 1 → 2 workers {one / two:.2f}×')
         csvs = sorted(tmp.glob('*.csv'))
         digests = {hashlib.sha256(p.read_bytes()).hexdigest()[:16] for p in csvs}
         print(f'patients.csv: {len(digests)} distinct digest(s) over every run and tree '

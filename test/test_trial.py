@@ -143,8 +143,9 @@ def test_bookkeeping_of_10000_patients_stays_flat(tmp_path):
     tracemalloc.stop()
     assert result['controllers']['rhc']['completed'] == 10_000
     assert len(rows(tmp_path)) == 1 + 20_000
-    # held trajectories alone would be 10,000 × 2 × 361 floats ≈ 115 MB as Python lists
-    assert peak < 40e6, peak
+    # held trajectories alone would be 10,000 × 2 × 361 floats ≈ 115 MB as Python lists; the
+    # bootstrap's two threads hold ≤ 0.5 M resampled values each (~12 MB, whatever N)
+    assert peak < 60e6, peak
 
 
 def test_the_journal_reaches_the_os_at_once_and_the_disk_in_batches(tmp_path, monkeypatch):

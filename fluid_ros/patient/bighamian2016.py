@@ -58,6 +58,7 @@ class Bighamian2016(PatientFamily):
         self.retained = BighamianModel(self.model.K_per_min, 0.0, self.model.V_B0_ml)
         self._crystalloid = start.fluid == 'crystalloid'
         self._rows: dict[float, tuple[FloatArray, FloatArray, FloatArray]] = {}
+        self._zoh_floats: dict[float, tuple[float, ...]] = {}
 
     def initial_state(self) -> FloatArray:
         """At rest at V_B(0), with V_RBC = H(0)·V_B(0)."""
@@ -78,29 +79,62 @@ class Bighamian2016(PatientFamily):
 
     def step(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
              h_min: float) -> FloatArray:
+        if np.ndim(rate_ml_min) == 0 and np.ndim(x) == 1:
+            return self._step_one(x, float(rate_ml_min), bleed_ml_min, h_min, cells=True)
         x = np.asarray(x, dtype=float)
         out = np.empty(np.broadcast_shapes(x.shape, np.shape(rate_ml_min) + (3,)))
         out[..., :2] = self._volume(x, rate_ml_min, bleed_ml_min, h_min)
         rbc: Any = np.broadcast_to(x[..., 2], out.shape[:-1])
         if bleed_ml_min > 0.0 or self.start.infused_hct > 0.0:
-            # RK4 in V_RBC with V_B(s) from the exact ZOH at the substep times (no feedback
-            # of V_RBC into V_B: eq. 7 does not see red cells)
             bv = self._substep_bv(x, rate_ml_min, bleed_ml_min, h_min)
-            if bv.ndim == 1:     # one patient: on Python floats, numpy's per-call cost is most
-                bvs, rbc, rate = bv.tolist(), float(rbc), float(rate_ml_min)  # of 40 evaluations
-            else:
-                bvs, rate = list(np.moveaxis(bv, -1, 0)), rate_ml_min
-            dt = h_min / _RBC_SUBSTEPS
-            f = self.rbc_rate
-            for j in range(_RBC_SUBSTEPS):
-                b0, bm, b1 = bvs[2 * j], bvs[2 * j + 1], bvs[2 * j + 2]
-                k1 = f(rbc, b0, rate, bleed_ml_min)
-                k2 = f(rbc + 0.5 * dt * k1, bm, rate, bleed_ml_min)
-                k3 = f(rbc + 0.5 * dt * k2, bm, rate, bleed_ml_min)
-                k4 = f(rbc + dt * k3, b1, rate, bleed_ml_min)
-                rbc = rbc + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            rbc = self._cells(rbc, list(np.moveaxis(bv, -1, 0)), rate_ml_min, bleed_ml_min,
+                              h_min)
         out[..., 2] = rbc
         return out
+
+    def _step_one(self, x: FloatArray, u: float, v: float, h: float,
+                  cells: bool) -> FloatArray:
+        """One patient's step on Python floats, for a tenth of numpy's per-call cost.
+
+        The products and sums of ``_volume`` in its order, so bit for bit its result.
+        """
+        x1, x2, rbc = (float(e) for e in x)
+        p00, p01, p10, p11, g0, g1, r0, r1 = self._floats(h)
+        if self._crystalloid:
+            w = u - v
+            y1, y2 = (p00 * x1 + p01 * x2) + g0 * w, (p10 * x1 + p11 * x2) + g1 * w
+        else:
+            y1 = ((x1 * p00 + x2 * p01) - v * g0) + u * r0
+            y2 = ((x1 * p10 + x2 * p11) - v * g1) + u * r1
+        if cells and (v > 0.0 or self.start.infused_hct > 0.0):
+            bv = self._substep_bv(np.array([x1, x2]), u, v, h).tolist()
+            rbc = self._cells(rbc, bv, u, v, h)
+        return np.array([y1, y2, rbc])
+
+    def _floats(self, h: float) -> tuple[float, ...]:
+        """Φ (row-major), Γ and the retained fluid's Γ of a step h, as floats (cached per h)."""
+        hit = self._zoh_floats.get(h)
+        if hit is None:
+            (Phi, Gam), (_, Gam0) = self.model.zoh(h), self.retained.zoh(h)
+            hit = self._zoh_floats[h] = (*Phi.ravel().tolist(), *Gam.tolist(), *Gam0.tolist())
+        return hit
+
+    def _cells(self, rbc: Any, bv: list[Any], rate: Any, bleed_ml_min: float,
+               h_min: float) -> Any:
+        """V_RBC after h by RK4, with V_B(s) given at the half substeps.
+
+        No feedback of V_RBC into V_B: eq. 7 does not see red cells.
+        """
+        dt = h_min / _RBC_SUBSTEPS
+        f = self.rbc_rate
+        for j in range(_RBC_SUBSTEPS):
+            b0, bm, b1 = bv[2 * j], bv[2 * j + 1], bv[2 * j + 2]
+            k1 = f(rbc, b0, rate, bleed_ml_min)
+            k2 = f(rbc + 0.5 * dt * k1, bm, rate, bleed_ml_min)
+            k3 = f(rbc + 0.5 * dt * k2, bm, rate, bleed_ml_min)
+            k4 = f(rbc + dt * k3, b1, rate, bleed_ml_min)
+            rbc = rbc + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return rbc
 
     def _substep_bv(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
                     h_min: float) -> FloatArray:
@@ -126,6 +160,8 @@ class Bighamian2016(PatientFamily):
     def step_volume(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
                     h_min: float) -> FloatArray:
         """(X1, X2) stepped exactly, the red cells left as they were (eq. 7 does not see them)."""
+        if np.ndim(rate_ml_min) == 0 and np.ndim(x) == 1:
+            return self._step_one(x, float(rate_ml_min), bleed_ml_min, h_min, cells=False)
         x = np.asarray(x, dtype=float)
         out = np.empty(np.broadcast_shapes(x.shape, np.shape(rate_ml_min) + (3,)))
         out[..., :2] = self._volume(x, rate_ml_min, bleed_ml_min, h_min)

@@ -489,6 +489,19 @@ def _median_ci(diff: Sequence[float], seed: int) -> dict[str, Any]:
     return {'median_diff': quantiles(diff)['median'], 'ci95': bootstrap_median_ci(diff, seed=seed)}
 
 
+def _median_cis(lists: Mapping[tuple[str, str], Sequence[float]],
+                seed: int) -> dict[tuple[str, str], dict[str, Any]]:
+    """:func:`_median_ci` of each list, on two threads.
+
+    The bootstrap's partitions release the GIL, and each CI draws from its own generator
+    (``seed``), so the numbers are those of one thread; at 10,000 patients its 25 CIs were
+    most of the aggregation. Each thread holds ≤ 0.5 M resampled values (~12 MB) at a time.
+    """
+    with cf.ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {k: pool.submit(_median_ci, v, seed) for k, v in lists.items()}
+        return {k: f.result() for k, f in futures.items()}
+
+
 def _gap_values(r: Mapping[str, Any], ref: Mapping[str, Any]) -> dict[str, float]:
     """A patient's ``GAP_METRICS`` differences (controller − reference), where both have them."""
     out = {}
@@ -517,7 +530,7 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
     The paired differences are the first controller minus the second, per patient; each
     controller's gap to the clairvoyant reference is its own minus the reference's.
     """
-    # Long (65 lines) on purpose: the one pass writes the rows and feeds the tallies.
+    # Long (66 lines) on purpose: the one pass writes the rows and feeds the tallies.
     import csv
     ref = clairvoyant.NAME
     columns = [*controllers, ref]
@@ -562,13 +575,14 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
                               'controllers': {c: t.result() for c, t in tally.items()
                                               if c != ref or t.k['completed']
                                               or t.k['failed_patients']},
-                              'reference': ref, 'paired': {},
-                              'gap_to_reference': {c: {m: _median_ci(v, seed)
-                                                       for m, v in g.items()}
-                                                   for c, g in gaps.items()}}
+                              'reference': ref, 'paired': {}}
+    cis = _median_cis({**{(c, m): v for c, g in gaps.items() for m, v in g.items()},
+                       **({('paired', m): v for m, v in paired.items()}
+                          if len(controllers) >= 2 else {})}, seed)
+    result['gap_to_reference'] = {c: {m: cis[c, m] for m in g} for c, g in gaps.items()}
     if len(controllers) >= 2:
         result['paired_controllers'] = [controllers[0], controllers[1]]
-        result['paired'] = {m: _median_ci(paired[m], seed) for m in METRICS}
+        result['paired'] = {m: cis['paired', m] for m in METRICS}
     pct = [5, 25, 50, 75, 95]
     figs = {'bands': {c: (t.bands[0].percentiles(pct), t.bands[1].percentiles(pct))
                       for c, t in tally.items()},
