@@ -12,7 +12,11 @@ directory (pool start-up included):
 * the per-phase CPU per patient (mean and median ms over the N = --big patients, as each
   worker measured it: the journal's ``cpu_ms``): the draw, the reachability oracle, and per
   controller its construction, its closed loop and its metrics; and the client's own CPU per
-  patient (the trial process alone, /proc).
+  patient (the trial process alone, /proc);
+* the client's ceiling: ``trial.run`` with patients that cost nothing (a real journal line,
+  renumbered) on a local pool and on a Dask LocalCluster of two workers: the patients/s
+  beyond which more workers stop helping, and so how many workers of this patient cost the
+  design keeps busy (the question of a 64-worker cluster, answered without one).
 
 Not a test: numbers vary with machine load, hence the interleaving and the ratios.
 
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
 import json
 import math
@@ -133,6 +138,53 @@ def csv_difference(a: Path, b: Path) -> str:
             + ', '.join(f'{k} {v:.3g}' for k, v in sorted(worst.items())))
 
 
+@functools.lru_cache(maxsize=1)
+def _template(seed: int, controllers: tuple[str, ...]) -> tuple[str, str]:
+    """Patient 0's journal line, split around its number (computed once per worker)."""
+    from fluid_ros.run import cohort, trial
+    line = trial.journal_line(cohort.load('trauma', {}), seed, 0, controllers)
+    head, _, tail = line.partition('"patient":0')
+    return head, tail
+
+
+def free_patient(co: object, seed: int, index: int, controllers: tuple[str, ...]) -> str:
+    """A patient that costs nothing: patient 0's real line, renumbered (trial.run's task)."""
+    head, tail = _template(seed, tuple(controllers))
+    return f'{head}"patient":{index}{tail}'
+
+
+def client_ceiling(n: int, dask: bool, per_task: int = 1) -> tuple[float, float]:
+    """(patients/s, client CPU per patient [ms]) of trial.run on two workers, free patients.
+
+    What the client (and Dask's scheduler) can take at most: the throughput at which more
+    workers stop helping. Timed after a warm-up that starts the workers.
+    """
+    from fluid_ros.run import cohort, trial
+    co = cohort.load('trauma', {})
+    cluster = client = None
+    if dask:
+        from distributed import LocalCluster
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address=None)
+        executor, client = trial.dask_executor(cluster.scheduler_address)
+    else:
+        executor = trial.local_executor(2)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            trial.run(co, range(16), ['rhc', 'pid'], 0, Path(d), executor, task=free_patient)
+            t, cpu = time.monotonic(), time.process_time()
+            trial.run(co, range(16, 16 + n), ['rhc', 'pid'], 0, Path(d), executor,
+                      task=free_patient, patients_per_task=per_task,
+                      max_in_flight=max(64, 8 * per_task))
+            wall, cpu = time.monotonic() - t, time.process_time() - cpu
+    finally:
+        executor.shutdown(wait=True)
+        if client is not None:
+            client.close()
+            cluster.close()
+    return n / wall, 1e3 * cpu / n
+
+
 def stats(xs: list[float], unit: str = 's') -> str:
     return (f'min {min(xs):8.2f}  median {statistics.median(xs):8.2f}  '
             f'max {max(xs):8.2f} {unit}')
@@ -145,6 +197,8 @@ def main() -> None:
     ap.add_argument('--big', type=int, default=10000)
     ap.add_argument('--scaling', type=int, default=1000)
     ap.add_argument('--baseline', default=None, metavar='REV')
+    ap.add_argument('--client-patients', type=int, default=20000,
+                    help='free patients for the client ceiling (0: skip)')
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -195,6 +249,15 @@ def main() -> None:
                                              f'({statistics.median(v):.2f})'
                                              for k, v in laps.items())
                   + f'; sum of means {total:.1f}')
+        if args.client_patients:
+            mean_ms = sum(statistics.fmean(v) for v in big['current'][0][3].values())
+            print(f'client ceiling (free patients, 2 workers, N = {args.client_patients}); a '
+                  f'patient here costs {mean_ms:.1f} ms of worker CPU:')
+            for dask, per_task in ((False, 1), (True, 1), (True, 8), (True, 32)):
+                rate, cpu = client_ceiling(args.client_patients, dask, per_task)
+                print(f'  {"Dask LocalCluster" if dask else "local process pool"}, '
+                      f'--patients-per-task {per_task}: {rate:.0f} patients/s, client CPU '
+                      f'{cpu:.2f} ms per patient; enough for {rate * mean_ms / 1e3:.0f} workers')
         for tree in trees.values():
             if tree != ROOT:
                 subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force',

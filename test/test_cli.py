@@ -182,6 +182,7 @@ def test_hostile_scenario_files_give_one_line_and_exit_2(tmp_path, kind, match):
      'rhc.epsilon=10000'),
     (['launch', '--domain-id', '-1'], 'outside [0, 101]'),
     (['launch', '--domain-id', '102'], 'outside [0, 101]'),
+    (['trial', '--patients-per-task', '-1'], '--patients-per-task: must be in [0, 1000]'),
 ])
 def test_out_of_range_arguments_are_refused_before_any_work(args, match):
     r = fluid_ros(*args, check=False)

@@ -201,10 +201,12 @@ def reference_trial(tmp_path_factory) -> Path:
 
 
 @pytest.mark.slow
-def test_jobs_do_not_change_any_patient(reference_trial, tmp_path):
+@pytest.mark.parametrize('per_task', ['1', '3'])
+def test_jobs_and_tasks_do_not_change_any_patient(reference_trial, tmp_path, per_task):
+    """Two workers, a task per patient or per three (8 = 3 + 3 + 2): the same trial."""
     out = tmp_path / 'jobs2'
     r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5', '--jobs', '2',
-             '--out', str(out)])
+             '--patients-per-task', per_task, '--out', str(out)])
     assert r.returncode == 0, r.stderr
     assert rows(out) == rows(reference_trial)
     a = json.loads((out / 'trial.json').read_text())
@@ -221,7 +223,8 @@ def test_a_dask_cluster_gives_the_same_patients(reference_trial, tmp_path):
                                   host='127.0.0.1', dashboard_address=None) as lc:
         out = tmp_path / 'dask'
         r = cli(['trial', '--cohort', 'trauma', '--patients', '8', '--seed', '5',
-                 '--scheduler', lc.scheduler_address, '--out', str(out)])
+                 '--scheduler', lc.scheduler_address, '--patients-per-task', '3',
+                 '--out', str(out)])
     assert r.returncode == 0, r.stderr
     assert rows(out) == rows(reference_trial)
 

@@ -47,6 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='local worker processes (default: all cores)')
     p.add_argument('--scheduler', default=None, metavar='tcp://HOST:8786',
                    help='run on this Dask distributed scheduler instead of a local pool')
+    p.add_argument('--patients-per-task', type=int, default=0, metavar='K',
+                   help='patients per executor task, journaled when it ends (default 0: 1 on '
+                        'a local pool, half the workers on Dask; msg_docs/trial.md)')
     p.add_argument('--out', default='out/trial', help='output directory (default: out/trial)')
     p.add_argument('--resume', action='store_true', help='finish an interrupted trial')
     p.add_argument('--patient', type=int, default=None, metavar='N',
@@ -81,9 +84,10 @@ def _loops(args: argparse.Namespace) -> list[str]:
     if None in args.external.values():
         raise ParameterError('--through-graph: NAME=wait is for fluid-ros launch; give the '
                              "controller's command line")
-    if args.scheduler or args.resume or args.patient is not None:
+    if args.scheduler or args.resume or args.patient is not None \
+            or args.patients_per_task:
         raise ParameterError('--through-graph: runs on this machine, from the start (no '
-                             '--scheduler, --resume or --patient)')
+                             '--scheduler, --resume, --patient or --patients-per-task)')
     args.loop_params = loop_sets(args.loop_set, ours + list(args.external))
     return ours + list(args.external)
 
@@ -123,14 +127,21 @@ def _run_cohort(co: cohort.Cohort, args: argparse.Namespace, names: list[str],
     client = None
     if args.scheduler:
         executor, client = trial.dask_executor(args.scheduler)
+        workers = sum(client.nthreads().values())
     else:
-        executor = trial.local_executor(args.jobs)
+        executor, workers = trial.local_executor(args.jobs), args.jobs
+    # Auto: one patient per task where the client keeps up (a local pool: ~6,600 patients/s
+    # here), so each is journaled as it ends; on Dask a task costs the client and scheduler
+    # ~4 ms, so tasks of workers/2 patients (bench/bench_trial.py's client ceiling)
+    k = args.patients_per_task or (max(1, workers // 2) if client is not None else 1)
+    in_flight = max(64, 4 * workers * k)    # every worker busy, tasks queued behind it
     from tqdm import tqdm
     done_before = len(trial.repair_journal(out / trial.JOURNAL))
     bar = tqdm(total=args.patients, initial=done_before, unit='patient', desc=co.name,
                disable=None, file=sys.stderr)
     try:
-        trial.run(co, range(args.patients), names, args.seed, out, executor, bar.update)
+        trial.run(co, range(args.patients), names, args.seed, out, executor, bar.update,
+                  max_in_flight=in_flight, patients_per_task=k)
     except KeyboardInterrupt:
         if client is None:
             trial.stop_local_workers(executor)     # exit now, not after the running patients
@@ -189,6 +200,8 @@ def run(args: argparse.Namespace) -> int:
     names = _loops(args)
     if args.patients < 1:
         raise ParameterError('--patients: must be at least 1')
+    if not 0 <= args.patients_per_task <= 1000:
+        raise ParameterError('--patients-per-task: must be in [0, 1000] (0: auto)')
     if args.scheduler:
         trial.require_dask()                # before anything is written
     out = out_dir(args.out)

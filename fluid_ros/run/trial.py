@@ -163,6 +163,12 @@ def journal_line(cohort: Cohort, seed: int, index: int, controllers: Sequence[st
     return encode(draw_and_run(cohort, seed, index, controllers))
 
 
+def task_lines(task: Callable[..., str], cohort: Cohort, seed: int, indices: Sequence[int],
+               controllers: Sequence[str]) -> list[str]:
+    """The journal lines of these patients, one after the other (one executor task)."""
+    return [task(cohort, seed, i, controllers) for i in indices]
+
+
 def encode(record: Mapping[str, Any]) -> str:
     """One journal line (JSON, no newline)."""
     return json.dumps(record, allow_nan=True, separators=(',', ':'))
@@ -320,34 +326,46 @@ def dask_executor(address: str) -> tuple[cf.Executor, Any]:
 
 def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], seed: int,
         out: Path, executor: cf.Executor, progress: Callable[[int], None] | None = None,
-        max_in_flight: int = 64) -> int:
+        max_in_flight: int = 64, task: Callable[..., str] | None = None,
+        patients_per_task: int = 1) -> int:
     """Run the patients not yet in the journal; returns how many were run now.
 
     At most ``max_in_flight`` patients are queued at once, so memory stays flat in N.
+    ``task(cohort, seed, index, controllers)`` runs one patient and returns its journal
+    line (default :func:`journal_line`; bench/bench_trial.py times the client with a free one).
+    ``patients_per_task``: patients one executor task runs in turn (:func:`task_lines`); their
+    lines are journaled when the task ends. More than 1 divides the client's and the
+    scheduler's work per patient (a large Dask cluster: msg_docs/trial.md).
     """
+    task = task or journal_line
     out.mkdir(parents=True, exist_ok=True)
     path = out / JOURNAL
     done = repair_journal(path)
     todo = [i for i in patients if i not in done]
+    chunks = iter([todo[k:k + patients_per_task]
+                   for k in range(0, len(todo), patients_per_task)])
     journal = Journal(path)
-    n = 0
-    pending: set[cf.Future] = set()
-    it = iter(todo)
+    n = in_flight = 0
+    pending: dict[cf.Future, int] = {}
     try:
         while True:
-            while len(pending) < max_in_flight:
-                i = next(it, None)
-                if i is None:
+            while in_flight < max_in_flight:
+                chunk = next(chunks, None)
+                if chunk is None:
                     break
-                pending.add(executor.submit(journal_line, cohort, seed, i, tuple(controllers)))
+                pending[executor.submit(task_lines, task, cohort, seed, chunk,
+                                        tuple(controllers))] = len(chunk)
+                in_flight += len(chunk)
             if not pending:
                 break
-            finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for fut in finished:
-                journal.write(fut.result())
-                n += 1
-                if progress is not None:
-                    progress(1)
+                in_flight -= pending.pop(fut)
+                for line in fut.result():
+                    journal.write(line)
+                    n += 1
+                    if progress is not None:
+                        progress(1)
     except KeyboardInterrupt:       # the owner ends the pool (stop_local_workers): a future
         raise                       # cancelled here would crash its manager (CPython 3.11)
     except BaseException:
