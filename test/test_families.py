@@ -95,6 +95,29 @@ def test_batched_step_equals_one_at_a_time(name):
 
 
 @pytest.mark.parametrize('name', FAMILIES)
+@pytest.mark.parametrize('fluid', ('crystalloid', 'blood'))
+def test_the_oracles_volume_step_keeps_the_blood_volume_of_the_full_step(name, fluid):
+    """step_volume (reachability, clairvoyant): V_B bit for bit the full step's, one or a batch.
+
+    bighamian2016 leaves its red cells as they were (they do not feed back into eq. 7); every
+    other family steps in full.
+    """
+    if name == 'fda-cvs-2024' and fluid == 'blood':
+        pytest.skip('the FDA family refuses a colloid or blood (test_fda_refuses_a_colloid)')
+    fam = family(name, fluid)
+    x0 = fam.step(fam.initial_state(), 30.0, 5.0, 1.0)
+    for x, rate in ((x0, 40.0), (np.repeat(x0[None], 3, axis=0), np.array([0.0, 12.5, 58.3]))):
+        full, volume = fam.step(x, rate, 25.0, 1.0), fam.step_volume(x, rate, 25.0, 1.0)
+        assert np.array_equal(fam.blood_volume_ml(volume), fam.blood_volume_ml(full))
+        if name == 'bighamian2016':
+            assert np.array_equal(volume[..., :2], full[..., :2])
+            assert np.array_equal(volume[..., 2], np.broadcast_to(x[..., 2], volume.shape[:-1]))
+            assert not np.array_equal(volume[..., 2], full[..., 2])      # the bleed took cells
+        else:
+            assert np.array_equal(volume, full)
+
+
+@pytest.mark.parametrize('name', FAMILIES)
 def test_bolus_is_the_limit_of_a_short_fast_infusion(name):
     fam = family(name)
     x0 = fam.step(fam.initial_state(), 30.0, 0.0, 3.0)

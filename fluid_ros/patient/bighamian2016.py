@@ -79,13 +79,22 @@ class Bighamian2016(PatientFamily):
 
     def step(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
              h_min: float) -> FloatArray:
+        return self._step(x, rate_ml_min, bleed_ml_min, h_min, cells=True)
+
+    def step_volume(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
+                    h_min: float) -> FloatArray:
+        """(X1, X2) stepped exactly, the red cells left as they were (eq. 7 does not see them)."""
+        return self._step(x, rate_ml_min, bleed_ml_min, h_min, cells=False)
+
+    def _step(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float, h_min: float,
+              cells: bool) -> FloatArray:
         if np.ndim(rate_ml_min) == 0 and np.ndim(x) == 1:
-            return self._step_one(x, float(rate_ml_min), bleed_ml_min, h_min, cells=True)
+            return self._step_one(x, float(rate_ml_min), bleed_ml_min, h_min, cells)
         x = np.asarray(x, dtype=float)
         out = np.empty(np.broadcast_shapes(x.shape, np.shape(rate_ml_min) + (3,)))
         out[..., :2] = self._volume(x, rate_ml_min, bleed_ml_min, h_min)
         rbc: Any = np.broadcast_to(x[..., 2], out.shape[:-1])
-        if bleed_ml_min > 0.0 or self.start.infused_hct > 0.0:
+        if cells and (bleed_ml_min > 0.0 or self.start.infused_hct > 0.0):
             bv = self._substep_bv(x, rate_ml_min, bleed_ml_min, h_min)
             rbc = self._cells(rbc, list(np.moveaxis(bv, -1, 0)), rate_ml_min, bleed_ml_min,
                               h_min)
@@ -156,17 +165,6 @@ class Bighamian2016(PatientFamily):
         if self._crystalloid:
             return bv + (u - bleed_ml_min) * gam0
         return bv - bleed_ml_min * gam0 + u * gam0_retained
-
-    def step_volume(self, x: FloatArray, rate_ml_min: Any, bleed_ml_min: float,
-                    h_min: float) -> FloatArray:
-        """(X1, X2) stepped exactly, the red cells left as they were (eq. 7 does not see them)."""
-        if np.ndim(rate_ml_min) == 0 and np.ndim(x) == 1:
-            return self._step_one(x, float(rate_ml_min), bleed_ml_min, h_min, cells=False)
-        x = np.asarray(x, dtype=float)
-        out = np.empty(np.broadcast_shapes(x.shape, np.shape(rate_ml_min) + (3,)))
-        out[..., :2] = self._volume(x, rate_ml_min, bleed_ml_min, h_min)
-        out[..., 2] = x[..., 2]
-        return out
 
     def bolus(self, x: FloatArray, volume_ml: float) -> FloatArray:
         """x12 += B·ΔV (eq. 7's input; B of α = 0 for a colloid or blood), cells at H_in."""
