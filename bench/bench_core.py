@@ -127,19 +127,24 @@ def report(name: str, per_rep: list[np.ndarray], base_ms: float | None) -> float
 
 
 def whole_runs(params, reps: int) -> None:
-    build, loop = [], []
+    from fluid_ros.ocp.rbf_galerkin import transcription
+    build, again, loop = [], [], []
     for _ in range(reps):
+        transcription._SHARED.clear()      # cold: the first controller of a process
         t0 = time.perf_counter()
         ctrl = factory.controller('rhc', params)
         t1 = time.perf_counter()
         sim.run(params, 'rhc', controller=ctrl)
         t2 = time.perf_counter()
+        factory.controller('rhc', params)  # another of the same structure (a cohort's next)
         build.append(t1 - t0)
         loop.append(t2 - t1)
+        again.append(time.perf_counter() - t2)
     print('Whole 60-minute paper run, in-process (shrinking horizon, paper default); '
           f'Python yardstick {yardstick_s():.2f} s (2 M-iteration loop)')
     b_ms, l_ms = np.median(build) * 1e3, np.median(loop) * 1e3
-    print(f'  controller construction (horizons prepared)  median {b_ms:7.1f} ms')
+    print(f'  controller construction (horizons prepared)  median {b_ms:7.1f} ms; another '
+          f'of the same structure {np.median(again) * 1e3:.2f} ms')
     print(f'  closed loop (controller + simulation)        median {l_ms:7.1f} ms'
           '   (target <= 20 ms)')
     from fluid_ros.control import pid

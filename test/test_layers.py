@@ -91,6 +91,65 @@ def test_the_rule_can_fail(tmp_path):
     assert RANK[layer_of('fluid_ros.io.records')] > RANK['patient']
 
 
+def module_graph(paths: list[Path]) -> dict[str, set[str]]:
+    """Module → the fluid_ros modules it imports (type-checking imports included).
+
+    ``from fluid_ros.a import b`` is module a.b where that is a module, else a; a package's
+    ``__init__`` (its re-exports) is not followed.
+    """
+    names = {dotted(p) for p in paths if p.name != '__init__.py'}
+    graph: dict[str, set[str]] = {}
+    for path in paths:
+        if path.name == '__init__.py':
+            continue
+        targets = set()
+        for _, target in imports(path):
+            mod = target if target in names else target.rpartition('.')[0]
+            if mod in names and mod != dotted(path):
+                targets.add(mod)
+        graph[dotted(path)] = targets
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every module that reaches itself through its imports, with the path (depth first)."""
+    found, state = [], {}
+
+    def visit(node: str, stack: list[str]) -> None:
+        state[node] = 'open'
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 'open':
+                found.append(stack[stack.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt, stack + [nxt])
+        state[node] = 'done'
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    return found
+
+
+def test_no_module_imports_itself_through_others():
+    """No import circle, not even one for annotations only (msg_docs/architecture.md)."""
+    assert not cycles(module_graph(modules()))
+
+
+def test_the_circle_check_can_fail(tmp_path):
+    pkg = tmp_path / 'fluid_ros' / 'ocp'
+    pkg.mkdir(parents=True)
+    (pkg / 'a.py').write_text('from fluid_ros.ocp.b import B\n')
+    (pkg / 'b.py').write_text('from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
+                              '    from fluid_ros.ocp.a import A\n')
+    global PKG
+    saved, PKG = PKG, tmp_path / 'fluid_ros'
+    try:
+        found = cycles(module_graph(sorted(pkg.glob('*.py'))))
+    finally:
+        PKG = saved
+    assert found == [['fluid_ros.ocp.a', 'fluid_ros.ocp.b', 'fluid_ros.ocp.a']]
+
+
 def test_architecture_doc_names_every_layer_and_package():
     doc = (PKG.parent / 'msg_docs' / 'architecture.md').read_text(encoding='utf-8')
     for layer in LAYERS:

@@ -14,7 +14,7 @@ if the pump never became active, left the lifecycle, or faulted at any time duri
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from lifecycle_msgs.msg import State
 from rclpy.lifecycle import TransitionCallbackReturn
@@ -23,8 +23,18 @@ from rclpy.task import Future
 from fluid_ros import graph
 from fluid_ros.nodes import common as c
 
-if TYPE_CHECKING:
-    from fluid_ros.nodes.pump import PumpNode
+
+class SupervisedPump(Protocol):
+    """What the supervisor needs of its pump (``nodes.pump.PumpNode``, a LifecycleNode)."""
+
+    stopped: str | None             # why pump/stop stopped it, or None
+
+    def lifecycle_state(self) -> int: ...
+
+    def trigger_configure(self) -> TransitionCallbackReturn: ...
+
+    def trigger_activate(self) -> TransitionCallbackReturn: ...
+
 
 RETRY_S = 1.0
 TICK_S = 0.1
@@ -35,7 +45,7 @@ class SupervisorNode(c.FluidNode):
 
     task = 'pump lifecycle'
 
-    def __init__(self, pump: 'PumpNode') -> None:
+    def __init__(self, pump: SupervisedPump) -> None:
         super().__init__(graph.SUPERVISOR, ('supervisor', 'scenario', 'graph'))
         self.pump = pump
         self.done, self.exit_code = Future(), 0

@@ -337,6 +337,8 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
     lines are journaled when the task ends. More than 1 divides the client's and the
     scheduler's work per patient (a large Dask cluster: msg_docs/trial.md).
     """
+    # Long (51 lines) on purpose: the submit / wait / journal loop and what an interrupt or
+    # a failure leaves behind, in one place.
     task = task or journal_line
     out.mkdir(parents=True, exist_ok=True)
     path = out / JOURNAL

@@ -1,20 +1,19 @@
 """The solved RBF-Galerkin OCP as functions of time: û(t), the predicted state, checks.
 
-May import the RBF-Galerkin transcription's types (for annotations) and ``patient``.
+A plan holds the bases it was solved in (``space.RbfSpace``), the rate bounds and the model
+it predicted with. May import ``ocp.problem``, ``patient`` and this package's ``space``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fluid_ros.ocp.problem import OcpBounds
-
-if TYPE_CHECKING:
-    from fluid_ros.ocp.rbf_galerkin.transcription import RbfGalerkinOcp
+from fluid_ros.ocp.rbf_galerkin.space import RbfSpace
+from fluid_ros.patient.physiology import BighamianModel
 
 FloatArray = NDArray[np.float64]
 FIDELITY_GAUSS_POINTS = 8     # per interval of the plan check's grid (Plan.fidelity_ml)
@@ -34,7 +33,9 @@ class Plan:
     cost: float
     solve_time_s: float
     solver: str
-    _ocp: 'RbfGalerkinOcp' = field(repr=False)
+    _space: RbfSpace = field(repr=False)
+    _bounds: OcpBounds = field(repr=False)
+    _model: BighamianModel = field(repr=False)     # what the prediction assumed (eq. 7)
     v_hat_ml_min: float = 0.0           # the loss rate v̂ the plan assumed [mL/min]
     relaxed: bool = False               # solved under the urgency rule (rhc.py)
     _fidelity: dict[tuple[float, int], float] = field(default_factory=dict, repr=False)
@@ -65,7 +66,7 @@ class Plan:
         Bounded at the nodes and check points; between them it can stray slightly
         outside [u_min, u_max].
         """
-        return self._ocp.control_basis(self.tau(t_min)) @ self.u_nodes_ml_min
+        return self._space.control_basis(self.tau(t_min)) @ self.u_nodes_ml_min
 
     def u_ml_min(self, t_min: ArrayLike) -> FloatArray:
         """Planned infusion rate [mL/min]: û(t) held within [u_min, u_max].
@@ -81,19 +82,19 @@ class Plan:
 
         np.maximum/np.minimum with ``out``: np.clip's wrapper was 5 µs of every RHC step.
         """
-        b = self._ocp.bounds
+        b = self._bounds
         np.maximum(u, b.u_min_ml_min, out=u)
         return np.minimum(u, b.u_max_ml_min, out=u)
 
     def state(self, t_min: ArrayLike) -> FloatArray:
         """Planned state (X1 [mL], X2 [mL/min]) at t, shape (n, 2)."""
         tau = np.atleast_1d(self.tau(t_min))
-        S = self._ocp.state_basis(tau)
+        S = self._space.state_basis(tau)
         return np.asarray(self.x0)[None, :] + Y_UNIT_ML * (S @ self.state_coeffs.T)
 
     def bv_ml(self, t_min: ArrayLike) -> FloatArray:
         """Predicted blood volume V_B(t) [mL]."""
-        return self._ocp.model.V_B0_ml + self.state(t_min)[:, 0]
+        return self._model.V_B0_ml + self.state(t_min)[:, 0]
 
     def mean_rate_ml_min(self, t_start_min: float, t_end_min: float) -> float:
         """Mean planned rate over [t_start, t_end] (the dose a ZOH pump gives) [mL/min].
@@ -104,7 +105,7 @@ class Plan:
         is kept for :meth:`rate_at_ml_min` (the next step asks for it).
         """
         b = t_end_min - self.t0_min
-        B, w = self._ocp.gauss_basis(self.horizon_min, t_start_min - self.t0_min, b)
+        B, w = self._space.gauss_basis(self.horizon_min, t_start_min - self.t0_min, b)
         u = self._clipped(B @ self.u_nodes_ml_min)
         self._rate_end = (b, float(u[-1]))
         return float(w @ u)
@@ -115,13 +116,13 @@ class Plan:
         end = self._rate_end
         if end is not None and end[0] == t_rel:
             return end[1]
-        B, _ = self._ocp.gauss_basis(self.horizon_min, t_rel)
-        b = self._ocp.bounds          # one value: Python's min/max, no array round trip
+        B, _ = self._space.gauss_basis(self.horizon_min, t_rel)
+        b = self._bounds              # one value: Python's min/max, no array round trip
         return min(max(float(B[0] @ self.u_nodes_ml_min), b.u_min_ml_min), b.u_max_ml_min)
 
     def bound_excursion_ml_min(self, n: int = 2001) -> float:
         """The raw expansion's largest excursion outside its own rate bounds [mL/min]."""
-        return fine_grid_bound_violation(self, self._ocp.bounds, n)
+        return fine_grid_bound_violation(self, self._bounds, n)
 
     def fidelity_ml(self, v_ml_min: float | None = None, n_grid: int = 501) -> float:
         """Max |predicted BV − exact BV| [mL] over the horizon, exact = eq. (7) under û − v.
@@ -129,15 +130,15 @@ class Plan:
         On n_grid uniform points of the horizon, the exact BV by variation of constants
         with 8-point Gauss quadrature per interval (physiology.response_sampled). v
         defaults to the plan's own v̂. The basis values at those points are the same for
-        every horizon in τ (``RbfGalerkinOcp.check_bases``), so a check is a few
+        every horizon in τ (``RbfSpace.check_bases``), so a check is a few
         matrix-vector products. Cached per (v, n_grid): the summary and the bag writer
         both ask for it.
         """
         v_ml_min = self.v_hat_ml_min if v_ml_min is None else v_ml_min
         key = (float(v_ml_min), int(n_grid))
         if key not in self._fidelity:
-            model = self._ocp.model
-            c_q, s_grid = self._ocp.check_bases(int(n_grid), FIDELITY_GAUSS_POINTS)
+            model = self._model
+            c_q, s_grid = self._space.check_bases(int(n_grid), FIDELITY_GAUSS_POINTS)
             # the raw expansion: the prediction was made under it (transcription fidelity)
             w_q = (c_q @ self.u_nodes_ml_min - v_ml_min).reshape(n_grid - 1, -1)
             exact = model.response_sampled(self.x0, w_q, self.horizon_min / (n_grid - 1))

@@ -46,16 +46,14 @@ from numpy.typing import ArrayLike, NDArray
 from fluid_ros.errors import ParameterError, require_range
 from fluid_ros.ocp.problem import CostWeights, OcpBounds
 from fluid_ros.ocp.qp import SOLVERS, VerifiedQp, WorkspacePool
-from fluid_ros.ocp.rbf_galerkin.basis import RBF_NAMES, rbf, rbf_dtau
+from fluid_ros.ocp.rbf_galerkin.basis import RBF_NAMES
 from fluid_ros.ocp.rbf_galerkin.guard import choose_epsilon, interpolation_condition
 from fluid_ros.ocp.rbf_galerkin.node_sets import NODE_FAMILIES, nodes
 from fluid_ros.ocp.rbf_galerkin.plan import Y_UNIT_ML, Plan
-from fluid_ros.patient.physiology import BighamianModel, gauss_legendre
+from fluid_ros.ocp.rbf_galerkin.space import RbfSpace
+from fluid_ros.patient.physiology import BighamianModel
 
 FloatArray = NDArray[np.float64]
-# points of the Gauss–Legendre rule of a plan's mean rate over one period (the rule is
-# cached by physiology.gauss_legendre: recomputing it was 0.17 ms of every RHC step)
-MEAN_RATE_GAUSS_POINTS = 16
 
 
 @dataclass(frozen=True)
@@ -175,16 +173,13 @@ class RbfGalerkinOcp:
         m = settings.quad_points or 3 * n
         self.tau_q, self.w_q = legendre.leggauss(m)
 
-        # Orthonormalised bases (same spans as the raw RBF expansions). A user-given ε can
-        # make them rank-deficient on the quadrature grid (e.g. very narrow Gaussians that
-        # no quadrature point sees): refused here, before any solve.
+        # The bases (space.py). A user-given ε can make them rank-deficient on the quadrature
+        # grid (e.g. very narrow Gaussians that no quadrature point sees): refused here,
+        # before any solve.
         try:
+            self.space = RbfSpace(settings.rbf, self.tau_nodes, self.epsilon, self.tau_q,
+                                  self.w_q)
             with np.errstate(over='raise', invalid='raise', divide='raise', under='ignore'):
-                raw_trial = self._phi(self.tau_q) - self._phi(np.array([-1.0]))
-                self._trial_R = self._orthonormaliser(raw_trial)
-                self._test_R = self._orthonormaliser(self._phi(self.tau_q))
-                phi_nodes = self._phi(self.tau_nodes)
-                self._card = np.linalg.solve(phi_nodes, np.eye(n))   # Φ⁻¹: values → coeffs
                 self._build()
         except (np.linalg.LinAlgError, FloatingPointError) as exc:
             raise ParameterError(
@@ -193,80 +188,6 @@ class RbfGalerkinOcp:
         for arr in vars(self).values():          # shared between transcriptions: read-only
             if isinstance(arr, np.ndarray):
                 arr.setflags(write=False)
-
-    # ----- basis evaluation (numpy) -----
-    def _phi(self, tau: FloatArray) -> FloatArray:
-        return rbf(self.settings.rbf, tau[:, None] - self.tau_nodes[None, :], self.epsilon)
-
-    def _dphi(self, tau: FloatArray) -> FloatArray:
-        return rbf_dtau(self.settings.rbf, tau[:, None] - self.tau_nodes[None, :], self.epsilon)
-
-    def _orthonormaliser(self, values_q: FloatArray) -> FloatArray:
-        """R⁻¹ with values·R⁻¹ orthonormal in the quadrature inner product."""
-        _, r = np.linalg.qr(np.sqrt(self.w_q)[:, None] * values_q)
-        return np.linalg.solve(r, np.eye(r.shape[0]))
-
-    def gauss_basis(self, horizon_min: float, a_min: float,
-                    b_min: float | None = None) -> tuple[FloatArray, FloatArray]:
-        """ℓ_j at the 16 Gauss–Legendre points of [t0 + a, t0 + b] of a horizon T, and at b.
-
-        With the weights of the mean over that interval (0 for t0 + b, the last row);
-        without b, ℓ_j at t0 + a alone (weight 1). Cached, LRU-bounded: every RHC step asks
-        for the same few.
-        """
-        key = (horizon_min, a_min, b_min)
-        hit = self._gauss.get(key)
-        if hit is None:
-            if b_min is None:
-                t_rel, w = np.array([a_min]), np.ones(1)
-            else:
-                s, w = gauss_legendre(MEAN_RATE_GAUSS_POINTS)
-                t_rel = np.append(0.5 * (b_min - a_min) * (s + 1.0) + a_min, b_min)
-                w = np.append(0.5 * w, 0.0)
-            hit = (self.control_basis(2.0 * t_rel / horizon_min - 1.0), w)
-            for arr in hit:
-                arr.setflags(write=False)
-            self._gauss[key] = hit
-            if len(self._gauss) > HORIZON_CACHE_SIZE:
-                self._gauss.popitem(last=False)
-        return hit
-
-    def state_basis(self, tau: FloatArray) -> FloatArray:
-        """Orthonormal state trial functions ψ̃_j(τ) (vanish at τ = −1)."""
-        return (self._phi(tau) - self._phi(np.array([-1.0]))) @ self._trial_R
-
-    def check_bases(self, n_grid: int, gauss_points: int) -> tuple[FloatArray, FloatArray]:
-        """Basis values for the plan check (``Plan.fidelity_ml``), the same for every T.
-
-        ℓ_j at the Gauss points of each interval of a uniform n_grid-point τ grid on
-        [−1, 1], row-major ((n_grid − 1)·G, N), and ψ̃_j on that grid (n_grid, N).
-        Cached per (n_grid, G), read-only.
-        """
-        key = (n_grid, gauss_points)
-        hit = self._check_bases.get(key)
-        if hit is None:
-            if n_grid < 2:
-                raise ValueError(f'the plan check needs a grid of ≥ 2 points, got {n_grid}')
-            tau = np.linspace(-1.0, 1.0, n_grid)
-            s, _ = gauss_legendre(gauss_points)
-            tau_q = tau[:-1, None] + 0.5 * (tau[1] - tau[0]) * (s[None, :] + 1.0)
-            hit = (self.control_basis(tau_q.ravel()), self.state_basis(tau))
-            for arr in hit:
-                arr.setflags(write=False)
-            self._check_bases[key] = hit
-        return hit
-
-    def state_basis_dtau(self, tau: FloatArray) -> FloatArray:
-        """dψ̃_j/dτ."""
-        return self._dphi(tau) @ self._trial_R
-
-    def control_basis(self, tau: ArrayLike) -> FloatArray:
-        """Cardinal functions ℓ_j(τ): û(τ) = Σ_j u_j ℓ_j(τ)."""
-        return self._phi(np.atleast_1d(np.asarray(tau, dtype=float))) @ self._card
-
-    def control_basis_dtau(self, tau: FloatArray) -> FloatArray:
-        """dℓ_j/dτ."""
-        return self._dphi(tau) @ self._card
 
     # ----- QP (condensed) -----
     def _build(self) -> None:
@@ -284,19 +205,20 @@ class RbfGalerkinOcp:
         ū alone: N unknowns, box bounds at the nodes, linear bounds at the
         inner check points, û(−1) = u_prev and the volume integral.
         """
-        # Long (65 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
+        # Long (63 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
         # its pieces only make sense together.
         n = self.settings.n_nodes
         self._u_scale = self.bounds.u_max_ml_min
-        Sq, dSq = self.state_basis(self.tau_q), self.state_basis_dtau(self.tau_q)
-        Uq, dUq = self.control_basis(self.tau_q), self.control_basis_dtau(self.tau_q)
-        test_w = (self._phi(self.tau_q) @ self._test_R) * self.w_q[:, None]   # (M, N)
+        sp = self.space
+        Sq, dSq = sp.state_basis(self.tau_q), sp.state_basis_dtau(self.tau_q)
+        Uq, dUq = sp.control_basis(self.tau_q), sp.control_basis_dtau(self.tau_q)
+        test_w = sp.test_basis(self.tau_q) * self.w_q[:, None]   # (M, N)
         self._D = test_w.T @ dSq
         self._G = test_w.T @ Sq
         self._gvec = test_w.sum(axis=0)
         self._W = test_w.T @ Uq
         self._Sq, self._Uq = Sq, Uq
-        self._S_end = self.state_basis(np.array([1.0]))[0]
+        self._S_end = sp.state_basis(np.array([1.0]))[0]
         wq = self.w_q
         self._UWU = Uq.T @ (wq[:, None] * Uq)
         self._dUWdU = dUq.T @ (wq[:, None] * dUq)
@@ -308,12 +230,12 @@ class RbfGalerkinOcp:
         frac = np.arange(1, k + 1) / (k + 1)
         inner = (self.tau_nodes[:-1, None]
                  + frac[None, :] * np.diff(self.tau_nodes)[:, None]).ravel()
-        rows = [self.control_basis(inner)]
+        rows = [sp.control_basis(inner)]
         lba, uba = [np.full(inner.size, lo)], [np.full(inner.size, hi)]
         self._row_cont = self._row_vol = None
         if s.control_continuity:
             self._row_cont = sum(r.shape[0] for r in rows)
-            rows.append(self.control_basis(np.array([-1.0])))
+            rows.append(sp.control_basis(np.array([-1.0])))
             lba.append(np.zeros(1))
             uba.append(np.zeros(1))
         if self.bounds.volume_cap_ml is not None:
@@ -330,9 +252,6 @@ class RbfGalerkinOcp:
         self._terms: OrderedDict[float, _HorizonTerms] = OrderedDict()
         self._keyed: OrderedDict[tuple[float, float, bool],
                                  tuple[FloatArray, FloatArray, tuple[tuple[float, ...], ...]]] = \
-            OrderedDict()
-        self._check_bases: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
-        self._gauss: OrderedDict[tuple[float, float, float], tuple[FloatArray, FloatArray]] = \
             OrderedDict()
         self._workspaces = WorkspacePool()
         self._prepared: set[tuple[float, float, float | None]] = set()   # (T, V*, Δ) done
@@ -504,7 +423,8 @@ class RbfGalerkinOcp:
         elapsed = time.perf_counter() - t_start
         return Plan(t0_min=float(t0_min), horizon_min=float(horizon_min),
                     x0=p[:2], u_nodes_ml_min=ub * self._u_scale,
-                    cost=cost + qp['const'], solve_time_s=elapsed, solver=solver, _ocp=self,
+                    cost=cost + qp['const'], solve_time_s=elapsed, solver=solver,
+                    _space=self.space, _bounds=self.bounds, _model=self.model,
                     v_hat_ml_min=p[4], relaxed=relax, _state_map=(X, ub, y20, v))
 
     def prepare_horizons(self, horizons_min: ArrayLike, target_bv_ml: float,
@@ -522,7 +442,7 @@ class RbfGalerkinOcp:
                 self._prepared.add(done)
                 self._horizon(float(T) / 2.0)
                 if period_min is not None:
-                    self.gauss_basis(float(T), 0.0, min(period_min, float(T)))
+                    self.space.gauss_basis(float(T), 0.0, min(period_min, float(T)))
                 p = self.parameters(np.zeros(2), 0.0, target_bv_ml, float(T))
                 self.qp.prepare(self.qp_matrices(p))
 
