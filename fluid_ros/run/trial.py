@@ -157,8 +157,7 @@ def draw_and_run(cohort: Cohort, seed: int, index: int,
 def journal_line(cohort: Cohort, seed: int, index: int, controllers: Sequence[str]) -> str:
     """:func:`draw_and_run`'s record as its journal line, encoded in the worker.
 
-    So the client only writes the line: encoding it there was the client's largest cost
-    per patient (bench/bench_trial.py's client CPU).
+    So the client only writes the line (its CPU per patient: bench/bench_trial.py).
     """
     return encode(draw_and_run(cohort, seed, index, controllers))
 
@@ -337,7 +336,7 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
     lines are journaled when the task ends. More than 1 divides the client's and the
     scheduler's work per patient (a large Dask cluster: msg_docs/trial.md).
     """
-    # Long (51 lines) on purpose: the submit / wait / journal loop and what an interrupt or
+    # Long (50 lines) on purpose: the submit / wait / journal loop and what an interrupt or
     # a failure leaves behind, in one place.
     task = task or journal_line
     out.mkdir(parents=True, exist_ok=True)
@@ -347,22 +346,21 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
     chunks = iter([todo[k:k + patients_per_task]
                    for k in range(0, len(todo), patients_per_task)])
     journal = Journal(path)
-    n = in_flight = 0
-    pending: dict[cf.Future, int] = {}
+    n = 0
+    pending: dict[cf.Future, int] = {}          # a task → how many patients it runs
     try:
         while True:
-            while in_flight < max_in_flight:
+            while sum(pending.values()) < max_in_flight:
                 chunk = next(chunks, None)
                 if chunk is None:
                     break
                 pending[executor.submit(task_lines, task, cohort, seed, chunk,
                                         tuple(controllers))] = len(chunk)
-                in_flight += len(chunk)
             if not pending:
                 break
             finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for fut in finished:
-                in_flight -= pending.pop(fut)
+                del pending[fut]
                 for line in fut.result():
                     journal.write(line)
                     n += 1
