@@ -21,6 +21,21 @@ ROS_WHEELS = [
     'ros-kilted-lifecycle-msgs==2.3.0',
     'ros-kilted-rmw-fastrtps-cpp==9.3.3',
 ]
+# What scripts/build-interfaces.sh builds fluid_ros_interfaces with from those wheels: ament_cmake
+# and the rosidl generators, and the parts of them their own wheels do not pull in.
+ROS_BUILD_WHEELS = [
+    'ros-kilted-ament-cmake==2.7.3',
+    *(f'ros-kilted-ament-cmake-{part}==2.7.3' for part in (
+        'core', 'export-definitions', 'export-dependencies', 'export-include-directories',
+        'export-interfaces', 'export-libraries', 'export-link-flags', 'export-targets',
+        'gen-version-h', 'include-directories', 'libraries', 'python', 'target-dependencies',
+        'test', 'version')),
+    'ros-kilted-ament-cmake-ros-core==0.14.5',
+    'ros-kilted-ament-package==0.17.2',
+    'ros-kilted-rosidl-default-generators==1.7.1',
+    'ros-kilted-rosidl-core-generators==0.3.1',
+    'catkin-pkg==1.1.1',
+]
 
 setup(
     name=PACKAGE,
@@ -60,7 +75,7 @@ setup(
         'trial': ['dask==2026.8.0',           # fluid-ros trial --scheduler: a Dask cluster
                   'distributed==2026.8.0'],
         'live': ['foxglove-sdk==0.30.3'],     # fluid-ros launch --live: the Foxglove server
-        'ros-wheels': ROS_WHEELS,
+        'ros-wheels': ROS_WHEELS + ROS_BUILD_WHEELS,
         # colcon + ament_package: the test that builds the package the way a ROS 2 user does
         'test': ['pytest>=8', 'ruff==0.17.7', 'control==0.10.2', 'colcon-core==0.21.3',
                  'colcon-ros==0.5.0', 'ros-ament-package==0.17.2',

@@ -19,17 +19,25 @@ from rosutil import env_for, fresh_domain, ros_context, spin_until
 from fluid_ros.graph import EXECUTABLES as ENTRY
 
 ROOT = Path(__file__).resolve().parents[1]
+INTERFACES = 'fluid_ros_interfaces'
 
 
 @pytest.fixture(scope='module')
 def colcon_install(tmp_path_factory):
     colcon = shutil.which('colcon') or str(Path(sys.executable).parent / 'colcon')
     ws = tmp_path_factory.mktemp('ws')
-    r = subprocess.run([colcon, 'build', '--base-paths', str(ROOT), '--build-base',
-                        str(ws / 'build'), '--install-base', str(ws / 'install'),
+    # the interface package is a second base path: colcon does not look inside a package
+    env = dict(os.environ)
+    for var in ('AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH'):    # ament_cmake: the venv's wheels
+        env[var] = os.pathsep.join([p for p in env.get(var, '').split(os.pathsep) if p]
+                                   + [sys.prefix])
+    r = subprocess.run([colcon, 'build', '--base-paths', str(ROOT), str(ROOT / INTERFACES),
+                        '--build-base', str(ws / 'build'), '--install-base', str(ws / 'install'),
                         '--event-handlers', 'console_direct-'], cwd=ws, capture_output=True,
-                       text=True, timeout=600)
+                       text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
+    share = ws / 'install' / INTERFACES / 'share' / INTERFACES
+    assert (share / 'msg' / 'PatientStep.msg').is_file()
     return ws / 'install'
 
 

@@ -39,6 +39,11 @@ class BagError(RuntimeError):
     """A bag cannot be written or read (with a reason a person can act on)."""
 
 
+INTERFACES = 'fluid_ros_interfaces'      # our message package (fluid_ros_interfaces/msg)
+# the checkout's .msg files: what a source tree without a built interface package reads
+CHECKOUT_MSG_DIR = Path(__file__).resolve().parents[2] / INTERFACES / 'msg'
+
+
 def _share_dirs() -> list[Path]:
     dirs = [Path(p) / 'share' for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
             if p]
@@ -48,11 +53,28 @@ def _share_dirs() -> list[Path]:
 
 def _msg_text(full_type: str) -> str:
     pkg, _, name = full_type.partition('/msg/')
-    for d in _share_dirs():
-        f = d / pkg / 'msg' / f'{name}.msg'
+    candidates = [d / pkg / 'msg' / f'{name}.msg' for d in _share_dirs()]
+    if pkg == INTERFACES:
+        candidates.append(CHECKOUT_MSG_DIR / f'{name}.msg')
+    for f in candidates:
         if f.is_file():
             return f.read_text(encoding='utf-8')
     raise BagError(f'message definition {full_type} not found under {_share_dirs()}')
+
+
+def interface_types() -> list[str]:
+    """Our message types, ``fluid_ros_interfaces/msg/<Name>``, from the checkout's .msg files."""
+    return [f'{INTERFACES}/msg/{f.stem}' for f in sorted(CHECKOUT_MSG_DIR.glob('*.msg'))]
+
+
+@functools.lru_cache(maxsize=None)
+def typestore() -> Any:
+    """The ROS 2 Kilted typestore of rosbags, with our messages registered from their .msg text."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    store = get_typestore(Stores.ROS2_KILTED)
+    for t in interface_types():
+        store.register(get_types_from_msg(_msg_text(t), t))
+    return store
 
 
 def _deps(text: str, pkg: str) -> list[str]:
@@ -109,9 +131,8 @@ def rihs01_hash(msg_type: str) -> str:
 
     '' for a type rosbags does not know (rosbag2 then leaves the field empty too).
     """
-    from rosbags.typesys import Stores, get_typestore
     try:
-        return get_typestore(Stores.ROS2_KILTED).hash_rihs01(msg_type)
+        return typestore().hash_rihs01(msg_type)
     except KeyError:
         return ''
 
