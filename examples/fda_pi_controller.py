@@ -11,7 +11,8 @@ y the MAP [mmHg], y0 the MAP when the controller engages, r the target, dt the s
 Here dt is the loop's control period Δ and y the arterial line's sample
 (sensor.kind: arterial-line). Target: fda_pi.target_map_mmhg, 0 = hold the MAP at
 engagement. A NaN sample (a dropout) is answered with 0 mL/min, m untouched.
-Imports only rclpy, std_msgs and the example beside it (msg_docs/controller_contract.md).
+Imports only rclpy, std_msgs, fluid_ros_interfaces (the sample's type) and the example beside
+it (msg_docs/controller_contract.md).
 """
 import json
 import math
@@ -20,7 +21,9 @@ from proportional_controller import main  # spin until SIGINT/SIGTERM (beside th
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import LivelinessPolicy, QoSProfile
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, String
+
+from fluid_ros_interfaces.msg import SensorSample
 
 GAINS = {1: (0.002338735164445, 0.000092624863973, 0.020141153348763),   # K_P, K_I, b
          2: (0.003308418154992, 0.000196180181788, 0.020141153408208),
@@ -46,7 +49,7 @@ class FdaPi(Node):
         lease = QoSProfile(depth=100, liveliness=LivelinessPolicy.AUTOMATIC,
                            liveliness_lease_duration=Duration(seconds=0.5))
         self.pub = self.create_publisher(Float64, 'infusion_rate/command', lease)
-        self.create_subscription(Float64MultiArray, 'patient/sample', self.on_sample, 100)
+        self.create_subscription(SensorSample, 'patient/sample', self.on_sample, 100)
         self.ready = self.create_publisher(Float64, 'controller/session_ready', 100)
         self.create_subscription(String, 'session/start', self.on_start, 100)
 
@@ -59,9 +62,8 @@ class FdaPi(Node):
         self.reset()
         self.ready.publish(Float64(data=float(start['session'])))
 
-    def on_sample(self, msg: Float64MultiArray) -> None:
-        labels = [d.label for d in msg.layout.dim]
-        y, p = msg.data[labels.index('value')], self.p
+    def on_sample(self, msg: SensorSample) -> None:
+        y, p = msg.value, self.p
         h = p['scenario.control_period_min']
         rate = 0.0                                           # NaN: never guess
         if math.isfinite(y):

@@ -51,32 +51,43 @@ RECORD_LAYOUT = {
 }
 
 
-# msg_docs/topics.md: dims 0..n−1 name the fields (size 1), then one dim ``fields`` (size n).
-# Bags recorded before that last dim (n dims only) must read too.
-LAST_DIM = 'fields'
+# ... and their types: our message package's, as msg_docs/topics.md names them
+RECORD_TYPES = {'patient/step': 'fluid_ros_interfaces/msg/PatientStep',
+                'patient/session_end': 'fluid_ros_interfaces/msg/SessionEnd',
+                'controller/decision': 'fluid_ros_interfaces/msg/ControllerDecision',
+                'controller/plan': 'fluid_ros_interfaces/msg/ControllerPlan',
+                'controller/estimate': 'fluid_ros_interfaces/msg/ControllerEstimate',
+                'patient/sample': 'fluid_ros_interfaces/msg/SensorSample'}
+MSG_DIR = ROOT / 'fluid_ros_interfaces' / 'msg'
+
+
+def oracle_store():
+    """The Kilted typestore of rosbags plus our types, learnt from our .msg files alone."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    store = get_typestore(Stores.ROS2_KILTED)
+    for f in MSG_DIR.glob('*.msg'):
+        store.register(get_types_from_msg(f.read_text(), f'fluid_ros_interfaces/msg/{f.stem}'))
+    return store
 
 
 def typed_records(path: Path) -> dict[str, list[dict[str, float]]]:
-    """The record topics of a bag, decoded by rosbags, as {relative topic: [fields]}."""
+    """The record topics of a bag, decoded by rosbags by field name, as {relative topic: [fields]}.
+
+    Each must carry its fluid_ros_interfaces type, with the contract's fields in order.
+    """
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
     out: dict[str, list[dict[str, float]]] = {}
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as rd:
+    with AnyReader([path], default_typestore=oracle_store()) as rd:
         for con, _, raw in rd.messages():
             rel = next((r for r in RECORD_LAYOUT if con.topic.endswith('/' + r)), None)
             if rel is None:
                 continue
-            assert con.msgtype == 'std_msgs/msg/Float64MultiArray'
+            assert con.msgtype == RECORD_TYPES[rel], (con.topic, con.msgtype)
             msg = rd.deserialize(raw, con.msgtype)
-            labels = [d.label for d in msg.layout.dim]
-            fields = labels[:-1] if labels[-1:] == [LAST_DIM] else labels
-            # this layout, or the patient/step of bags recorded before it had the outputs
-            # (5 fields) or the sample (13), the controller/decision before its flags (11)
-            older = {'patient/step': [RECORD_LAYOUT[rel][:5], RECORD_LAYOUT[rel][:13]],
-                     'controller/decision': [RECORD_LAYOUT[rel][:11]]}.get(rel, [])
-            assert fields in (RECORD_LAYOUT[rel], *older), labels
-            assert msg.data.dtype == np.float64 and msg.data.size == len(fields)
-            out.setdefault(rel, []).append(dict(zip(fields, msg.data.tolist())))
+            fields = [f for f, t in type(msg).__annotations__.items()
+                      if not str(t).startswith('ClassVar')]      # (constants are ClassVars)
+            assert fields == RECORD_LAYOUT[rel], con.topic
+            out.setdefault(rel, []).append({f: float(getattr(msg, f)) for f in RECORD_LAYOUT[rel]})
     return out
 
 
@@ -224,8 +235,7 @@ def test_report_on_a_graph_bag_gives_the_in_process_summary(graph_bags, inproc_b
 
 def _check_rosbag2_like(path: Path) -> None:
     from mcap.reader import make_reader
-    from rosbags.typesys import Stores, get_typestore
-    ts = get_typestore(Stores.ROS2_KILTED)
+    ts = oracle_store()
     text = (path / 'metadata.yaml').read_text()
     assert no_yaml_aliases(text), path
     meta = yaml.safe_load(text)['rosbag2_bagfile_information']
@@ -243,80 +253,15 @@ def _check_rosbag2_like(path: Path) -> None:
         assert no_yaml_aliases(embedded[0].metadata['serialized_metadata'])
 
 
-def stride_rule_violations(dims: list[tuple[str, int, int]], offset: int,
-                           n_data: int) -> list[str]:
-    """Where a layout breaks std_msgs/msg/MultiArrayLayout.msg's rule (empty: it obeys it).
-
-    Written from that file's comment, not from fluid_ros: dimensions outermost first,
-    element (i, j, k) at data[data_offset + dim[1].stride·i + dim[2].stride·j + k], so each
-    dim's stride is its size times the next one's (the image: 480·640·3, 640·3, 3), the
-    innermost stride is its size, and dim[0].stride is the array's length.
-    """
-    if not dims:
-        return ['no dimensions']
-    bad = [f'dim[{i}] {dims[i][0]!r}: stride {dims[i][2]} != size {dims[i][1]} × '
-           f'dim[{i + 1}].stride {dims[i + 1][2]}'
-           for i in range(len(dims) - 1) if dims[i][2] != dims[i][1] * dims[i + 1][2]]
-    if dims[-1][2] != dims[-1][1]:
-        bad.append(f'innermost dim {dims[-1][0]!r}: stride {dims[-1][2]} != size {dims[-1][1]}')
-    if offset + dims[0][2] != n_data:
-        bad.append(f'data_offset {offset} + dim[0].stride {dims[0][2]} != {n_data} values')
-    return bad
-
-
-def multiarray_layouts(path: Path) -> dict[str, list[tuple[list[tuple[str, int, int]], int,
-                                                            int]]]:
-    """Every Float64MultiArray of a bag (rosbags): {topic: [(dims, data_offset, len(data))]}."""
+def test_in_process_bags_carry_only_typed_records(inproc_bags):
+    """No Float64MultiArray left: every record topic has its message type (RECORD_TYPES)."""
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-    out: dict[str, list] = {}
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as rd:
-        for con, _, raw in rd.messages():
-            if con.msgtype != 'std_msgs/msg/Float64MultiArray':
-                continue
-            msg = rd.deserialize(raw, con.msgtype)
-            dims = [(d.label, int(d.size), int(d.stride)) for d in msg.layout.dim]
-            out.setdefault(con.topic, []).append((dims, int(msg.layout.data_offset),
-                                                  int(msg.data.size)))
-    return out
-
-
-def assert_layouts_obey_the_stride_rule(path: Path, ns: str, with_plan: bool) -> None:
-    """Every multi-array of a loop's bag obeys the rule; each record still names its fields."""
-    layouts = multiarray_layouts(path)
-    want = {ns + t for t in RECORD_LAYOUT}
-    if with_plan:
-        want |= {ns + 'controller/plan', ns + 'controller/estimate'}
-    assert set(layouts) == want, set(layouts) ^ want
-    for topic, msgs in layouts.items():
-        for dims, offset, n in msgs:
-            assert not stride_rule_violations(dims, offset, n), (topic, dims)
-    for rel, fields in RECORD_LAYOUT.items():
-        for dims, _, n in layouts[ns + rel]:
-            assert [d[0] for d in dims] == fields + [LAST_DIM] and n == len(fields), dims
-    if with_plan:
-        for dims, _, n in layouts[ns + 'controller/plan']:
-            assert [d[0] for d in dims] == ['header', 'u_ml_min', 'bv_pred_ml', 'values']
-            assert (n - 3) % 2 == 0 and n > 3, n       # [t0, dt, n, u_1..u_n, bv_1..bv_n]
-
-
-def test_the_stride_rule_oracle_refuses_the_old_record_layout():
-    """The oracle itself: the msg's image example obeys it; the pre-fix record layout does not."""
-    assert not stride_rule_violations([('height', 480, 921600), ('width', 640, 1920),
-                                       ('channel', 3, 3)], 0, 921600)
-    old = [(f, 1, 5 - i) for i, f in enumerate(RECORD_LAYOUT['patient/step'][:5])]
-    assert stride_rule_violations(old, 0, 5)
-
-
-def test_in_process_bags_obey_the_multiarray_stride_rule(inproc_bags):
     for c in ('rhc', 'pid'):
-        assert_layouts_obey_the_stride_rule(inproc_bags / c / 'bag', f'/{c}/', c == 'rhc')
-
-
-@pytest.mark.ros
-def test_graph_bags_obey_the_multiarray_stride_rule(graph_bags):
-    for c in ('rhc', 'pid'):
-        assert_layouts_obey_the_stride_rule(graph_bags / c / 'bag', f'/{c}/', c == 'rhc')
+        with AnyReader([inproc_bags / c / 'bag'], default_typestore=oracle_store()) as rd:
+            types = {con.topic.split('/', 2)[2]: con.msgtype for con in rd.connections}
+        assert 'std_msgs/msg/Float64MultiArray' not in types.values()
+        want = {k: v for k, v in RECORD_TYPES.items() if k in types}
+        assert set(want) >= set(RECORD_LAYOUT) and {k: types[k] for k in want} == want
 
 
 def test_in_process_and_example_bags_are_rosbag2_like(inproc_bags):
@@ -356,7 +301,9 @@ def test_report_from_bags_matches_the_simulator(inproc_bags, tmp_path):
 
 @pytest.mark.parametrize('scenario,d', [
     ('paper', ROOT / 'bags' / 'paper'), ('paper-noise', ROOT / 'bags' / 'paper-noise'),
-    # recorded by an earlier version: the 5-field step record, its parameters
+    # recorded before fluid_ros_interfaces: records as Float64MultiArray, labelled dims
+    ('paper-noise', ROOT / 'test' / 'data' / 'multiarray-bags' / 'paper-noise'),
+    # older still: the 5-field step record, no ``fields`` dim, its parameters
     ('paper-noise', ROOT / 'test' / 'data' / 'older-bags' / 'paper-noise')])
 def test_example_bags_are_readable_and_reproduce_their_summary(scenario, d, tmp_path):
     for ctrl in ('rhc', 'pid'):
@@ -656,14 +603,14 @@ def test_compare_diffs_the_typed_records_field_by_field():
 
 
 # Every writer of a loop's own nodes (nodes/patient.py, pump.py, controller.py), written out:
-# node → [(topic, is a record (Float64MultiArray))].
+# node → [(topic, its type: F Float64, S String, else the record's RECORD_TYPES key)].
 LOOP_WRITERS = {           # node: (topic, type) of every loop topic it writes
     'patient': [('patient/blood_volume', 'F'), ('patient/blood_volume_true', 'F'),
-                ('patient/hemorrhage_rate', 'F'), ('patient/step', 'A'),
-                ('patient/session_end', 'A')],
+                ('patient/hemorrhage_rate', 'F'), ('patient/step', 'R'),
+                ('patient/session_end', 'R')],
     'pump': [('pump/infusion_rate', 'F'), ('pump/infused_volume', 'F')],
-    'controller': [('infusion_rate/command', 'F'), ('controller/plan', 'A'),
-                   ('controller/estimate', 'A'), ('controller/decision', 'A'),
+    'controller': [('infusion_rate/command', 'F'), ('controller/plan', 'R'),
+                   ('controller/estimate', 'R'), ('controller/decision', 'R'),
                    ('controller/target_ack', 'S')],
 }
 
@@ -688,9 +635,10 @@ def test_the_recorder_arms_only_once_every_loop_writer_is_matched(tmp_path, late
     discovers each writer on its own). Here one writer of the loop comes late.
     """
     from diagnostic_msgs.msg import DiagnosticArray
-    from std_msgs.msg import Float64, Float64MultiArray, String
+    from std_msgs.msg import Float64, String
 
     from fluid_ros.nodes import common as c
+    from fluid_ros.nodes.type_supports import RECORDS
     d = fresh_domain()
     nodes = Nodes(tmp_path, d)
     nodes.start('recorder', params_file(tmp_path),
@@ -699,11 +647,11 @@ def test_the_recorder_arms_only_once_every_loop_writer_is_matched(tmp_path, late
         with ros_context(d, 'patient', '/t') as (patient, ex):
             peers = loop_peers(patient, ex)
 
-            types = {'F': Float64, 'A': Float64MultiArray, 'S': String}
+            types = {'F': Float64, 'S': String}
 
             def writers(only_late: bool) -> list:
                 return [peers[name].create_publisher(
-                    types[kind], topic,
+                    types.get(kind) or RECORDS[RECORD_TYPES[topic]], topic,
                     c.QOS_COMMAND if topic == 'infusion_rate/command' else c.QOS_DATA)
                     for name, ts in LOOP_WRITERS.items() for topic, kind in ts
                     if (topic == late) == only_late]
@@ -747,9 +695,8 @@ def test_the_patient_waits_for_its_recorder_before_it_leaves(tmp_path):
     executor) stamped after its session end — a patient that lingers 3.5 s publishes 3,
     one that left at LINGER_S at most 1 — and then its exit (the bound is a failure bound).
     """
-    from std_msgs.msg import Float64MultiArray
-
     from fluid_ros.nodes import common as c
+    from fluid_ros_interfaces.msg import SessionEnd
     d = fresh_domain()
     p = params_file(tmp_path, graph__mode='paced', graph__real_time_factor=60.0,
                     scenario__duration_min=6.0, graph__expect_recorder=True)
@@ -761,7 +708,7 @@ def test_the_patient_waits_for_its_recorder_before_it_leaves(tmp_path):
             seen = timed(node, '/t/patient/blood_volume')
             beats = heartbeats(node, 't/patient: simulation')
             ends: list[int] = []                 # the session end's stamp [ns], the patient's
-            node.create_subscription(Float64MultiArray, '/t/patient/session_end',
+            node.create_subscription(SessionEnd, '/t/patient/session_end',
                                      lambda m, info: ends.append(info['source_timestamp']),
                                      c.QOS_DATA)
             assert spin_until(ex, lambda: len(seen) >= 2, 60), nodes.log('patient')
@@ -796,11 +743,12 @@ def test_a_session_bag_waits_for_a_late_step_record(tmp_path):
     they must be in session 0's bag (read back by rosbags), not session 1's.
     """
     from diagnostic_msgs.msg import DiagnosticArray
-    from std_msgs.msg import Float64, Float64MultiArray, String
+    from std_msgs.msg import Float64, String
 
     from fluid_ros.io import record_schema as rs
     from fluid_ros.nodes import common as c
     from fluid_ros.nodes.recorder import loop_writers
+    from fluid_ros.nodes.type_supports import RECORDS
     from fluid_ros.run import schema, sessions
     n = 5
     base = schema.validate({'scenario.duration_min': float(n), 'graph.mode': 'lockstep'})
@@ -814,8 +762,7 @@ def test_a_session_bag_waits_for_a_late_step_record(tmp_path):
     nodes = Nodes(tmp_path, d)
     nodes.start('recorder', p, extra=('-p', f'recorder.output_dir:={tmp_path / "bags"}',
                                       '-p', f'recorder.params_file:={p}'))
-    types = {'std_msgs/msg/Float64': Float64, 'std_msgs/msg/String': String,
-             'std_msgs/msg/Float64MultiArray': Float64MultiArray}
+    types = {'std_msgs/msg/Float64': Float64, 'std_msgs/msg/String': String, **RECORDS}
     try:
         with ros_context(d, 'patient', '/t') as (patient, ex):
             peers = loop_peers(patient, ex)
@@ -834,27 +781,27 @@ def test_a_session_bag_waits_for_a_late_step_record(tmp_path):
                 pub.publish(DiagnosticArray())
 
             def send(topic: str, value: object) -> None:
-                if isinstance(value, tuple):            # a record: (layout, data)
-                    pubs[topic].publish(c.multi_array(*value))
+                if isinstance(value, dict):             # a record's fields
+                    pubs[topic].publish(kinds[topic](**value))
                 else:
                     pubs[topic].publish(kinds[topic](data=value))
 
             def session(k: int, held: int) -> list:
                 """Session k's records, the last ``held`` step records held back."""
                 t0 = k * 1000.0
-                steps = [rs.step_array(t0 + i, 5000.0, 5000.0, 10.0, 0.0) for i in range(n)]
+                steps = [rs.step_record(t0 + i, 5000.0, 5000.0, 10.0, 0.0) for i in range(n)]
                 for i in range(n):
                     send(graph.TRUE_BV, 5000.0 - i)
                     if i < n - held:
                         send(graph.STEP, steps[i])
                     send(graph.COMMAND, 10.0)
-                    send(graph.DECISION, rs.record_array(rs.DECISION_FIELDS, {'t_min': t0 + i}))
+                    send(graph.DECISION, rs.record(rs.DECISION_FIELDS, {'t_min': t0 + i}))
                     send(graph.DELIVERED, 10.0)
                     send(graph.INFUSED, 10.0 * (i + 1))
                 send(graph.TRUE_BV, 4990.0)
                 send(graph.DELIVERED, 0.0)
                 send(graph.INFUSED, 10.0 * n)
-                send(graph.SESSION_END, rs.end_array(float(n), 4990.0, 10.0 * n, 0.1))
+                send(graph.SESSION_END, rs.end_record(float(n), 4990.0, 10.0 * n, 0.1))
                 return steps[n - held:]
 
             assert spin_until(ex, lambda: pubs[graph.TRUE_BV].get_subscription_count() >= 1

@@ -28,12 +28,13 @@ from rosutil import (
     spin_until,
     wait_for_heartbeats,
 )
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 
 from fluid_ros import graph
 from fluid_ros.io import records
 from fluid_ros.nodes import common as c
 from fluid_ros.run import scenarios, schema, sim
+from fluid_ros_interfaces.msg import ControllerDecision, ControllerEstimate, ControllerPlan
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -237,7 +238,7 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
         with ros_context(d, 'pump', '/t') as (node, ex):        # the probe plays the pump
             _collect(node, Float64, '/t/infusion_rate/command', commands)
             _collect(node, DiagnosticArray, '/diagnostics', diags, c.QOS_DIAG)
-            _collect(node, Float64MultiArray, '/t/controller/decision', decisions)
+            _collect(node, ControllerDecision, '/t/controller/decision', decisions)
             patient = peer(node, ex, 'patient')                     # ... and the patient
             clock_writer(patient)
             meas = patient.create_publisher(Float64, '/t/patient/blood_volume', c.QOS_DATA)
@@ -258,12 +259,15 @@ def test_bad_measurements_rejected_and_reported(tmp_path, exe):
         nodes.stop_all()
     rates = [m.data for m in commands]
     assert all(math.isfinite(r) and 0.0 <= r <= 58.34 for r in rates)
-    # the typed record: one per step, its layout labelled, status 0 ok / 1 degraded / 2 fallback
+    # the typed record: one per step, status 0 ok / 1 degraded / 2 fallback (its constants)
     assert len(decisions) == len(values)
-    assert [d.layout.dim[2].label for d in decisions] == ['status'] * len(values)
-    status = [d.data[2] for d in decisions]
-    assert status == [0.0, 1.0, 1.0, 1.0, 2.0, 0.0], status
-    assert [d.data[0] for d in decisions] == [float(i) for i in range(len(values))]  # t [min]
+    status = [d.status for d in decisions]
+    ok, degraded, fallback = (ControllerDecision.STATUS_OK, ControllerDecision.STATUS_DEGRADED,
+                              ControllerDecision.STATUS_FALLBACK)
+    assert (ok, degraded, fallback) == (0, 1, 2)
+    assert status == [ok, degraded, degraded, degraded, fallback, ok], status
+    assert [d.t_min for d in decisions] == [float(i) for i in range(len(values))]  # t [min]
+    assert [d.accepted for d in decisions] == [True, False, False, False, False, True]
     # the reasons: health events on /diagnostics, WARN for degraded, ERROR for the fallback
     name = 't/controller: control' if exe == 'controller' else 't/pid_controller: control'
     dec = [s for a in diags for s in a.status if s.name == name and ' at t=' in s.message
@@ -349,8 +353,8 @@ def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp
             assert spin_until(ex, lambda: cmd.get_publisher_count() > 0, 30), \
                 nodes.log('controller')
             from std_msgs.msg import String
-            topics = [('infusion_rate/command', Float64), ('controller/plan', Float64MultiArray),
-                      ('controller/estimate', Float64MultiArray),
+            topics = [('infusion_rate/command', Float64), ('controller/plan', ControllerPlan),
+                      ('controller/estimate', ControllerEstimate),
                       ('controller/target_ack', String)]
             subs = [recorder.create_subscription(cls, f'/t/{topic}', lambda m: None, c.QOS_DATA)
                     for topic, cls in topics]     # all but the decision
@@ -360,7 +364,7 @@ def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp
             # check for two heartbeat periods (~40 times), however loaded the machine.
             assert wait_for_heartbeats(ex, beats, 3), nodes.log('controller')
             assert not started(), 'started before its decision writer matched the recorder'
-            recorder.create_subscription(Float64MultiArray, '/t/controller/decision',
+            recorder.create_subscription(ControllerDecision, '/t/controller/decision',
                                          lambda m: None, c.QOS_DATA)
             assert spin_until(ex, started, 30), nodes.log('controller')
             recorder.destroy_node()

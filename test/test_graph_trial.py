@@ -151,11 +151,12 @@ def test_the_next_patient_waits_for_the_pumps_end_report_of_the_last(tmp_path):
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
     from rosutil import Nodes, params_file, peer, ros_context, spin_until
-    from std_msgs.msg import Float64, Float64MultiArray, String
+    from std_msgs.msg import Float64, String
 
     from fluid_ros.io import record_schema as rs
     from fluid_ros.nodes import common as c
     from fluid_ros.run import schema, sessions
+    from fluid_ros_interfaces.msg import PatientStep, SessionEnd
     n = 3
     base = schema.validate({'scenario.duration_min': float(n)})
     sfile = tmp_path / 'sessions.jsonl'
@@ -175,13 +176,13 @@ def test_the_next_patient_waits_for_the_pumps_end_report_of_the_last(tmp_path):
                 node.create_subscription(Clock, '/t/clock', lambda m: None, QoSProfile(depth=1))
             ctrl.create_subscription(Float64, 'patient/blood_volume',
                                      lambda m: meas.append(m.data), c.QOS_DATA)
-            pump.create_subscription(Float64MultiArray, 'patient/session_end', lambda m: None,
+            pump.create_subscription(SessionEnd, 'patient/session_end', lambda m: None,
                                      c.QOS_DATA)
             pump.create_subscription(String, 'session/start', lambda m: starts.append(
                 json.loads(m.data)['session']), c.QOS_DATA)
             ctrl.create_subscription(String, 'session/start', lambda m: None, c.QOS_DATA)
-            pump.create_subscription(Float64MultiArray, 'patient/step', lambda m: steps.append(
-                rs.parse_array([x.label for x in m.layout.dim], m.data, rs.STEP_FIELDS)),
+            pump.create_subscription(PatientStep, 'patient/step', lambda m: steps.append(
+                rs.parse_record(m, rs.STEP_FIELDS)),
                 c.QOS_DATA)
             rate = pump.create_publisher(Float64, 'pump/infusion_rate', c.QOS_DATA)
             volume = pump.create_publisher(Float64, 'pump/infused_volume', c.QOS_DATA)

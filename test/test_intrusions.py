@@ -352,23 +352,22 @@ def test_replay_into_a_running_loop_is_refused_and_its_records_are_untouched(tmp
 
 def test_a_strangers_records_are_filed_apart_and_never_reach_the_summary(tmp_path, reference):
     """A stranger's step records and session end on the loop's own topics (a forged run)."""
-    from std_msgs.msg import Float64MultiArray
-
     from fluid_ros.io import record_schema
+    from fluid_ros_interfaces.msg import PatientStep, SessionEnd
 
     def attack(node, ex):
-        step = node.create_publisher(Float64MultiArray, '/rhc/patient/step', c.QOS_DATA)
-        end = node.create_publisher(Float64MultiArray, '/rhc/patient/session_end', c.QOS_DATA)
+        step = node.create_publisher(PatientStep, '/rhc/patient/step', c.QOS_DATA)
+        end = node.create_publisher(SessionEnd, '/rhc/patient/session_end', c.QOS_DATA)
         assert spin_until(ex, lambda: step.get_subscription_count() > 0
                           and end.get_subscription_count() > 0, 30)
         # settle: the recorder files a writer its graph has not named yet as the loop's (by
         # design, recorder.filed_under), and no event shows the naming here
         spin_until(ex, lambda: False, 1.0)
         for k in range(20):
-            step.publish(c.multi_array(*record_schema.step_array(k, 9999.0, 9999.0, 58.0, 0.0)))
+            step.publish(PatientStep(**record_schema.step_record(k, 9999.0, 9999.0, 58.0, 0.0)))
             spin_until(ex, lambda: False, 0.02)         # the stimulus: a forged record, 50 Hz
         # (no wait after: these writers live until the launch has ended)
-        end.publish(c.multi_array(*record_schema.end_array(20.0, 9999.0, 1e6, 1.0, 0)))
+        end.publish(SessionEnd(**record_schema.end_record(20.0, 9999.0, 1e6, 1.0, 0)))
 
     rc, log, out = under_attack(tmp_path, attack)
     got = summary(out)

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from rosutil import env_for, fresh_domain
@@ -123,26 +124,53 @@ def test_sim_timeline_stamps_by_publication_not_arrival():
     assert tl.at(99) is None
 
 
-# msg_docs/topics.md: the field names, then a last dim `fields` (bags before it: names only)
+# msg_docs/topics.md: a record's first fields (the rest NaN here)
 STEP = ['t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min', 'hemorrhage_ml_min']
 
 
-@pytest.mark.parametrize('labels', [STEP + ['fields'], STEP], ids=['layout', 'older-layout'])
-def test_record_and_plan_payloads_refuse_wrong_layouts(labels):
-    p = live.record_payload('patient/step', labels, [1.0, 2.0, float('nan'), 4.0, 5.0])
-    assert p == {'t_min': 1.0, 'true_bv_ml': 2.0, 'measured_bv_ml': None,
-                 'delivered_ml_min': 4.0, 'hemorrhage_ml_min': 5.0}
+def multi_array(labels: list[str], data: list[float]) -> SimpleNamespace:
+    """A record as bags recorded before fluid_ros_interfaces hold it (labelled dims)."""
+    return SimpleNamespace(layout=SimpleNamespace(dim=[SimpleNamespace(label=x) for x in labels]),
+                           data=data)
+
+
+def test_record_and_plan_payloads_by_field_name():
+    from fluid_ros_interfaces.msg import ControllerPlan, PatientStep
+    nan = float('nan')
+    rest = {k: nan for k in PatientStep.get_fields_and_field_types() if k not in STEP}
+    step = PatientStep(**dict(zip(STEP, [1.0, 2.0, nan, 4.0, 5.0])), **rest)
+    p = live.record_payload('patient/step', step)
+    assert {k: p[k] for k in STEP} == {'t_min': 1.0, 'true_bv_ml': 2.0, 'measured_bv_ml': None,
+                                       'delivered_ml_min': 4.0, 'hemorrhage_ml_min': 5.0}
+    assert set(p) == set(PatientStep.get_fields_and_field_types())    # every field, by name
     json.dumps(p, allow_nan=False)          # valid JSON: NaN became null
     with pytest.raises(ValueError):
-        live.record_payload('patient/step', STEP[::-1] + labels[5:], [1.0] * 5)
-    with pytest.raises(ValueError):
-        live.record_payload('patient/step', labels, [1.0] * 4)
-    plan_labels = ['header', 'u_ml_min', 'bv_pred_ml'] + (['values'] if labels != STEP else [])
-    plan = live.plan_payload(plan_labels, [10.0, 0.5, 2.0, 1.0, 2.0, 4000.0, 4001.0])
+        live.record_payload('patient/step', SimpleNamespace(t_min=1.0))   # fields missing
+    plan = live.plan_payload(ControllerPlan(t0_min=10.0, dt_min=0.5, u_ml_min=[1.0, 2.0],
+                                            bv_pred_ml=[4000.0, 4001.0]))
     assert plan['t_min'] == [10.0, 10.5] and plan['u_ml_min'] == [1.0, 2.0]
     assert plan['bv_pred_ml'] == [4000.0, 4001.0]
     with pytest.raises(ValueError):
-        live.plan_payload(['header'], [10.0, 0.5, 3.0, 1.0])
+        live.plan_payload(ControllerPlan(t0_min=10.0, dt_min=0.5, u_ml_min=[1.0],
+                                         bv_pred_ml=[4000.0, 4001.0]))
+
+
+@pytest.mark.parametrize('labels', [STEP + ['fields'], STEP], ids=['layout', 'older-layout'])
+def test_records_and_plans_of_older_bags_still_read_and_refuse_wrong_layouts(labels):
+    p = live.record_payload('patient/step', multi_array(labels, [1.0, 2.0, float('nan'), 4.0,
+                                                                 5.0]))
+    assert {k: p[k] for k in STEP} == {'t_min': 1.0, 'true_bv_ml': 2.0, 'measured_bv_ml': None,
+                                       'delivered_ml_min': 4.0, 'hemorrhage_ml_min': 5.0}
+    with pytest.raises(ValueError):
+        live.record_payload('patient/step', multi_array(STEP[::-1] + labels[5:], [1.0] * 5))
+    with pytest.raises(ValueError):
+        live.record_payload('patient/step', multi_array(labels, [1.0] * 4))
+    plan_labels = ['header', 'u_ml_min', 'bv_pred_ml'] + (['values'] if labels != STEP else [])
+    plan = live.plan_payload(multi_array(plan_labels, [10.0, 0.5, 2.0, 1.0, 2.0, 4000.0, 4001.0]))
+    assert plan['t_min'] == [10.0, 10.5] and plan['u_ml_min'] == [1.0, 2.0]
+    assert plan['bv_pred_ml'] == [4000.0, 4001.0]
+    with pytest.raises(ValueError):
+        live.plan_payload(multi_array(['header'], [10.0, 0.5, 3.0, 1.0]))
 
 
 def test_the_layout_file_plots_channels_the_live_view_serves():

@@ -185,7 +185,7 @@ INFUSED = 'pump/infused_volume'
 PUMP_STOP = 'pump/stop'               # anyone may stop the pump (std_msgs/String: the reason)
 PLAN = 'controller/plan'
 ESTIMATE = 'controller/estimate'
-STEP = 'patient/step'                 # the run's records (records.py: one field per dimension)
+STEP = 'patient/step'                 # the run's records (io/record_schema.py)
 SESSION_END = 'patient/session_end'
 # a multi-session loop (run/sessions.py): the patient's start of each session (std_msgs/String,
 # JSON), and each peer's answer that it is ready for it (std_msgs/Float64: its number), on a
@@ -199,9 +199,16 @@ DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 
 F64, F64A, STR = 'std_msgs/msg/Float64', 'std_msgs/msg/Float64MultiArray', 'std_msgs/msg/String'
+# the records' types: our message package (fluid_ros_interfaces/msg/*.msg); F64A only in
+# bags recorded before it
+INTERFACES = 'fluid_ros_interfaces'
+STEP_MSG, END_MSG, SAMPLE_MSG, DECISION_MSG, ESTIMATE_MSG, PLAN_MSG = (
+    f'{INTERFACES}/msg/{n}' for n in ('PatientStep', 'SessionEnd', 'SensorSample',
+                                      'ControllerDecision', 'ControllerEstimate',
+                                      'ControllerPlan'))
 TOPICS: tuple[Topic, ...] = (
     Topic(MEASURED_BV, F64, 'mL (measured)', (PATIENT,)),
-    Topic(SAMPLE, F64A, "min, the sensor's unit (msg_docs/topics.md)", (PATIENT,)),
+    Topic(SAMPLE, SAMPLE_MSG, "min, the sensor's unit (msg_docs/topics.md)", (PATIENT,)),
     Topic(TRUE_BV, F64, 'mL (true)', (PATIENT,)),
     Topic(HEMORRHAGE, F64, 'mL/min', (PATIENT,)),
     Topic(COMMAND, F64, 'mL/min (requested)', CONTROLLER_NODES, QOS_COMMAND),
@@ -210,11 +217,11 @@ TOPICS: tuple[Topic, ...] = (
     Topic(DELIVERED, F64, 'mL/min (delivered)', (PUMP,)),
     Topic(INFUSED, F64, 'mL (cumulative delivered)', (PUMP,)),
     Topic(PUMP_STOP, STR, 'the reason (a stop request)', ('anyone',)),
-    Topic(PLAN, F64A, 'see msg_docs/topics.md', (CONTROLLER_NODE['rhc'],)),
-    Topic(ESTIMATE, F64A, 'min, mL, mL/min (msg_docs/topics.md)', CONTROLLER_NODES),
-    Topic(STEP, F64A, 'min, mL, mL/min (msg_docs/topics.md)', (PATIENT,)),
-    Topic(SESSION_END, F64A, 'min, mL, s (msg_docs/topics.md)', (PATIENT,)),
-    Topic(DECISION, F64A, 'min, mL/min, ms, mL (msg_docs/topics.md)', CONTROLLER_NODES),
+    Topic(PLAN, PLAN_MSG, 'see msg_docs/topics.md', (CONTROLLER_NODE['rhc'],)),
+    Topic(ESTIMATE, ESTIMATE_MSG, 'min, mL, mL/min (msg_docs/topics.md)', CONTROLLER_NODES),
+    Topic(STEP, STEP_MSG, 'min, mL, mL/min (msg_docs/topics.md)', (PATIENT,)),
+    Topic(SESSION_END, END_MSG, 'min, mL, s (msg_docs/topics.md)', (PATIENT,)),
+    Topic(DECISION, DECISION_MSG, 'min, mL/min, ms, mL (msg_docs/topics.md)', CONTROLLER_NODES),
     Topic(SESSION_START, STR, 'JSON: session, sessions, t0_min [min], parameters', (PATIENT,)),
     Topic(PUMP_READY, F64, 'the session number (-)', (PUMP,)),
     Topic(CONTROLLER_READY, F64, 'the session number (-)', CONTROLLER_NODES),

@@ -56,14 +56,18 @@ def compare(a: str | Path, b: str | Path, tol: float = 1e-9) -> dict[str, Any]:
         report[key] = row
         fields = record_schema.RECORD_TOPICS.get(key)
         if fields and ma and mb:
-            for i, name in enumerate(fields):
-                va = np.array([_field(m.msg, i) for _, m in ma])
-                vb = np.array([_field(m.msg, i) for _, m in mb])
+            ra, rb = ([_values(m.msg, fields) for _, m in ms] for ms in (ma, mb))
+            for name in fields:
+                va = np.array([r.get(name, np.nan) for r in ra])
+                vb = np.array([r.get(name, np.nan) for r in rb])
                 report[f'{key}.{name}'] = {'count_a': len(ma), 'count_b': len(mb),
                                            **difference(t, va, vb, tol)}
     return report
 
 
-def _field(msg: Any, i: int) -> float:
-    """Field i of a record (NaN where the record is shorter, e.g. a malformed one)."""
-    return float(msg.data[i]) if i < len(msg.data) else float('nan')
+def _values(msg: Any, fields: tuple[str, ...]) -> dict[str, float]:
+    """A record's fields by name (none of a malformed one: every field then differs)."""
+    try:
+        return record_schema.parse_record(msg, fields)
+    except ValueError:
+        return {}

@@ -82,26 +82,19 @@ def finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def record_payload(rel: str, labels: list[str], data: Iterable[float]) -> dict[str, Any]:
-    """A record (records.py layout) as {field: value}; ValueError if its layout is wrong."""
-    data = list(data)
-    values = record_schema.parse_array(labels, data, RECORD_TOPICS[rel])    # NaN left out
-    return {k: finite(values[k]) if k in values else None
-            for k in record_schema.field_labels(labels, len(data))}
+def record_payload(rel: str, msg: Any) -> dict[str, Any]:
+    """A record as {field: value} (null: not available); ValueError if it is malformed."""
+    values = record_schema.parse_record(msg, RECORD_TOPICS[rel])    # NaN left out
+    return {k: finite(values[k]) if k in values else None for k in RECORD_TOPICS[rel]}
 
 
-def plan_payload(labels: list[str], data: list[float]) -> dict[str, Any]:
-    """``controller/plan`` ([t0, dt, n, u…, bv…], record_schema.plan_array) as named series."""
-    # this layout (size-1 dims naming the parts, then ``values``) or the older one: both
-    # begin with the header's dimension
-    if labels[:1] != [record_schema.PLAN_PARTS[0]] or len(data) < 3:
-        raise ValueError(f'controller/plan: layout {labels} is not record_schema.plan_array')
-    t0, dt, n = float(data[0]), float(data[1]), int(data[2])
-    if len(data) != 3 + 2 * n:
-        raise ValueError(f'controller/plan: {len(data)} values for n = {n}')
-    return {'t0_min': t0, 'dt_min': dt, 't_min': [t0 + dt * i for i in range(n)],
-            'u_ml_min': [finite(v) for v in data[3:3 + n]],
-            'bv_pred_ml': [finite(v) for v in data[3 + n:]]}
+def plan_payload(msg: Any) -> dict[str, Any]:
+    """``controller/plan`` (record_schema.parse_plan) as named series with their times."""
+    plan = record_schema.parse_plan(msg)
+    t0, dt, n = plan['t0_min'], plan['dt_min'], len(plan['u_ml_min'])
+    return {'t0_min': finite(t0), 'dt_min': finite(dt), 't_min': [t0 + dt * i for i in range(n)],
+            'u_ml_min': [finite(v) for v in plan['u_ml_min']],
+            'bv_pred_ml': [finite(v) for v in plan['bv_pred_ml']]}
 
 
 class SimTimeline:

@@ -1,11 +1,13 @@
-"""The run's typed records: std_msgs/Float64MultiArray, one labelled dimension per field.
+"""The run's records: fluid_ros_interfaces messages, one named field per value.
 
-Each record is one flat array of float64, n values; dimension i < n is labelled with field
-i's name (size 1), and a last dimension ``fields`` (size n) runs over them, so a bag is
-self-describing, the layout obeys std_msgs/MultiArrayLayout's stride rule, and Foxglove plots
-``/rhc/patient/step.data[1]``. NaN: not available (e.g. no plan, no measurement). The
-fields are documented in msg_docs/topics.md; the nodes publish them, ``io.records``
-reads them back. May import ``graph`` (topic names), ``control`` (decisions) and
+Each record topic carries one message of our package (``graph.*_MSG``; the .msg files in
+``fluid_ros_interfaces/msg`` and msg_docs/topics.md document the fields): every value has its
+own field, named with its unit, NaN where it is not available (no plan, no measurement). The
+``*_record`` functions make a record's field values as a dict; the nodes build the message
+from it, ``io.run_bag`` serialises the same dict without rclpy. ``parse_record`` reads a
+record back by field name, from such a message or from a bag recorded before the package
+existed, when a record was a std_msgs/Float64MultiArray with one labelled dimension per
+field (``parse_array``). May import ``graph`` (topics, types), ``control`` (decisions) and
 ``patient`` (the family outputs).
 """
 
@@ -33,20 +35,18 @@ LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 STATUS_LEVEL = {OK: LEVEL_OK, DEGRADED: LEVEL_WARN, FALLBACK: LEVEL_ERROR}
 
 
-# ----- the run's records: std_msgs/Float64MultiArray, one labelled dimension per field -----
-# std_msgs/MultiArrayLayout.msg: dim[i].stride = dim[i].size · dim[i+1].stride (the product
-# of the sizes of dims i..end), dim[0].stride = the array's length. A record's n values, each
-# named, as a 1×…×1×n array: dims 0..n−1 are field i's name with size 1 (stride n), the last
-# dim ``fields`` (size n, stride n) runs over them; dim[i].label stays field i's name, as in
-# the bags recorded before this layout (n dims, size 1, stride n − i: off the rule), which
-# the readers still read.
+# ----- the records' fields, in the order of their .msg files -----
+# Bags recorded before fluid_ros_interfaces hold each record as a std_msgs/Float64MultiArray:
+# dim[i] (size 1) is labelled with field i's name, then a last dim ``fields`` (size n) runs over
+# the n values; bags older still have only the n named dims. Both are read by label.
 FIELDS_DIM = 'fields'
-# then the sample delivered in the period: when it was taken [min] and its value (in the
-# sensor's unit, sensor.KINDS; NaN: none delivered, or a dropout)
+# patient/step: the period's values, the family's outputs, then the sample delivered in the
+# period: when it was taken [min] and its value (in the sensor's unit, sensor.KINDS; NaN: none
+# delivered, or a dropout)
 STEP_FIELDS = ('t_min', 'true_bv_ml', 'measured_bv_ml', 'delivered_ml_min',
                'hemorrhage_ml_min', *(f for f in OUTPUTS if f != 'true_bv_ml'),
                'sample_time_min', 'sample_value')
-# the layouts bags recorded before a record grew, still read (their fields a prefix)
+# the fields of records recorded before a record grew, still read (their fields a prefix)
 OLDER_LAYOUTS: dict[tuple[str, ...], tuple[tuple[str, ...], ...]] = {
     STEP_FIELDS: (STEP_FIELDS[:5], STEP_FIELDS[:-2])}
 
@@ -72,23 +72,52 @@ ESTIMATE_FIELDS = ('t_min', 'estimate_bv_ml', 'estimate_loss_ml_min')
 
 STATUS_NAME = {v: k for k, v in STATUS_CODE.items()}
 
-# controller/plan: its parts in order, and the dimension that runs over its values
+# controller/plan in a bag recorded before fluid_ros_interfaces: its parts in order
 PLAN_PARTS = ('header', 'u_ml_min', 'bv_pred_ml')
-PLAN_VALUES_DIM = 'values'
 
 
-Layout = list[tuple[str, int, int]]     # (label, size, stride) per dimension, outermost first
+# the fields the .msg files type bool or integer (every other one is float64)
+BOOL_FIELDS = frozenset({'accepted', 'urgent', *DECISION_FLAGS})
+INT_FIELDS = frozenset({'status', 'exit_code'})
 
 
-def record_array(fields: tuple[str, ...], values: Mapping[str, Any]) -> tuple[Layout, list[float]]:
-    """(dims, data) of one record: a float per field, NaN for a missing or None value."""
-    n = len(fields)
-    dims = [(name, 1, n) for name in fields] + [(FIELDS_DIM, n, n)]
-    return dims, [_float(values.get(name)) for name in fields]
+def record(fields: tuple[str, ...], values: Mapping[str, Any]) -> dict[str, Any]:
+    """A record's field values as its message types them: NaN for a missing float64."""
+    out: dict[str, Any] = {}
+    for name in fields:
+        v = values.get(name)
+        if name in BOOL_FIELDS:
+            out[name] = bool(v)
+        elif name in INT_FIELDS:
+            out[name] = int(v or 0)
+        else:
+            out[name] = _float(v)
+    return out
 
 
 def _float(v: Any) -> float:
     return float('nan') if v is None else float(v)
+
+
+def parse_record(msg: Any, fields: tuple[str, ...]) -> dict[str, float]:
+    """A record's fields by name, as floats, NaN (not available) left out.
+
+    ``msg``: our message (rclpy's, rosbags' or mcap's decoded object alike), or a
+    Float64MultiArray of a bag recorded before it. ValueError if it lacks a field, or a
+    multi-array's layout does not match.
+    """
+    if hasattr(msg, 'layout'):
+        return parse_array([d.label for d in msg.layout.dim], msg.data, fields)
+    out = {}
+    for name in fields:
+        try:
+            v = float(getattr(msg, name))
+        except (AttributeError, TypeError, ValueError):
+            raise ValueError(f'record has no numeric field {name!r} (fields: '
+                             f'{list(fields)})') from None
+        if not math.isnan(v):
+            out[name] = v
+    return out
 
 
 def field_labels(labels: Sequence[str], n_values: int) -> list[str]:
@@ -114,37 +143,43 @@ def parse_array(labels: Sequence[str], data: Any, fields: tuple[str, ...]) -> di
     return {k: v for k, v in zip(names, data) if not math.isnan(v)}
 
 
-def step_array(t_min: float, true_bv_ml: float, measured_bv_ml: float,
-               delivered_ml_min: float, hemorrhage_ml_min: float,
-               outputs: Mapping[str, float] | None = None) -> tuple[Layout, list[float]]:
-    """The patient's ``patient/step`` record.
+def step_record(t_min: float, true_bv_ml: float, measured_bv_ml: float,
+                delivered_ml_min: float, hemorrhage_ml_min: float,
+                outputs: Mapping[str, float] | None = None) -> dict[str, Any]:
+    """The patient's ``patient/step`` record (PatientStep).
 
-    The period's fields, then the family's outputs at t_k (``patient.family.OUTPUTS``; NaN
-    where the family has none).
+    The period's fields, then from ``outputs`` the family's outputs at t_k
+    (``patient.family.OUTPUTS``) and the sample delivered in the period (``sample_time_min``,
+    ``sample_value``): NaN where they have none.
     """
-    return record_array(STEP_FIELDS, {**(outputs or {}), 't_min': t_min,
-                                      'true_bv_ml': true_bv_ml,
-                                      'measured_bv_ml': measured_bv_ml,
-                                      'delivered_ml_min': delivered_ml_min,
-                                      'hemorrhage_ml_min': hemorrhage_ml_min})
+    return record(STEP_FIELDS, {**(outputs or {}), 't_min': t_min, 'true_bv_ml': true_bv_ml,
+                                'measured_bv_ml': measured_bv_ml,
+                                'delivered_ml_min': delivered_ml_min,
+                                'hemorrhage_ml_min': hemorrhage_ml_min})
 
 
-def end_array(t_min: float, true_bv_ml: float, infused_ml: float, session_wall_s: float,
-              exit_code: int = 0) -> tuple[Layout, list[float]]:
-    """The patient's ``patient/session_end`` record."""
-    return record_array(END_FIELDS, locals())
+def end_record(t_min: float, true_bv_ml: float, infused_ml: float, session_wall_s: float,
+               exit_code: int = 0) -> dict[str, Any]:
+    """The patient's ``patient/session_end`` record (SessionEnd)."""
+    return record(END_FIELDS, locals())
 
 
-def decision_array(dec: Decision, fidelity_ml: float | None) -> tuple[Layout, list[float]]:
-    """A controller's ``controller/decision`` record."""
-    return record_array(DECISION_FIELDS, {
+def sample_record(t_min: float, sample_time_min: float | None,
+                  value: float | None) -> dict[str, Any]:
+    """``patient/sample`` (SensorSample): delivered at t_min, taken at sample_time_min."""
+    return record(SAMPLE_FIELDS, locals())
+
+
+def decision_record(dec: Decision, fidelity_ml: float | None) -> dict[str, Any]:
+    """A controller's ``controller/decision`` record (ControllerDecision)."""
+    return record(DECISION_FIELDS, {
         't_min': dec.t_min, 'command_ml_min': dec.rate_ml_min,
         'status': STATUS_CODE.get(dec.status, 2.0), 'compute_time_ms': dec.compute_time_s * 1e3,
-        'measurement_ml': dec.measurement_ml, 'accepted': float(dec.measurement_accepted),
+        'measurement_ml': dec.measurement_ml, 'accepted': dec.measurement_accepted,
         'estimate_bv_ml': dec.estimate_bv_ml, 'estimate_loss_ml_min': dec.estimate_loss_ml_min,
-        'urgent': float(dec.urgent), 'plan_fidelity_ml': fidelity_ml,
+        'urgent': dec.urgent, 'plan_fidelity_ml': fidelity_ml,
         'solve_time_ms': dec.plan.solve_time_s * 1e3 if dec.plan is not None else None,
-        **{k: float(v) for k, v in decision_flags(dec).items()}})
+        **decision_flags(dec)})
 
 
 def decision_event(dec: Decision) -> tuple[int, str] | None:
@@ -155,32 +190,53 @@ def decision_event(dec: Decision) -> tuple[int, str] | None:
     return STATUS_LEVEL.get(dec.status, LEVEL_ERROR), message
 
 
-def estimate_array(dec: Decision) -> tuple[Layout, list[float]] | None:
-    """``controller/estimate``: [t_min, estimate_bv_ml, estimate_loss_ml_min].
+def estimate_record(dec: Decision) -> dict[str, Any] | None:
+    """``controller/estimate`` (ControllerEstimate); None for a decision without an estimate.
 
-    None for a decision without an estimate (the PID on measured BV).
+    (The PID on measured BV has none.)
     """
     if dec.estimate_bv_ml is None:
         return None
-    return record_array(ESTIMATE_FIELDS, {'t_min': dec.t_min, 'estimate_bv_ml': dec.estimate_bv_ml,
-                                          'estimate_loss_ml_min': dec.estimate_loss_ml_min})
+    return record(ESTIMATE_FIELDS, {'t_min': dec.t_min, 'estimate_bv_ml': dec.estimate_bv_ml,
+                                    'estimate_loss_ml_min': dec.estimate_loss_ml_min})
 
 
-def plan_array(plan: Any, samples_per_min: int = 1) -> tuple[Layout, list[float]]:
-    """``controller/plan`` layout: dims and data [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n].
+def plan_record(plan: Any, samples_per_min: int = 1) -> dict[str, Any]:
+    """``controller/plan`` (ControllerPlan): the plan sampled every 1/samples_per_min min.
 
-    The three parts (3, n, n values) are not a tensor, so, as for the records, size-1 dims
-    name them in order (``header``, ``u_ml_min``, ``bv_pred_ml``) and a last dim ``values``
-    (size 3 + 2n) runs over the data: the stride rule holds, and n is data[2].
+    u_ml_min[i], bv_pred_ml[i] at t0_min + i · dt_min over the horizon (n ≥ 2 samples).
     """
     n = max(2, int(round(plan.horizon_min * samples_per_min)) + 1)
     dt = plan.horizon_min / (n - 1)
     t = plan.t0_min + dt * np.arange(n)
-    size = 3 + 2 * n
-    dims = [(part, 1, size) for part in PLAN_PARTS] + [(PLAN_VALUES_DIM, size, size)]
-    data = [plan.t0_min, dt, float(n), *map(float, plan.u_ml_min(t)), *map(float, plan.bv_ml(t))]
-    return dims, data
+    return {'t0_min': float(plan.t0_min), 'dt_min': float(dt),
+            'u_ml_min': [float(v) for v in plan.u_ml_min(t)],
+            'bv_pred_ml': [float(v) for v in plan.bv_ml(t)]}
+
+
+def parse_plan(msg: Any) -> dict[str, Any]:
+    """A ``controller/plan`` as {t0_min, dt_min, u_ml_min, bv_pred_ml}; ValueError if malformed.
+
+    ``msg``: a ControllerPlan, or the Float64MultiArray of a bag recorded before it
+    (``data = [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]``, its first dimension ``header``).
+    """
+    if not hasattr(msg, 'layout'):
+        u, bv = [float(v) for v in msg.u_ml_min], [float(v) for v in msg.bv_pred_ml]
+        if len(u) != len(bv):
+            raise ValueError(f'controller/plan: {len(u)} rates for {len(bv)} volumes')
+        return {'t0_min': float(msg.t0_min), 'dt_min': float(msg.dt_min), 'u_ml_min': u,
+                'bv_pred_ml': bv}
+    labels, data = [d.label for d in msg.layout.dim], [float(v) for v in msg.data]
+    if labels[:1] != [PLAN_PARTS[0]] or len(data) < 3:
+        raise ValueError(f'controller/plan: layout {labels} is not a plan')
+    n = int(data[2]) if math.isfinite(data[2]) else -1
+    if len(data) != 3 + 2 * n:
+        raise ValueError(f'controller/plan: {len(data)} values for n = {data[2]}')
+    return {'t0_min': data[0], 'dt_min': data[1], 'u_ml_min': data[3:3 + n],
+            'bv_pred_ml': data[3 + n:]}
 
 
 RECORD_TOPICS = {graph.STEP: STEP_FIELDS, graph.SESSION_END: END_FIELDS,
                  graph.DECISION: DECISION_FIELDS}
+# every topic whose message is one of our records: relative topic → its fields
+RECORD_FIELDS = {**RECORD_TOPICS, graph.ESTIMATE: ESTIMATE_FIELDS, graph.SAMPLE: SAMPLE_FIELDS}

@@ -25,7 +25,7 @@ from fluid_ros.io.record_schema import (
     LEVEL_ERROR,
     RECORD_TOPICS,
     STATUS_NAME,
-    parse_array,
+    parse_record,
 )
 from fluid_ros.run import factory, metrics
 
@@ -120,10 +120,10 @@ def from_bag(path: str | Path) -> dict[str, Record]:
             continue
         ns, rel = _split(m.topic)
         fields = RECORD_TOPICS.get(rel)
-        if fields is None or m.type != graph.F64A:
+        if fields is None or m.type not in (graph.F64A, graph.TOPIC_BY_NAME[rel].type_name):
             continue
         try:
-            values = parse_array([d.label for d in m.msg.layout.dim], m.msg.data, fields)
+            values = parse_record(m.msg, fields)
         except ValueError as exc:
             raise bag.BagError(f'{path}: {m.topic}: {exc}') from None
         rec = out.setdefault(ns, Record(ns))

@@ -17,13 +17,12 @@ import numpy as np
 from fluid_ros import graph
 from fluid_ros.io import bag
 from fluid_ros.io.record_schema import (
-    SAMPLE_FIELDS,
-    decision_array,
-    end_array,
-    estimate_array,
-    plan_array,
-    record_array,
-    step_array,
+    decision_record,
+    end_record,
+    estimate_record,
+    plan_record,
+    sample_record,
+    step_record,
 )
 from fluid_ros.run import scenarios, schema
 
@@ -48,15 +47,14 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
                   namespace: str) -> Path:
     """Record an in-process ``sim.Run`` as the graph's recorder would (same topics, records).
 
-    Serialised with rosbags' ROS 2 Kilted typestore (byte-identical CDR to rclpy's);
-    log times are sim time, t = 0 at the session start.
+    Serialised with rosbags' ROS 2 Kilted typestore and our messages (``bag.typestore``:
+    byte-identical CDR to rclpy's); log times are sim time, t = 0 at the session start.
     """
-    # Long (66 lines) on purpose: one message per topic per period, in the order a recorder
+    # Long (61 lines) on purpose: one message per topic per period, in the order a recorder
     # receives them; the two writers are closures over the bag.
-    from rosbags.typesys import Stores, get_typestore
-    ts = get_typestore(Stores.ROS2_KILTED)
+    ts = bag.typestore()
     T = ts.types
-    f64, mlt = graph.F64, graph.F64A
+    f64 = graph.F64
     ns = '/' + namespace.strip('/')
     unused = {graph.TARGET, graph.DIAGNOSTICS} | graph.unused_topics(params)
     topics = {t.name: f'{ns}/{t.name}' for t in graph.TOPICS if t.name not in unused}
@@ -69,14 +67,11 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
     def put(key: str, value: float, t_ns: int) -> None:
         w.write(topics[key], ts.serialize_cdr(T[f64](data=float(value)), f64), t_ns)
 
-    def put_array(key: str, dims_data: tuple[list[tuple[str, int, int]], list[float]],
-                  t_ns: int) -> None:
-        dims, data = dims_data
-        layout = T['std_msgs/msg/MultiArrayLayout'](dim=[
-            T['std_msgs/msg/MultiArrayDimension'](label=lb, size=n, stride=s)
-            for lb, n, s in dims], data_offset=0)
-        w.write(topics[key], ts.serialize_cdr(T[mlt](layout=layout, data=np.array(data)), mlt),
-                t_ns)
+    def put_record(key: str, values: dict[str, Any], t_ns: int) -> None:
+        tname = graph.TOPIC_BY_NAME[key].type_name
+        fields = {k: np.array(v, dtype=np.float64) if isinstance(v, list) else v
+                  for k, v in values.items()}          # rosbags: a float64[] is an array
+        w.write(topics[key], ts.serialize_cdr(T[tname](**fields), tname), t_ns)
 
     for st, dec in zip(run.steps, run.decisions):
         t_ns = int(round(st.t_min * 60e9))
@@ -84,29 +79,28 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
         if graph.MEASURED_BV in topics:
             put(graph.MEASURED_BV, st.measured_bv_ml, t_ns)
         if graph.SAMPLE in topics:
-            put_array(graph.SAMPLE, record_array(SAMPLE_FIELDS, {
-                't_min': st.t_min, 'sample_time_min': st.outputs.get('sample_time_min'),
-                'value': st.outputs.get('sample_value')}), t_ns)
+            put_record(graph.SAMPLE, sample_record(st.t_min, st.outputs.get('sample_time_min'),
+                                                   st.outputs.get('sample_value')), t_ns)
         put('patient/hemorrhage_rate', st.hemorrhage_ml_min, t_ns)
         put('infusion_rate/command', dec.rate_ml_min, t_ns)
         fidelity = None
         if dec.plan is not None:
-            put_array('controller/plan', plan_array(dec.plan), t_ns)
+            put_record(graph.PLAN, plan_record(dec.plan), t_ns)
             fidelity = dec.plan.fidelity_ml()
-        est = estimate_array(dec)
+        est = estimate_record(dec)
         if est is not None:
-            put_array('controller/estimate', est, t_ns)
-        put_array(graph.DECISION, decision_array(dec, fidelity), t_ns)
+            put_record(graph.ESTIMATE, est, t_ns)
+        put_record(graph.DECISION, decision_record(dec, fidelity), t_ns)
         put('pump/infused_volume', st.infused_ml, t_ns)
         put('pump/infusion_rate', st.delivered_ml_min, t_ns)
-        put_array(graph.STEP, step_array(st.t_min, st.true_bv_ml, st.measured_bv_ml,
-                                         st.delivered_ml_min, st.hemorrhage_ml_min,
-                                         st.outputs), t_ns)
+        put_record(graph.STEP, step_record(st.t_min, st.true_bv_ml, st.measured_bv_ml,
+                                           st.delivered_ml_min, st.hemorrhage_ml_min,
+                                           st.outputs), t_ns)
     t_end = int(round(run.final_t_min * 60e9))
     infused_ml = run.steps[-1].infused_ml if run.steps else 0.0
     put('patient/blood_volume_true', run.final_true_bv_ml, t_end)
-    put_array(graph.SESSION_END, end_array(run.final_t_min, run.final_true_bv_ml, infused_ml,
-                                           0.0), t_end)
+    put_record(graph.SESSION_END, end_record(run.final_t_min, run.final_true_bv_ml, infused_ml,
+                                             0.0), t_end)
     # the pump stops at the session end and reports it, as the graph's pump does
     put('pump/infused_volume', infused_ml, t_end)
     put('pump/infusion_rate', 0.0, t_end)

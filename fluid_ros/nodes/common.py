@@ -44,7 +44,6 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
@@ -77,13 +76,6 @@ STEP, SESSION_END, DECISION = graph.STEP, graph.SESSION_END, graph.DECISION
 # default: graph/loopback.fastdds.xml): the longest a loop waits for what may still come [s]
 REPAIR_S = 3.5
 HEALTH_PERIOD_S = 1.0      # /diagnostics heartbeat (diagnostic_updater's default period)
-
-
-def multi_array(dims: list[tuple[str, int, int]], data: list[float]) -> Float64MultiArray:
-    """A Float64MultiArray with labelled dimensions (records.py's layouts)."""
-    msg = Float64MultiArray(data=[float(x) for x in data])
-    msg.layout.dim = [MultiArrayDimension(label=lb, size=n, stride=st) for lb, n, st in dims]
-    return msg
 
 
 def qos_profile(q: graph.Qos) -> QoSProfile:

@@ -34,13 +34,19 @@ from __future__ import annotations
 import math
 import time
 
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, String
 
 from fluid_ros import graph
 from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
 from fluid_ros.patient.sensor import Sample
 from fluid_ros.run import factory, sessions
+from fluid_ros_interfaces.msg import (
+    ControllerDecision,
+    ControllerEstimate,
+    ControllerPlan,
+    SensorSample,
+)
 
 # Everything a controller may know; never ``patient.*`` (the virtual patient's truth) nor
 # ``hemorrhage.*`` (a bleed the controller is not told about).
@@ -72,9 +78,9 @@ class ControllerNode(c.FluidNode):
         self.pub_cmd = self.create_publisher(Float64, c.COMMAND, c.QOS_COMMAND)
         self.pub_ack = self.create_publisher(String, graph.TARGET_ACK, c.QOS_DATA)
         self.listen_for_targets(p['graph.target_source'])
-        self.pub_plan = self.create_publisher(Float64MultiArray, c.PLAN, c.QOS_DATA)
-        self.pub_est = self.create_publisher(Float64MultiArray, c.ESTIMATE, c.QOS_DATA)
-        self.pub_dec = self.create_publisher(Float64MultiArray, c.DECISION, c.QOS_DATA)
+        self.pub_plan = self.create_publisher(ControllerPlan, c.PLAN, c.QOS_DATA)
+        self.pub_est = self.create_publisher(ControllerEstimate, c.ESTIMATE, c.QOS_DATA)
+        self.pub_dec = self.create_publisher(ControllerDecision, c.DECISION, c.QOS_DATA)
         self.last_status = 'none yet'
         # every input from its one writer (common.GuardedInput): the pump's reports, the
         # patient's measurement
@@ -139,7 +145,7 @@ class ControllerNode(c.FluidNode):
         topic = graph.measurement_topic(self.params)
         on_msg = self.on_measurement if topic == c.MEASURED_BV else self.on_sample
         self.inputs.append(c.GuardedInput(self, Float64 if topic == c.MEASURED_BV
-                                          else Float64MultiArray, topic, graph.PATIENT, on_msg,
+                                          else SensorSample, topic, graph.PATIENT, on_msg,
                                           c.QOS_DATA, 'measurement authority'))
         self.meas_sub = self.inputs[-1].sub
 
@@ -203,11 +209,10 @@ class ControllerNode(c.FluidNode):
         self.pending = (float(msg.data), time.monotonic())
         self.try_step()
 
-    def on_sample(self, msg: Float64MultiArray, gid: bytes | None = None) -> None:
+    def on_sample(self, msg: SensorSample, gid: bytes | None = None) -> None:
         """A ``patient/sample`` record: the sample delivered now, with the time it was taken."""
         try:
-            r = record_schema.parse_array([d.label for d in msg.layout.dim], msg.data,
-                                          record_schema.SAMPLE_FIELDS)
+            r = record_schema.parse_record(msg, record_schema.SAMPLE_FIELDS)
             smp: float | Sample = Sample(r.get('sample_time_min', math.nan),
                                          r.get('value', math.nan), self.params['sensor.kind'])
         except ValueError as exc:
@@ -254,12 +259,12 @@ class ControllerNode(c.FluidNode):
         self.k, self.last_step_k, self.last_step_wall = k + 1, k, time.monotonic()
         fidelity = None
         if dec.plan is not None:
-            self.pub_plan.publish(c.multi_array(*record_schema.plan_array(dec.plan)))
+            self.pub_plan.publish(ControllerPlan(**record_schema.plan_record(dec.plan)))
             fidelity = dec.plan.fidelity_ml()
-        est = record_schema.estimate_array(dec)
+        est = record_schema.estimate_record(dec)
         if est is not None:
-            self.pub_est.publish(c.multi_array(*est))
-        self.pub_dec.publish(c.multi_array(*record_schema.decision_array(dec, fidelity)))
+            self.pub_est.publish(ControllerEstimate(**est))
+        self.pub_dec.publish(ControllerDecision(**record_schema.decision_record(dec, fidelity)))
         self.last_status = dec.status
         event = record_schema.decision_event(dec)
         if event is not None:

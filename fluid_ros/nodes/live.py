@@ -29,11 +29,12 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 
 from fluid_ros import graph
 from fluid_ros.io import live
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes.type_supports import RECORDS
 from fluid_ros.run import metrics
 
 # best effort, keep last: the view may miss a sample under load, the loop never waits for it
@@ -84,10 +85,10 @@ class LiveNode(Node):
         sub(Clock, f'{ns}/clock', lambda m, info, lp=loop: self.on_clock(lp, m, info), QOS_VIEW)
         for rel in live.PUMP_TOPICS:
             sub(Float64, f'{ns}/{rel}', self.forward(loop, rel, self.scalar), QOS_VIEW)
-        for rel in live.RECORD_TOPICS:
-            sub(Float64MultiArray, f'{ns}/{rel}', self.forward(loop, rel, self.record), QOS_VIEW)
-        sub(Float64MultiArray, f'{ns}/{graph.PLAN}', self.forward(loop, graph.PLAN, self.plan),
-            QOS_VIEW)
+        for rel in (*live.RECORD_TOPICS, graph.PLAN):
+            convert = self.plan if rel == graph.PLAN else self.record
+            sub(RECORDS[graph.TOPIC_BY_NAME[rel].type_name], f'{ns}/{rel}',
+                self.forward(loop, rel, convert), QOS_VIEW)
         sub(TransitionEvent, f'{ns}/pump/transition_event',
             lambda m, lp=loop: self.on_transition(lp, m), QOS_VIEW)
 
@@ -96,8 +97,8 @@ class LiveNode(Node):
         return {'t_min': self.timeline[loop].at(info['source_timestamp']),
                 'data': live.finite(msg.data)}
 
-    def record(self, loop: str, rel: str, msg: Float64MultiArray, info: dict) -> dict[str, Any]:
-        payload = live.record_payload(rel, [d.label for d in msg.layout.dim], msg.data)
+    def record(self, loop: str, rel: str, msg: Any, info: dict) -> dict[str, Any]:
+        payload = live.record_payload(rel, msg)
         if rel == graph.STEP:
             self.on_step(loop, payload)
         for channel, field in live.FROM_RECORDS.get(rel, ()):
@@ -105,8 +106,8 @@ class LiveNode(Node):
                                                      'data': payload.get(field)})
         return payload
 
-    def plan(self, loop: str, rel: str, msg: Float64MultiArray, info: dict) -> dict[str, Any]:
-        return live.plan_payload([d.label for d in msg.layout.dim], list(msg.data))
+    def plan(self, loop: str, rel: str, msg: Any, info: dict) -> dict[str, Any]:
+        return live.plan_payload(msg)
 
     def forward(self, loop: str, rel: str,
                 convert: Callable[..., dict[str, Any]]) -> Callable[[Any, dict], None]:

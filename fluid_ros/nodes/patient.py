@@ -41,7 +41,7 @@ import time
 from rclpy.duration import Duration
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, String
 
 from fluid_ros import graph
 from fluid_ros.io import record_schema
@@ -49,6 +49,7 @@ from fluid_ros.nodes import common as c
 from fluid_ros.patient.sensor import nothing_new, sample_fields
 from fluid_ros.pump.safety import VOLUME_SLACK_ML
 from fluid_ros.run import factory, sessions
+from fluid_ros_interfaces.msg import PatientStep, SensorSample, SessionEnd
 
 # After the session end the patient stays until its messages are delivered [s]: for the
 # loop's recorder until it has finished (it leaves only once it has recorded the session
@@ -89,13 +90,13 @@ class PatientNode(c.FluidNode):
         self.done, self.exit_code = Future(), 0
         self.pub_meas = self.create_publisher(Float64, c.MEASURED_BV, c.QOS_DATA)
         # a sensor other than the paper's: its samples with their times (graph.measurement_topic)
-        self.pub_sample = (self.create_publisher(Float64MultiArray, graph.SAMPLE, c.QOS_DATA)
+        self.pub_sample = (self.create_publisher(SensorSample, graph.SAMPLE, c.QOS_DATA)
                            if graph.measurement_topic(p) == graph.SAMPLE else None)
         self.pub_true = self.create_publisher(Float64, c.TRUE_BV, c.QOS_DATA)
         self.pub_bleed = self.create_publisher(Float64, c.HEMORRHAGE, c.QOS_DATA)
         self.pub_clock = self.create_publisher(Clock, '/clock', c.QOS_CLOCK)
-        self.pub_step = self.create_publisher(Float64MultiArray, c.STEP, c.QOS_DATA)
-        self.pub_end = self.create_publisher(Float64MultiArray, c.SESSION_END, c.QOS_DATA)
+        self.pub_step = self.create_publisher(PatientStep, c.STEP, c.QOS_DATA)
+        self.pub_end = self.create_publisher(SessionEnd, c.SESSION_END, c.QOS_DATA)
         self.offer_sessions()
         # the pump's reports, from the loop's pump only (common.GuardedInput)
         self.delivered_input = c.GuardedInput(self, Float64, c.DELIVERED, graph.PUMP,
@@ -241,9 +242,8 @@ class PatientNode(c.FluidNode):
         if self.sensor.kind == 'blood-volume':
             self.pub_meas.publish(Float64(data=self._z))
         if self.pub_sample is not None:
-            self.pub_sample.publish(c.multi_array(*record_schema.record_array(
-                record_schema.SAMPLE_FIELDS, {'t_min': t, 'sample_time_min': smp.t_sample_min,
-                                              'value': smp.value})))
+            self.pub_sample.publish(SensorSample(**record_schema.sample_record(
+                t, smp.t_sample_min, smp.value)))
         self.pub_bleed.publish(Float64(data=self.body.bleed.rate_ml_min(t)))
         self._true_k = true_bv
 
@@ -257,7 +257,7 @@ class PatientNode(c.FluidNode):
         rate = self.rate if self.mode == 'lockstep' else \
             (self.given_ml - self._given_at_k) / self.h_min
         self._given_at_k = self.given_ml
-        self.pub_step.publish(c.multi_array(*record_schema.step_array(
+        self.pub_step.publish(PatientStep(**record_schema.step_record(
             t, self._true_k, self._z, rate, self.body.bleed.rate_ml_min(t), self._outputs)))
         # one line per period on stdout (the launcher's live progress, launcher.Progress)
         print(f'progress t_min={t:.6g} true_bv_ml={self._true_k:.6g} '
@@ -277,8 +277,8 @@ class PatientNode(c.FluidNode):
         # period (its volume report of the last one travels on another topic and may not
         # be in yet: it was, or was not, counted from run to run); paced, the pump's last
         # reported volume plus its reported rate since, to t_end
-        self.pub_end.publish(c.multi_array(*record_schema.end_array(t, self.body.bv_ml,
-                                                              self.given_ml, wall, code)))
+        self.pub_end.publish(SessionEnd(**record_schema.end_record(t, self.body.bv_ml,
+                                                                   self.given_ml, wall, code)))
         if code:
             self.diagnose(c.ERROR, f'session ended early at t={t:g} min (exit {code})')
         elif self.next_session():

@@ -65,7 +65,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, String
 
 from fluid_ros import graph
 from fluid_ros.graph import COMMAND_LEASE_S
@@ -83,6 +83,7 @@ from fluid_ros.pump.safety import (
 )
 from fluid_ros.pump.sim_clock import PeriodGate, credit_min
 from fluid_ros.run import factory, schema
+from fluid_ros_interfaces.msg import SessionEnd
 
 LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
 # A loss must persist this long [s, steady clock] before the pump acts on it: a starved but
@@ -135,7 +136,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.listen_for_sessions()
         self.arm_faults(0)
         self.create_subscription(String, STOP, self.on_stop, c.QOS_DATA)
-        self.session_end = c.GuardedInput(self, Float64MultiArray, c.SESSION_END, graph.PATIENT,
+        self.session_end = c.GuardedInput(self, SessionEnd, c.SESSION_END, graph.PATIENT,
                                           self.on_session_end, c.QOS_DATA, 'session authority')
         # the lifecycle's services, closed to the domain: a request is refused as an intrusion
         self.create_service(ChangeState, '~/change_state', self.on_change_state)
@@ -193,13 +194,12 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.steady_timer(STOP_LINGER_S,
                           lambda: self.done.done() or self.done.set_result(False))
 
-    def on_session_end(self, msg: Float64MultiArray, gid: bytes | None) -> None:
+    def on_session_end(self, msg: SessionEnd, gid: bytes | None) -> None:
         """The patient ended the session: stop now, read the device, compare the volumes."""
         if self.session_over is not None:
             return
         try:
-            rec = record_schema.parse_array([d.label for d in msg.layout.dim], msg.data,
-                                            record_schema.END_FIELDS)
+            rec = record_schema.parse_record(msg, record_schema.END_FIELDS)
         except ValueError as exc:
             self.diagnose(c.ERROR, f'malformed session end ({exc}): stopping all the same')
             rec = {}

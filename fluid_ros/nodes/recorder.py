@@ -47,15 +47,16 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.task import Future
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, String
 
 from fluid_ros import graph
 from fluid_ros.io import bag, record_schema, run_bag
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes import type_supports
 from fluid_ros.run import sessions
 
-_CLASSES = {graph.F64: Float64, graph.F64A: Float64MultiArray, graph.STR: String,
-            'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
+_CLASSES = {graph.F64: Float64, graph.STR: String,
+            'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray, **type_supports.RECORDS}
 TOPICS: tuple[tuple[str, type], ...] = tuple((t.name, _CLASSES[t.type_name])
                                              for t in graph.TOPICS)
 
@@ -376,9 +377,8 @@ class RecorderNode(c.Guarded, Node):
         """The step records the patient sent, by its session end (t_end / Δ); None: unreadable."""
         from rclpy.serialization import deserialize_message
         try:
-            msg = deserialize_message(data, Float64MultiArray)
-            t_end = record_schema.parse_array([d.label for d in msg.layout.dim], msg.data,
-                                              record_schema.END_FIELDS)['t_min']
+            msg = deserialize_message(data, _CLASSES[graph.END_MSG])
+            t_end = record_schema.parse_record(msg, record_schema.END_FIELDS)['t_min']
             return round(t_end / self.period_min)
         except (ValueError, KeyError, TypeError):
             return None

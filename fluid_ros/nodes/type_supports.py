@@ -23,14 +23,30 @@ from rcl_interfaces.srv import (
 )
 from rclpy.type_support import check_for_type_support
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, String
 from type_description_interfaces.srv import GetTypeDescription
 
+from fluid_ros import graph
+from fluid_ros_interfaces.msg import (
+    ControllerDecision,
+    ControllerEstimate,
+    ControllerPlan,
+    PatientStep,
+    SensorSample,
+    SessionEnd,
+)
+
 # ours (nodes/*), then what every rclpy Node, a lifecycle node and use_sim_time create
-TYPES = (Float64, Float64MultiArray, String, DiagnosticArray, Clock, TransitionEvent, ChangeState,
+TYPES = (Float64, String, PatientStep, SessionEnd, SensorSample, ControllerDecision,
+         ControllerEstimate, ControllerPlan, DiagnosticArray, Clock, TransitionEvent, ChangeState,
          GetAvailableStates, GetAvailableTransitions, GetState, ParameterEvent,
          DescribeParameters, GetParameters, GetParameterTypes, ListParameters, SetParameters,
          SetParametersAtomically, GetTypeDescription)
+
+# the records' classes by type name (graph.*_MSG)
+RECORDS = {graph.STEP_MSG: PatientStep, graph.END_MSG: SessionEnd, graph.SAMPLE_MSG: SensorSample,
+           graph.DECISION_MSG: ControllerDecision, graph.ESTIMATE_MSG: ControllerEstimate,
+           graph.PLAN_MSG: ControllerPlan}
 
 for _t in TYPES:
     check_for_type_support(_t)

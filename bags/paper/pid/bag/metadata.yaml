@@ -185,7 +185,7 @@ rosbag2_bagfile_information:
     message_count: 0
   - topic_metadata:
       name: /pid/controller/plan
-      type: std_msgs/msg/Float64MultiArray
+      type: fluid_ros_interfaces/msg/ControllerPlan
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
@@ -203,11 +203,11 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+      type_description_hash: RIHS01_5aac3fda882f7ff5c657fc48b6ddf92b1c3f3ab51660cb28f1dde07377b76eba
     message_count: 0
   - topic_metadata:
       name: /pid/controller/estimate
-      type: std_msgs/msg/Float64MultiArray
+      type: fluid_ros_interfaces/msg/ControllerEstimate
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
@@ -225,11 +225,11 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+      type_description_hash: RIHS01_0fe984d1a1a4e480da42515727ab06c55c41e338f660a04b313fe0091970a248
     message_count: 0
   - topic_metadata:
       name: /pid/patient/step
-      type: std_msgs/msg/Float64MultiArray
+      type: fluid_ros_interfaces/msg/PatientStep
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
@@ -247,11 +247,11 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+      type_description_hash: RIHS01_8e5779d7b0ad0d038f8a62f5f82301e8318d74c353d80bf11983eb3cff842140
     message_count: 60
   - topic_metadata:
       name: /pid/patient/session_end
-      type: std_msgs/msg/Float64MultiArray
+      type: fluid_ros_interfaces/msg/SessionEnd
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
@@ -269,11 +269,11 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+      type_description_hash: RIHS01_16282ff91737a43b7aa04f224d6337e3314a45c38f13962fb3b05d8d6765bdef
     message_count: 1
   - topic_metadata:
       name: /pid/controller/decision
-      type: std_msgs/msg/Float64MultiArray
+      type: fluid_ros_interfaces/msg/ControllerDecision
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
@@ -291,7 +291,7 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+      type_description_hash: RIHS01_e7ee95f280d3c74f34104a786dcbc72ae6d1d87fc6397a7c2bc3b4eff57e4378
     message_count: 60
   compression_format: ''
   compression_mode: ''
