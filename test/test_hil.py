@@ -125,7 +125,7 @@ def test_hil_smoke_closed_loop_through_the_standin(tmp_path):
           f'{delivered:.3f} mL, STP {after[0]["wall_s"] - end.publish_time_ns / 1e9:.3f} s '
           'after the session end')
     # the summary, the bag and the device agree (the issue: within 0.5 mL)
-    assert summary['total_volume_ml'] == pytest.approx(end.msg.data[2], abs=1e-6)
+    assert summary['total_volume_ml'] == pytest.approx(end.msg.infused_ml, abs=1e-6)
     assert delivered == pytest.approx(summary['total_volume_ml'], abs=0.5)
     assert summary['final_bv_ml'] > 3940.0 + 0.5 * summary['total_volume_ml'] / 2.5
 

@@ -122,6 +122,7 @@ def test_a_bag_carries_the_estimates(tmp_path):
     back = records.from_bag(tmp_path / 'bag')['rhc'].series()
     for key in ('estimate_bv_ml', 'estimate_loss_ml_min', 'hemorrhage_ml_min'):
         assert back[key] == pytest.approx(run.series()[key], abs=1e-9), key
-    topic = [m.msg.data for m in bag.read(tmp_path / 'bag', {'/rhc/controller/estimate'})]
+    topic = [m.msg for m in bag.read(tmp_path / 'bag', {'/rhc/controller/estimate'})]
     assert len(topic) == len(run.decisions)
-    assert [d[2] for d in topic] == pytest.approx(run.series()['estimate_loss_ml_min'])
+    assert [d.estimate_loss_ml_min for d in topic] == pytest.approx(
+        run.series()['estimate_loss_ml_min'])
