@@ -153,7 +153,7 @@ def handshake(ex: SingleThreadedExecutor, pub: Any, msg: Any, answered: Callable
               timeout_s: float = 30.0, every_s: float = 0.2) -> bool:
     """Publish ``msg`` every ``every_s`` until ``answered()``: the peer acts on this writer.
 
-    A node obeys a writer only once its ROS graph has named it (common.GuardedInput), which
+    A node obeys a writer only once its ROS graph has named it (guarded.GuardedInput), which
     no other event shows; an answer to a harmless first message does.
     """
     deadline = time.monotonic() + timeout_s
@@ -212,7 +212,7 @@ def call(ex: SingleThreadedExecutor, client: Any, request: Any, attempts: int = 
 def peer(node: Any, ex: SingleThreadedExecutor, name: str, namespace: str = '/t') -> Any:
     """Another probe node in ``node``'s context, e.g. to play a second role of the loop.
 
-    Every loop input is obeyed from its one writer only (common.GuardedInput): the
+    Every loop input is obeyed from its one writer only (guarded.GuardedInput): the
     measurement and the clock from ``patient``, the pump's reports from ``pump``, the
     command from the controller.
     """

@@ -95,16 +95,16 @@ def test_a_pending_writer_named_as_a_stranger_is_refused_and_one_never_named_giv
 def test_the_pump_node_holds_a_command_until_the_graph_names_its_writer(tmp_path, monkeypatch):
     """The node around the authority: held, then obeyed once named; given up after its hold.
 
-    The ROS graph's view of the command topic is played by the test (``common.writers``).
+    The ROS graph's view of the command topic is played by the test (``guarded.writers``).
     """
     import rclpy
     from rosutil import fresh_domain, params_file
     from std_msgs.msg import Float64
 
-    from fluid_ros.nodes import common as c
+    from fluid_ros.nodes import guarded
     from fluid_ros.nodes import pump as pump_node
     view = [Writer(UNKNOWN_NODE, '/', CTRL.gid)]
-    monkeypatch.setattr(c, 'writers', lambda node, topic: list(view))
+    monkeypatch.setattr(guarded, 'writers', lambda node, topic: list(view))
     pf = params_file(tmp_path, pump__command_source='controller', graph__mode='paced')
     rclpy.init(args=['--ros-args', '--params-file', str(pf), '-r', '__ns:=/rhc'],
                domain_id=fresh_domain())       # the default context: the node's own

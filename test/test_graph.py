@@ -458,7 +458,7 @@ def test_runtime_changes_only_through_the_authorised_target_topic(tmp_path):
 def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
     """Escalating past SIGINT, the launcher first sends SIGUSR1, then SIGTERM.
 
-    A node (nodes/common.run registers faulthandler for SIGUSR1) then writes every thread's
+    A node (nodes/process.run registers faulthandler for SIGUSR1) then writes every thread's
     Python stack into its log, so a hang at shutdown says where it hung.
     """
     import signal
@@ -484,14 +484,14 @@ def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
 
 def _run_node_process(last_words: str, exit_code: int = 0, extra: str = ''
                       ) -> subprocess.CompletedProcess:
-    """``nodes.common.run`` of a node that is done at once, in a fresh process.
+    """``nodes.process.run`` of a node that is done at once, in a fresh process.
 
     ``last_words``: the body of its ``last_words()``; ``extra``: more methods (source).
     """
     code = ('import sys, time\n'
             'from rclpy.node import Node\n'
             'from rclpy.task import Future\n'
-            'from fluid_ros.nodes import common\n'
+            'from fluid_ros.nodes import process\n'
             'class Quick(Node):\n'
             '    def __init__(self):\n'
             '        super().__init__("quick")\n'
@@ -500,7 +500,7 @@ def _run_node_process(last_words: str, exit_code: int = 0, extra: str = ''
             '    def last_words(self):\n'
             f'        {last_words}\n'
             f'{extra}'
-            'sys.exit(common.run(Quick, ["quick"]))\n')
+            'sys.exit(process.run(Quick, ["quick"]))\n')
     return subprocess.run([sys.executable, '-c', code], env=env_for(fresh_domain()),
                           capture_output=True, text=True, timeout=60)
 
@@ -509,7 +509,7 @@ def test_last_words_come_before_rclpy_shuts_down():
     """A node's last words (a recorder's bag, a pump's stop) do not wait on rclpy's shutdown.
 
     Destroying a node can hang inside the middleware (seen once: a recorder in
-    ``destroy_node``), so ``nodes.common.run`` says them while the context is still up; in
+    ``destroy_node``), so ``nodes.process.run`` says them while the context is still up; in
     a fresh process, as a node runs.
     """
     r = _run_node_process('print("last words; context up:", self.context.ok(), flush=True)',
@@ -562,7 +562,7 @@ def test_a_launch_into_a_recorded_directory_refuses_before_any_node(tmp_path):
 
 
 def test_composed_nodes_share_a_process_and_end_together():
-    """``common.run`` of two nodes (the managed pump's way): one ends, both end.
+    """``process.run`` of two nodes (the managed pump's way): one ends, both end.
 
     The status is the worse of the two, and each says its last words once, in the order
     the nodes were given (the pump's device stop first).
@@ -570,7 +570,7 @@ def test_composed_nodes_share_a_process_and_end_together():
     code = ('import sys\n'
             'from rclpy.node import Node\n'
             'from rclpy.task import Future\n'
-            'from fluid_ros.nodes import common\n'
+            'from fluid_ros.nodes import process\n'
             'class First(Node):\n'
             '    def __init__(self):\n'
             '        super().__init__("first")\n'
@@ -590,7 +590,7 @@ def test_composed_nodes_share_a_process_and_end_together():
             'def make_first():\n'
             '    first.append(First())\n'
             '    return first[0]\n'
-            'sys.exit(common.run((make_first, Second), ["two"]))\n')
+            'sys.exit(process.run((make_first, Second), ["two"]))\n')
     r = subprocess.run([sys.executable, '-c', code], env=env_for(fresh_domain()),
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 3, r.stdout + r.stderr

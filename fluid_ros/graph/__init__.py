@@ -43,7 +43,7 @@ PRELOAD_MODULES: tuple[str, ...] = ('fluid_ros.graph.orphans', 'fluid_ros.nodes.
 
 
 # A node that finished cleanly (status 0, last words said) but whose DDS teardown then hung
-# ends itself by this signal (nodes/common.run): the launcher reports it, not as a failure.
+# ends itself by this signal (nodes/process.run): the launcher reports it, not as a failure.
 TEARDOWN_HUNG_SIGNAL = signal.SIGALRM
 
 
@@ -189,7 +189,7 @@ STEP = 'patient/step'                 # the run's records (io/record_schema.py)
 SESSION_END = 'patient/session_end'
 # a multi-session loop (run/sessions.py): the patient's start of each session (std_msgs/String,
 # JSON), and each peer's answer that it is ready for it (std_msgs/Float64: its number), on a
-# topic of its own (an input obeys one writer: common.GuardedInput)
+# topic of its own (an input obeys one writer: guarded.GuardedInput)
 SESSION_START = 'session/start'
 PUMP_READY = 'pump/session_ready'
 CONTROLLER_READY = 'controller/session_ready'

@@ -635,7 +635,7 @@ def failures(g: Graph) -> list[str]:
 def warnings(g: Graph) -> list[str]:
     """What ended cleanly but not wholly: hung DDS teardowns, segments left behind.
 
-    A node whose work ended cleanly but whose teardown hung (nodes/common.run); the
+    A node whose work ended cleanly but whose teardown hung (nodes/process.run); the
     shared-memory segments of nodes that ended without destroying their participant,
     removed by :func:`stop` (graph/shm.py).
     """

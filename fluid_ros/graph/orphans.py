@@ -4,7 +4,7 @@ The kernel sends a chosen signal to a process when its parent dies (``prctl`` wi
 ``PR_SET_PDEATHSIG``), SIGKILL of the parent included. The chain of a launch:
 
 * exec-spawned nodes are children of the launcher: each asks for SIGTERM at the launcher's
-  death when it starts (:func:`die_with_launcher`, from ``nodes.common.run``);
+  death when it starts (:func:`die_with_launcher`, from ``nodes.process.run``);
 * the fork server is a child of the launcher: it asks for SIGTERM when it imports this
   module (its preload, ``graph.PRELOAD_MODULES``), if the environment names its parent;
 * forked nodes are children of the fork server: each asks for SIGTERM at its death

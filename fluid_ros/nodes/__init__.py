@@ -2,4 +2,4 @@
 
 from fluid_ros import blas
 
-blas.set_env()        # before numpy loads its BLAS; nodes/common.run() limits it again
+blas.set_env()        # before numpy loads its BLAS; nodes/process.run() limits it again

@@ -19,6 +19,7 @@ from std_msgs.msg import Float64, String
 
 from fluid_ros import graph
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes import process
 
 MATCH_TIMEOUT_S = 15.0     # for a controller's reader to match the request writer [s]
 SETTLE_S = 0.5             # then, for the answer's path (the ack reader) to match too [s]
@@ -70,4 +71,4 @@ class ClinicianNode(Node):
 
 def main(args: list[str] | None, name: str, targets_ml: list[float]) -> int:
     """Run the requests (``fluid-ros target``); prints each answer as it comes."""
-    return c.run(lambda: ClinicianNode(name, targets_ml), args)
+    return process.run(lambda: ClinicianNode(name, targets_ml), args)

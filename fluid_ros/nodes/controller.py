@@ -15,7 +15,7 @@ sim clock rounded to the control grid; a period without a measurement
 (steady-clock watchdog, 1.5 Δ after the last one) is a missing sample, and a missing
 sample sends the controller to its fallback rate at once (``measurement.MeasurementGate``).
 Run-time target changes come only on ``controller/target_request`` from the writer of the
-node named by ``graph.target_source`` (locked, as the pump's command: common.GuardedInput)
+node named by ``graph.target_source`` (locked, as the pump's command: guarded.GuardedInput)
 and within ``graph.TARGET_RANGE_ML``; every request gets its verdict on
 ``controller/target_ack`` (``accepted V mL`` / ``refused V mL: reason``). A request from
 anyone else is refused as an intrusion.
@@ -39,6 +39,9 @@ from std_msgs.msg import Float64, String
 from fluid_ros import graph
 from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes import guarded, process
+from fluid_ros.nodes.base import FluidNode
+from fluid_ros.nodes.guarded import GuardedInput
 from fluid_ros.patient.sensor import Sample
 from fluid_ros.run import factory, sessions
 from fluid_ros_interfaces.msg import (
@@ -54,7 +57,7 @@ GROUPS = ('scenario', 'model', 'pump', 'measurement', 'observer', 'rhc', 'pid', 
           'graph')
 
 
-class ControllerNode(c.FluidNode):
+class ControllerNode(FluidNode):
     """Adapter from topics to a core ``Controller`` (``rhc`` or ``pid``)."""
 
     task = 'control'
@@ -82,12 +85,12 @@ class ControllerNode(c.FluidNode):
         self.pub_est = self.create_publisher(ControllerEstimate, c.ESTIMATE, c.QOS_DATA)
         self.pub_dec = self.create_publisher(ControllerDecision, c.DECISION, c.QOS_DATA)
         self.last_status = 'none yet'
-        # every input from its one writer (common.GuardedInput): the pump's reports, the
+        # every input from its one writer (guarded.GuardedInput): the pump's reports, the
         # patient's measurement
-        self.inputs = [c.GuardedInput(self, Float64, c.INFUSED, graph.PUMP, self.on_infused,
-                                      c.QOS_DATA, 'report authority'),
-                       c.GuardedInput(self, Float64, c.DELIVERED, graph.PUMP, self.on_delivered,
-                                      c.QOS_DATA, 'report authority')]
+        self.inputs = [GuardedInput(self, Float64, c.INFUSED, graph.PUMP, self.on_infused,
+                                    c.QOS_DATA, 'report authority'),
+                       GuardedInput(self, Float64, c.DELIVERED, graph.PUMP, self.on_delivered,
+                                    c.QOS_DATA, 'report authority')]
         self.vol_sub = self.inputs[0].sub
         self.delivered: float | None = None
         self.delivered_msgs = 0
@@ -106,9 +109,9 @@ class ControllerNode(c.FluidNode):
         self.next_start: tuple[sessions.Start, float] | None = None
         if self.params['graph.sessions_file']:
             self.pub_ready = self.create_publisher(Float64, graph.CONTROLLER_READY, c.QOS_DATA)
-            self.inputs.append(c.GuardedInput(self, String, graph.SESSION_START, graph.PATIENT,
-                                              self.on_session_start, c.QOS_DATA,
-                                              'session authority'))
+            self.inputs.append(GuardedInput(self, String, graph.SESSION_START, graph.PATIENT,
+                                            self.on_session_start, c.QOS_DATA,
+                                            'session authority'))
 
     def on_session_start(self, msg: String, gid: bytes | None) -> None:
         """The next session's start: taken up in tick() (:meth:`begin_session`)."""
@@ -144,17 +147,17 @@ class ControllerNode(c.FluidNode):
     def arm(self) -> None:
         topic = graph.measurement_topic(self.params)
         on_msg = self.on_measurement if topic == c.MEASURED_BV else self.on_sample
-        self.inputs.append(c.GuardedInput(self, Float64 if topic == c.MEASURED_BV
-                                          else SensorSample, topic, graph.PATIENT, on_msg,
-                                          c.QOS_DATA, 'measurement authority'))
+        self.inputs.append(GuardedInput(self, Float64 if topic == c.MEASURED_BV
+                                        else SensorSample, topic, graph.PATIENT, on_msg,
+                                        c.QOS_DATA, 'measurement authority'))
         self.meas_sub = self.inputs[-1].sub
 
     def listen_for_targets(self, source: str) -> None:
         """controller/target_request: from ``source``'s locked writer; none if ``source`` is ''."""
         if source:
-            self.target_input = c.GuardedInput(self, Float64, c.TARGET, source, self.on_target,
-                                               c.QOS_DATA, 'target authority',
-                                               on_refused=self.target_refused)
+            self.target_input = GuardedInput(self, Float64, c.TARGET, source, self.on_target,
+                                             c.QOS_DATA, 'target authority',
+                                             on_refused=self.target_refused)
             self.steady_timer(0.1, self.target_input.tick)
         else:
             self.create_subscription(Float64, c.TARGET, self.on_unauthorised_target, c.QOS_DATA)
@@ -178,7 +181,7 @@ class ControllerNode(c.FluidNode):
 
     def on_unauthorised_target(self, msg: Float64, info: dict) -> None:
         """No source configured: every request is a stranger's."""
-        who = c.writer_name(self, c.TARGET, c.sender(info)[0])
+        who = guarded.writer_name(self, c.TARGET, guarded.sender(info)[0])
         why = 'no clinician is configured for this loop (graph.target_source)'
         self.intrusion(f'target request {float(msg.data)!r} mL from {who}: {why}')
         self.ack(float(msg.data), why)
@@ -276,8 +279,8 @@ class ControllerNode(c.FluidNode):
 
     def tick(self) -> None:
         now = time.monotonic()
-        for guarded in self.inputs:
-            guarded.tick()
+        for each in self.inputs:
+            each.tick()
         if self.meas_sub is None:           # readiness chain (common.py)
             if (c.peer_matched(self, self.pub_cmd, c.COMMAND, ('pump',))
                     and c.peer_matched(self, self.vol_sub, c.INFUSED, ('pump',))
@@ -301,12 +304,12 @@ class ControllerNode(c.FluidNode):
 
 def main_rhc(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros controller``."""
-    return c.run(lambda: ControllerNode('rhc'), args)
+    return process.run(lambda: ControllerNode('rhc'), args)
 
 
 def main_pid(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros pid_controller``."""
-    return c.run(lambda: ControllerNode('pid'), args)
+    return process.run(lambda: ControllerNode('pid'), args)
 
 
 if __name__ == '__main__':

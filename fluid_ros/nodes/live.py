@@ -34,6 +34,7 @@ from std_msgs.msg import Float64
 from fluid_ros import graph
 from fluid_ros.io import live
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes import process
 from fluid_ros.nodes.type_supports import RECORDS
 from fluid_ros.run import metrics
 
@@ -188,7 +189,7 @@ def lowest_priority() -> str:
 def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros live``."""
     lowest_priority()               # before rclpy starts any thread
-    return c.run(LiveNode, args)
+    return process.run(LiveNode, args)
 
 
 if __name__ == '__main__':

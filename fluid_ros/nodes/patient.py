@@ -46,6 +46,9 @@ from std_msgs.msg import Float64, String
 from fluid_ros import graph
 from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes import process
+from fluid_ros.nodes.base import FluidNode
+from fluid_ros.nodes.guarded import GuardedInput
 from fluid_ros.patient.sensor import nothing_new, sample_fields
 from fluid_ros.pump.safety import VOLUME_SLACK_ML
 from fluid_ros.run import factory, sessions
@@ -71,7 +74,7 @@ NO_WAIT = Duration(nanoseconds=0)  # wait_for_all_acked: only ask whether they a
 VOLUME_TOLERANCE = 0.01    # the pump's stated accuracy (pump.stated_accuracy's default)
 
 
-class PatientNode(c.FluidNode):
+class PatientNode(FluidNode):
     """Simulated patient + sensor; publisher of /clock."""
 
     task = 'simulation'
@@ -98,12 +101,12 @@ class PatientNode(c.FluidNode):
         self.pub_step = self.create_publisher(PatientStep, c.STEP, c.QOS_DATA)
         self.pub_end = self.create_publisher(SessionEnd, c.SESSION_END, c.QOS_DATA)
         self.offer_sessions()
-        # the pump's reports, from the loop's pump only (common.GuardedInput)
-        self.delivered_input = c.GuardedInput(self, Float64, c.DELIVERED, graph.PUMP,
-                                              self.on_delivered, c.QOS_DATA, 'report authority')
+        # the pump's reports, from the loop's pump only (guarded.GuardedInput)
+        self.delivered_input = GuardedInput(self, Float64, c.DELIVERED, graph.PUMP,
+                                            self.on_delivered, c.QOS_DATA, 'report authority')
         self.sub_delivered = self.delivered_input.sub
-        self.infused_input = c.GuardedInput(self, Float64, c.INFUSED, graph.PUMP,
-                                            self.on_infused, c.QOS_DATA, 'report authority')
+        self.infused_input = GuardedInput(self, Float64, c.INFUSED, graph.PUMP,
+                                          self.on_infused, c.QOS_DATA, 'report authority')
         self._awaiting = False
         self._t_wait = 0.0
         self._started_at: float | None = None
@@ -132,7 +135,7 @@ class PatientNode(c.FluidNode):
     def offer_sessions(self) -> None:
         """Several sessions: the start's writer, and a reader of each peer's ready."""
         self.pub_start = None
-        self.ready_inputs: dict[str, c.GuardedInput] = {}
+        self.ready_inputs: dict[str, GuardedInput] = {}
         self._ready: set[str] = set()
         self._offered_at: float | None = None    # the current session/start went out then
         # the pump's report at the last session's end, still to come (one per session), and
@@ -142,9 +145,9 @@ class PatientNode(c.FluidNode):
             return
         self.pub_start = self.create_publisher(String, graph.SESSION_START, c.QOS_DATA)
         for peer, topic in self.ready_peers().items():
-            self.ready_inputs[peer] = c.GuardedInput(
-                self, Float64, topic, peer, lambda m, g, who=peer: self.on_ready(who, m),
-                c.QOS_DATA, 'session authority')
+            self.ready_inputs[peer] = GuardedInput(
+              self, Float64, topic, peer, lambda m, g, who=peer: self.on_ready(who, m),
+              c.QOS_DATA, 'session authority')
 
     def ready_peers(self) -> dict[str, str]:
         """The nodes that answer each session/start: node → its ready topic."""
@@ -487,7 +490,7 @@ class PatientNode(c.FluidNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros patient``."""
-    return c.run(PatientNode, args)
+    return process.run(PatientNode, args)
 
 
 if __name__ == '__main__':

@@ -17,7 +17,7 @@ intrusion, ``~/get_state`` answers honestly):
 * cleanup / shutdown / error: STP and close.
 
 A command is executed only if it comes from the locked writer of ``pump.command_source``
-with a rising DDS sequence number (``common.GuardedInput``); anything else is ignored as
+with a rising DDS sequence number (``guarded.GuardedInput``); anything else is ignored as
 an intrusion. Sim time is the patient's only (``common.Guarded``); a reading that fails
 its checks puts the pump in its safe state, and paced delivery is never credited for more
 sim time than the wall time that passed allows (``sim_clock.credit_min``).
@@ -26,7 +26,7 @@ Session end (the patient's ``patient/session_end``, from the loop's patient only
 stops at once, in this node (serial: STP, then the device's dispensed volume is read), and
 reports 0 and its last ``pump/infused_volume``; it then refuses commands and activation for
 the rest of the run. If that volume differs from the session's (the record's ``infused_ml``)
-by more than ``pump.stated_accuracy`` × the volume + ``VOLUME_SLACK_ML``, an ERROR names both
+by more than ``accounting.session_volume_tolerance_ml``, an ERROR names both
 and the process's status is 3, so the launch fails.
 
 Several sessions (``graph.sessions_file``, run/sessions.py): the patient's ``session/start``
@@ -46,10 +46,11 @@ It then passes ``pump.PumpSafety`` (NaN/inf/negative → safe rate; clamped to
 controller's liveliness lease (graph.COMMAND_LEASE_S) runs out; the next valid command
 from the locked controller resumes.
 
-Accounting: lockstep — per control period of sim time (a second rate in the same period
-replaces the first; a command that comes before its period's clock reading waits for it,
-``sim_clock.PeriodGate``); paced — the delivered rate integrated over sim time; serial — the
-device's own dispensed volume.
+Accounting (``pump.accounting.VolumeAccount``): lockstep — per control period of sim time
+(a second rate in the same period replaces the first); paced — the delivered rate
+integrated over sim time; serial — the device's own dispensed volume. Which command runs
+when (it waits for its period's clock, or for the activation) is
+``sim_clock.HeldCommands``'.
 
 Process: ``ros2 run fluid_ros pump`` runs the pump with its supervisor (:func:`main`): two
 nodes, one process, the only one that may drive the pump's lifecycle.
@@ -71,17 +72,16 @@ from fluid_ros import graph
 from fluid_ros.graph import COMMAND_LEASE_S
 from fluid_ros.io import record_schema
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes import guarded, process
+from fluid_ros.nodes.base import FluidNode
+from fluid_ros.nodes.guarded import GuardedInput
 from fluid_ros.nodes.supervisor import SupervisorNode
 from fluid_ros.pump import ne1000 as ne
+from fluid_ros.pump.accounting import VolumeAccount, session_volume_tolerance_ml
 from fluid_ros.pump.authority import controller_alive
 from fluid_ros.pump.profiles import PeriodDevice
-from fluid_ros.pump.safety import (
-    VOLUME_SLACK_ML,
-    PumpBackend,
-    PumpSafety,
-    SimulatedPumpBackend,
-)
-from fluid_ros.pump.sim_clock import PeriodGate, credit_min
+from fluid_ros.pump.safety import PumpBackend, PumpSafety, SimulatedPumpBackend
+from fluid_ros.pump.sim_clock import HeldCommands
 from fluid_ros.run import factory, schema
 from fluid_ros_interfaces.msg import SessionEnd
 
@@ -91,15 +91,15 @@ LIVELINESS_LOST = f'controller liveliness lost (lease {COMMAND_LEASE_S} s)'
 # 2-core machine), while a dead one never comes back. Lease + this stays under 1 s.
 LIVELINESS_CONFIRM_S = 0.2
 # How long a command from a writer the graph has not named yet is held for its verdict
-# (common.GuardedInput). Paced, at most one control period of wall time as well: a held
+# (guarded.GuardedInput). Paced, at most one control period of wall time as well: a held
 # command is never older than the controller's next one.
-COMMAND_HOLD_S = c.HOLD_S
+COMMAND_HOLD_S = guarded.HOLD_S
 STOP = graph.PUMP_STOP              # anyone may stop the pump (std_msgs/String: the reason)
 STOP_LINGER_S = 0.5                 # after a stop: the 0 report leaves before the process ends
 OK_, FAIL = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class PumpNode(c.FluidNode, LifecycleNode):
+class PumpNode(FluidNode, LifecycleNode):
     """Pump driver over a simulated or NE-1000 serial backend."""
 
     task = 'safety'
@@ -117,27 +117,27 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.lockstep = p['graph.mode'] == 'lockstep'
         self.serial = p['pump.backend'] == 'serial'
         self.backend: PumpBackend | None = None
-        self.device: PeriodDevice | None = None     # lockstep, pump.profile (on_configure)
-        self.active = False
         self.rate = self.commanded_rate = 0.0   # told the backend; last valid command [mL/min]
         self.liveliness_lost_at: float | None = None   # steady time of an unconfirmed loss
         self.alive_count = 0                # the command reader's alive writers (DDS)
         self.safe_reason: str | None = None  # set while in the safe state
         self.stopped: str | None = None     # why the pump was stopped for good (pump/stop)
         self.session_over: str | None = None    # set once the patient ended the session
-        self.commanded_once, self.faults = False, 0
-        self.commands: c.GuardedInput | None = None     # once active and the patient matched
-        self.gate, self.waiting = PeriodGate(), None    # lockstep: clock wait; while inactive
+        self.active, self.commanded_once, self.faults = False, False, 0
+        self.commands: GuardedInput | None = None     # once active and the patient matched
+        self.held = HeldCommands(self.lockstep)
         self.done, self.exit_code = Future(), 0
-        self._t_last, self._wall_last = self.sim_s(), time.monotonic()
-        self._last_report = self._wall_last
+        self._last_report = time.monotonic()
+        self.account = VolumeAccount(     # its device (lockstep, pump.profile): on configure
+            self.safety, 'serial' if self.serial else p['graph.mode'], self.h_min,
+            p['graph.real_time_factor'], sim_s=self.sim_s(), wall_s=self._last_report)
         self.pub_rate = self.create_publisher(Float64, c.DELIVERED, c.QOS_DATA)
         self.pub_vol = self.create_publisher(Float64, c.INFUSED, c.QOS_DATA)
         self.listen_for_sessions()
         self.arm_faults(0)
         self.create_subscription(String, STOP, self.on_stop, c.QOS_DATA)
-        self.session_end = c.GuardedInput(self, SessionEnd, c.SESSION_END, graph.PATIENT,
-                                          self.on_session_end, c.QOS_DATA, 'session authority')
+        self.session_end = GuardedInput(self, SessionEnd, c.SESSION_END, graph.PATIENT,
+                                        self.on_session_end, c.QOS_DATA, 'session authority')
         # the lifecycle's services, closed to the domain: a request is refused as an intrusion
         self.create_service(ChangeState, '~/change_state', self.on_change_state)
         self.create_service(GetState, '~/get_state', self.on_get_state)
@@ -185,7 +185,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         """An operator's stop: obeyed from anyone (stopping is safe); the run then fails."""
         if self.stopped is not None:
             return
-        who = c.writer_name(self, STOP, c.sender(info)[0])
+        who = guarded.writer_name(self, STOP, guarded.sender(info)[0])
         self.stopped = f'stopped by {who}: {msg.data[:200]!r}'
         self.halt(self.stopped, level=c.ERROR)
         if self.lifecycle_state() == State.PRIMARY_STATE_ACTIVE:
@@ -213,7 +213,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
         if session_ml is None or device_ml is None:
             return
         # the device may differ from the session by the stated accuracy plus the slack
-        tol = self.params['pump.stated_accuracy'] * max(device_ml, session_ml) + VOLUME_SLACK_ML
+        tol = session_volume_tolerance_ml(device_ml, session_ml,
+                                          self.params['pump.stated_accuracy'])
         if abs(device_ml - session_ml) > tol:
             self.diagnose(c.ERROR, f'volume mismatch: the pump delivered {device_ml:.3f} mL, '
                           f'the session recorded {session_ml:.3f} mL (tolerance {tol:.3f} mL: '
@@ -231,8 +232,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.session_no, self.next_start, self.ready_due = -1, None, False
         if self.multi:
             self.pub_ready = self.create_publisher(Float64, graph.PUMP_READY, c.QOS_DATA)
-            self.starts = c.GuardedInput(self, String, graph.SESSION_START, graph.PATIENT,
-                                         self.on_session_start, c.QOS_DATA, 'session authority')
+            self.starts = GuardedInput(self, String, graph.SESSION_START, graph.PATIENT,
+                                       self.on_session_start, c.QOS_DATA, 'session authority')
 
     def on_session_start(self, msg: String, gid: bytes | None) -> None:
         """The next session's start: applied once the running session has ended."""
@@ -248,10 +249,10 @@ class PumpNode(c.FluidNode, LifecycleNode):
         start, self.next_start = self.next_start, None
         self.session_no = start.session
         self.safety = PumpSafety(self.limits)            # the volume cap is per session
-        self.device = (PeriodDevice(factory.pump_device(start.params))
-                       if schema.simulated_device(start.params) else None)
+        self.account.new_session(self.safety, PeriodDevice(factory.pump_device(start.params))
+                                 if schema.simulated_device(start.params) else None)
         self.watchdog = factory.command_watchdog(self.params)
-        self.gate, self.waiting = PeriodGate(), None
+        self.held = HeldCommands(self.lockstep)
         self.arm_faults(round(start.t0_min / self.h_min))
         self.commanded_once, self.safe_reason, self.session_over = False, None, None
         if self.lifecycle_state() == State.PRIMARY_STATE_ACTIVE and self.stopped is None \
@@ -270,8 +271,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         """The volume delivered so far [mL]: serial, the device's own (DIS); None if unread."""
         if self.serial and self.backend is not None:
             try:
-                self.safety.infused_ml = max(self.safety.infused_ml,
-                                             self.backend.read_volume_ml())
+                self.account.device_reading(self.backend.read_volume_ml())
             except ne.ProtocolError as exc:       # the session's volume is unverified
                 self.diagnose(c.ERROR, f'cannot read the volume after the stop: {exc}')
                 self.exit_code = max(self.exit_code, c.EXIT_FAULT)
@@ -284,8 +284,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
             self.backend = SimulatedPumpBackend(p['pump.response_lag_s'])
             # the simulated device (pump/profiles.py), seeded by sensor.seed (one seed per
             # session), delivering once per period of sim time; None: the ideal pump
-            self.device = (PeriodDevice(factory.pump_device(p)) if schema.simulated_device(p)
-                           else None)
+            self.account.device = (PeriodDevice(factory.pump_device(p))
+                                   if schema.simulated_device(p) else None)
             return OK_
         from fluid_ros.pump.serial_backend import SerialPumpBackend
         self.backend = SerialPumpBackend(
@@ -323,8 +323,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         self.liveliness_lost_at = None
         who = f"{self.get_namespace().rstrip('/')}/{self.params['pump.command_source']}"
         self.diagnose(c.OK, f'active: obeying {who} only')
-        if self.waiting is not None:          # lockstep: the period's command, now
-            msg, self.waiting = self.waiting, None
+        for msg in self.held.activated():     # lockstep: the period's command, now
             self.execute(msg)
         return OK_
 
@@ -347,7 +346,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
     def halt(self, why: str, level: bytes = c.WARN, report: bool = True) -> None:
         """Stop delivering and ignore commands until the next activation (and report 0)."""
         self.active = False
-        self.gate.clear()                   # so do the commands waiting for their clock
+        self.held.halted()                  # so do the commands waiting for their clock
         if self.commands is not None:
             self.commands.release()         # a pending command dies with the activation
         if self.backend is not None:
@@ -391,24 +390,21 @@ class PumpNode(c.FluidNode, LifecycleNode):
         if not self.serial:
             delivered = self.backend.delivered_rate(self.sim_s())
             if self.lockstep:
-                self.gate.account(self.period())
-                try:
-                    if self.device is None:
-                        self.safety.deliver_period(self.period(), delivered, self.h_min)
-                    else:
-                        delivered = self.run_device(delivered)
-                except c.ParameterError as exc:     # sim time ran backwards: not ours to fix
-                    self.diagnose(c.ERROR, f'volume accounting: {exc}')
+                delivered = self.account_period(delivered)
             self.publish_report(delivered)
 
-    def run_device(self, rate: float) -> float:
-        """lockstep: the simulated device over this period at ``rate``; what it delivered."""
-        dl = self.device.deliver(self.period(), rate, self.h_min)
-        self.safety.account_device_period(self.period(), dl.volume_ml)
+    def account_period(self, rate: float) -> float:
+        """lockstep: this period at ``rate`` (through the device, if any); what it delivered."""
+        self.held.account(self.period())
+        try:
+            dl = self.account.period(self.period(), rate)
+        except c.ParameterError as exc:     # sim time ran backwards: not ours to fix
+            self.diagnose(c.ERROR, f'volume accounting: {exc}')
+            return rate
         for e in dl.events:
             self.diagnose(c.WARN, f'device: {e}', set_rate_ml_min=dl.set_rate_ml_min,
-                          delivered_ml_min=dl.mean_rate_ml_min)
-        return dl.mean_rate_ml_min
+                          delivered_ml_min=dl.delivered_ml_min)
+        return dl.delivered_ml_min
 
     def integrate(self) -> None:
         """paced, simulated: account the volume delivered since the last call (sim time).
@@ -416,12 +412,8 @@ class PumpNode(c.FluidNode, LifecycleNode):
         Never for more sim time than the wall time that passed allows (sim_clock.credit_min):
         a clock that jumps is not a volume.
         """
-        now, wall = self.sim_s(), time.monotonic()
-        dt_min = credit_min((now - self._t_last) / 60.0, wall - self._wall_last,
-                            self.params['graph.real_time_factor'])
-        self._t_last, self._wall_last = now, wall
-        self.safety.deliver(min(self.backend.delivered_rate(now), self.limits.u_max_ml_min),
-                            dt_min)
+        now = self.sim_s()
+        self.account.integrate(self.backend.delivered_rate(now), now, time.monotonic())
 
     def clock_refused(self, why: str) -> None:
         """The patient's clock failed its checks: an alarm naming the clock, the safe state."""
@@ -442,21 +434,16 @@ class PumpNode(c.FluidNode, LifecycleNode):
 
     # ----- commands -----
     def on_command(self, msg: Float64, gid: bytes | None) -> None:
-        """A command of the locked controller (common.GuardedInput); lockstep: with its clock."""
-        if not self.active:
-            if self.lockstep and self.stopped is None and self.session_over is None:
-                self.waiting = msg              # sim time waits for the activation
-            return
-        if not self.lockstep:
-            self.execute(msg)
-            return
-        for m in self.gate.offer(msg, self.period(), time.monotonic()):
+        """A command of the locked controller (guarded.GuardedInput); lockstep: with its clock."""
+        may_activate = self.stopped is None and self.session_over is None
+        for m in self.held.offer(msg, self.period(), time.monotonic(), self.active,
+                                 may_activate):
             self.execute(m)
 
     def _on_clock(self, msg: Any, gid: bytes | None) -> None:
         """A reading of the patient's clock (common.Guarded), then the commands it releases."""
         super()._on_clock(msg, gid)
-        for m in self.gate.clock(self.period()):
+        for m in self.held.clock(self.period()):
             self.execute(m)
 
     def arm_faults(self, period0: int) -> None:
@@ -566,10 +553,10 @@ class PumpNode(c.FluidNode, LifecycleNode):
         """Subscribe the command: from the locked writer of pump.command_source only."""
         hold_s = COMMAND_HOLD_S if self.lockstep else min(
             COMMAND_HOLD_S, self.h_min * 60.0 / self.params['graph.real_time_factor'])
-        self.commands = c.GuardedInput(
-            self, Float64, c.COMMAND, self.params['pump.command_source'], self.on_command,
-            c.QOS_COMMAND, 'command authority', hold_s,
-            event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
+        self.commands = GuardedInput(
+          self, Float64, c.COMMAND, self.params['pump.command_source'], self.on_command,
+          c.QOS_COMMAND, 'command authority', hold_s,
+          event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
 
     def tick(self) -> None:
         self.session_end.tick()
@@ -587,11 +574,12 @@ class PumpNode(c.FluidNode, LifecycleNode):
                 time.monotonic() - self.liveliness_lost_at >= LIVELINESS_CONFIRM_S:
             self.confirm_liveliness()
         self.commands.tick()
-        late = self.gate.expired(time.monotonic())
+        late = self.held.expired(time.monotonic())
         if late:
-            self.diagnose(c.WARN, f'{len(late)} command(s) waited {self.gate.wait_s:g} s for '
-                          f'the clock of period {self.gate.accounted + 1}: accounted in period '
-                          f'{self.gate.accounted} (each replaces its rate)')
+            gate = self.held.gate
+            self.diagnose(c.WARN, f'{len(late)} command(s) waited {gate.wait_s:g} s for '
+                          f'the clock of period {gate.accounted + 1}: accounted in period '
+                          f'{gate.accounted} (each replaces its rate)')
         for m in late:
             self.execute(m)
         if self.commanded_once and self.watchdog.tripped(None if self.lockstep else self.sim_s()):
@@ -628,7 +616,7 @@ class PumpNode(c.FluidNode, LifecycleNode):
         except ne.ProtocolError as exc:
             self.on_fault(exc)
             return
-        self.safety.infused_ml = max(self.safety.infused_ml, reading.volume_ml)
+        self.account.device_reading(reading.volume_ml)
         # the cap, checked against the measured volume one poll ahead
         period_min = self.params['pump.poll_period_s'] / 60.0 * max(
             1.0, self.params['pump.device_time_scale'])
@@ -670,7 +658,7 @@ def main(args: list[str] | None = None) -> int:
     def pump() -> PumpNode:
         built.append(PumpNode())
         return built[0]
-    return c.run((pump, lambda: SupervisorNode(built[0])), args)
+    return process.run((pump, lambda: SupervisorNode(built[0])), args)
 
 
 if __name__ == '__main__':

@@ -52,7 +52,8 @@ from std_msgs.msg import Float64, String
 from fluid_ros import graph
 from fluid_ros.io import bag, record_schema, run_bag
 from fluid_ros.nodes import common as c
-from fluid_ros.nodes import type_supports
+from fluid_ros.nodes import guarded, process, type_supports
+from fluid_ros.pump.authority import UNKNOWN_NODE
 from fluid_ros.run import sessions
 
 _CLASSES = {graph.F64: Float64, graph.STR: String,
@@ -105,7 +106,7 @@ def offered_qos(qos: QoSProfile) -> str:
                         _HISTORY.get(int(qos.history), 'keep_last'))
 
 
-class RecorderNode(c.Guarded, Node):
+class RecorderNode(guarded.Guarded, Node):
     """Raw subscriptions → bag.BagWriter.
 
     Guarded (common.Guarded): its parameters are sealed while it runs, and with
@@ -248,13 +249,13 @@ class RecorderNode(c.Guarded, Node):
     def filed_under(self, topic: str, info: dict) -> str:
         """The topic a message is recorded on: its own, or ``/<ns>/foreign/…`` (a stranger's)."""
         expected = self._loop_writers.get(topic)
-        gid, _ = c.sender(info)
+        gid, _ = guarded.sender(info)
         if expected is None or gid is None or gid in self._own:
             return topic
         foreign = f"{self.get_namespace().rstrip('/')}/foreign/{topic.split('/', 2)[-1]}"
         if gid not in self._foreign:
-            w = next((w for w in c.writers(self, topic) if w.gid == gid), None)
-            if w is None or w.node_name == c.UNKNOWN_NODE:
+            w = next((w for w in guarded.writers(self, topic) if w.gid == gid), None)
+            if w is None or w.node_name == UNKNOWN_NODE:
                 return topic                  # not named yet: the loop's (module docstring)
             if w.node_name in expected and w.namespace == self.get_namespace():
                 self._own.add(gid)
@@ -397,7 +398,7 @@ class RecorderNode(c.Guarded, Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros recorder --ros-args -p recorder.output_dir:=DIR``."""
-    return c.run(RecorderNode, args)
+    return process.run(RecorderNode, args)
 
 
 if __name__ == '__main__':

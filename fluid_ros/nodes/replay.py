@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from fluid_ros import graph
 from fluid_ros.io import bag
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes import process
 
 
 def _msg_class(type_name: str) -> type:
@@ -181,7 +182,7 @@ class ReplayNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros replay --ros-args -p replay.bag:=BAG``."""
-    return c.run(ReplayNode, args)
+    return process.run(ReplayNode, args)
 
 
 if __name__ == '__main__':

@@ -22,6 +22,7 @@ from rclpy.task import Future
 
 from fluid_ros import graph
 from fluid_ros.nodes import common as c
+from fluid_ros.nodes.base import FluidNode
 
 
 class SupervisedPump(Protocol):
@@ -40,7 +41,7 @@ RETRY_S = 1.0
 TICK_S = 0.1
 
 
-class SupervisorNode(c.FluidNode):
+class SupervisorNode(FluidNode):
     """Drives its pump's lifecycle transitions (in-process)."""
 
     task = 'pump lifecycle'

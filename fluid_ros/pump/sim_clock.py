@@ -145,3 +145,62 @@ class PeriodGate:
     def _release(self) -> list:
         out, self.held = self.held, []
         return out
+
+
+class HeldCommands:
+    """Which of the controller's commands the pump runs now, holds, or drops.
+
+    lockstep: a command waits for its period's clock reading (:class:`PeriodGate`); one
+    that comes while the pump is inactive waits for the activation (the patient's clock
+    waits with it), unless the pump will not be active again (stopped, or the session
+    over): then it is dropped. paced: an active pump runs every command at once, an
+    inactive one drops it (its time has passed).
+
+    Parameters
+    ----------
+    lockstep
+        The loop's mode.
+    wait_s
+        lockstep: the longest a command waits for its period's clock [s].
+    """
+
+    def __init__(self, lockstep: bool, wait_s: float = CLOCK_WAIT_S) -> None:
+        self.lockstep = lockstep
+        self.gate = PeriodGate(wait_s)
+        self.waiting: object | None = None      # lockstep: the command of an inactive pump
+
+    def offer(self, command: object, period: int, now: float, active: bool,
+              may_activate: bool) -> list:
+        """A command at the clock's ``period`` (steady time ``now``): what to run now, in order.
+
+        ``active``: the pump accepts commands; ``may_activate``: an inactive one may be
+        activated again in this session (a fault), not stopped for good or ended.
+        """
+        if not active:
+            if self.lockstep and may_activate:
+                self.waiting = command
+            return []
+        if not self.lockstep:
+            return [command]
+        return self.gate.offer(command, period, now)
+
+    def activated(self) -> list:
+        """The pump became active: the command that waited for it, if any."""
+        command, self.waiting = self.waiting, None
+        return [] if command is None else [command]
+
+    def clock(self, period: int) -> list:
+        """A clock reading at ``period``: the commands it releases."""
+        return self.gate.clock(period)
+
+    def expired(self, now: float) -> list:
+        """The commands that waited for their clock in vain (run as the last period's)."""
+        return self.gate.expired(now)
+
+    def account(self, period: int) -> None:
+        """A command was accounted in ``period``."""
+        self.gate.account(period)
+
+    def halted(self) -> list:
+        """The pump stopped: what waited for the clock dies with the activation."""
+        return self.gate.clear()
