@@ -4,9 +4,11 @@ The controller obeys ``controller/target_request`` only from the node the launch
 ``graph.target_source`` — its first writer, locked for the run: a second process of the
 same name is a stranger — and answers every request on ``controller/target_ack``
 (``accepted V mL`` / ``refused V mL: reason``). This node is that writer's side: it waits
-until a controller's reader has matched its writer, sends each request once, and waits for
-its answer before the next, so a request is never lost silently — no answer within the
-timeout is a failure too. Exit status: 0 if every request was accepted, else 1.
+until a controller's reader has matched its writer and its own answer reader has matched
+the controller's answer writer (an answer sent before that match is lost: the topic is
+volatile), sends each request once, and waits for its answer before the next, so a request
+is never lost silently — no answer within the timeout is a failure too. Exit status: 0 if
+every request was accepted, else 1.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from fluid_ros.nodes import common as c
 from fluid_ros.nodes import process
 
 MATCH_TIMEOUT_S = 15.0     # for a controller's reader to match the request writer [s]
-SETTLE_S = 0.5             # then, for the answer's path (the ack reader) to match too [s]
+SETTLE_S = 0.5             # then, for the controller's side of both matches [s]
 ACK_TIMEOUT_S = 5.0        # for the answer, once the request is sent [s]
 
 
@@ -34,7 +36,7 @@ class ClinicianNode(Node):
         self.todo = [float(v) for v in targets_ml]
         self.answers: list[str] = []
         self.pub = self.create_publisher(Float64, graph.TARGET, c.QOS_DATA)
-        self.create_subscription(String, graph.TARGET_ACK, self.on_ack, c.QOS_DATA)
+        self.ack = self.create_subscription(String, graph.TARGET_ACK, self.on_ack, c.QOS_DATA)
         self.done, self.exit_code = Future(), 0
         self.created, self.matched_at, self.sent_at = time.monotonic(), None, None
         self.create_timer(0.05, self.tick, clock=c.STEADY)
@@ -56,7 +58,7 @@ class ClinicianNode(Node):
         if self.done.done():
             return
         if self.sent_at is None:
-            if self.pub.get_subscription_count() == 0:
+            if self.pub.get_subscription_count() == 0 or self.ack.get_publisher_count() == 0:
                 if now - self.created > MATCH_TIMEOUT_S:
                     self.finish(f'no controller matched within {MATCH_TIMEOUT_S:g} s', False)
                 return
