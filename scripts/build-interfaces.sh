@@ -25,7 +25,8 @@ need() { command -v "$1" >/dev/null 2>&1; }
 if ! need cc || ! need c++ || ! need cmake; then
   if need apt-get && [ "$(id -u)" = 0 ]; then
     echo "build-interfaces: installing cmake, gcc, g++ (apt-get)" >&2
-    apt-get update -qq >/dev/null && apt-get install -y -qq cmake gcc g++ make >/dev/null
+    { apt-get update -qq >/dev/null && apt-get install -y -qq cmake gcc g++ make >/dev/null; } \
+      || echo "build-interfaces: apt-get could not install them" >&2
   fi
 fi
 if ! need cmake && ! [ -x "$venv/bin/cmake" ]; then
