@@ -87,7 +87,7 @@ def _forked_node(exe: str, argv: list[str], env: dict[str, str], log: str) -> No
     """Body of a forked node: its own session, log, environment and argv, then its main().
 
     Runs in a child of the fork server, where the node modules are imported but rclpy is
-    not initialised: the node's own ``rclpy.init`` (nodes/common.py) sees this environment.
+    not initialised: the node's own ``rclpy.init`` (nodes/process.py) sees this environment.
     """
     os.setsid()                              # like Popen(start_new_session=True)
     orphans.die_with_parent()                # SIGTERM if the fork server dies (graph.orphans)
@@ -438,7 +438,7 @@ def _stop(g: Graph, names: Sequence[str] | None, grace_s: float) -> None:
         if not live:
             return
         if sig != signal.SIGINT:    # they ignored SIGINT: their stacks into their logs first
-            _signal(live, signal.SIGUSR1)           # (faulthandler, nodes/common.py)
+            _signal(live, signal.SIGUSR1)           # (faulthandler, nodes/process.py)
             time.sleep(0.2)
         _signal(live, sig)
         deadline = time.monotonic() + wait
@@ -460,7 +460,7 @@ class Progress:
 
     The patient prints ``progress t_min=… true_bv_ml=… measured_bv_ml=… dose_ml_min=…`` per
     control period and every node ``health <node> <level> <message>`` when its health changes
-    (nodes/common.py); this reads the new lines of the patient's and the pump's logs. On a
+    (nodes/base.py); this reads the new lines of the patient's and the pump's logs. On a
     terminal: one tqdm bar per loop; otherwise a plain line per loop every ``every_s``.
     """
 

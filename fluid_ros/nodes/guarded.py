@@ -162,7 +162,7 @@ class Guarded:
     clock_readings = 0                           # followed sim-clock readings (health)
 
     def seal(self) -> None:
-        """From now on every parameter change is refused (common.run: before spinning)."""
+        """From now on every parameter change is refused (process.run: before spinning)."""
         self._sealed = True
         heartbeat = getattr(self, '_heartbeat', None)
         if heartbeat is not None:

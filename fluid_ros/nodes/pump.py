@@ -18,7 +18,7 @@ intrusion, ``~/get_state`` answers honestly):
 
 A command is executed only if it comes from the locked writer of ``pump.command_source``
 with a rising DDS sequence number (``guarded.GuardedInput``); anything else is ignored as
-an intrusion. Sim time is the patient's only (``common.Guarded``); a reading that fails
+an intrusion. Sim time is the patient's only (``guarded.Guarded``); a reading that fails
 its checks puts the pump in its safe state, and paced delivery is never credited for more
 sim time than the wall time that passed allows (``sim_clock.credit_min``).
 
@@ -441,7 +441,7 @@ class PumpNode(FluidNode, LifecycleNode):
             self.execute(m)
 
     def _on_clock(self, msg: Any, gid: bytes | None) -> None:
-        """A reading of the patient's clock (common.Guarded), then the commands it releases."""
+        """A reading of the patient's clock (guarded.Guarded), then the commands it releases."""
         super()._on_clock(msg, gid)
         for m in self.held.clock(self.period()):
             self.execute(m)
@@ -648,7 +648,7 @@ class PumpNode(FluidNode, LifecycleNode):
 def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run fluid_ros pump``: the pump and its supervisor.
 
-    Two nodes composed in one process (common.run): what ``fluid-ros launch`` and the
+    Two nodes composed in one process (process.run): what ``fluid-ros launch`` and the
     launch file start (graph.loop_processes). The supervisor drives the pump's lifecycle
     by direct calls, the only way it is driven. The pump is built first and says its last
     words (the device's stop) first; the process's status is the worse of the two.

@@ -109,7 +109,7 @@ def offered_qos(qos: QoSProfile) -> str:
 class RecorderNode(guarded.Guarded, Node):
     """Raw subscriptions → bag.BagWriter.
 
-    Guarded (common.Guarded): its parameters are sealed while it runs, and with
+    Guarded (guarded.Guarded): its parameters are sealed while it runs, and with
     ``use_sim_time`` its log times follow the loop's patient only. Alarms go to its log
     (a recorder publishes nothing of its own: what it records is the loop's).
     """
@@ -131,7 +131,7 @@ class RecorderNode(guarded.Guarded, Node):
         from fluid_ros.run import scenarios, schema
         loop_params = scenarios.load_file(params_file) if params_file else schema.validate({})
         self.loop_writers = loop_writers(loop_params, controller)
-        self.params = loop_params               # (common.Guarded.session_start)
+        self.params = loop_params               # (guarded.Guarded.session_start)
         self.bag_args = (int(chunk), float(period))
         # several sessions: a bag per session in ``out`` (module docstring)
         self.sessions = sessions.load(loop_params['graph.sessions_file'], loop_params) \
