@@ -144,7 +144,12 @@ class Qos:
 
     reliability: str = 'reliable'
     durability: str = 'volatile'
-    depth: int = 100
+    # keep-last depth. A reliable writer can resend only what its history still holds, and a
+    # sample lost in transit (a receive buffer full while the machine is starved) is asked
+    # for again at its next heartbeat, every 3 s (Fast DDS's default, kept:
+    # loopback.fastdds.xml): 1000 samples last 10 s at the fastest lockstep loop (~100
+    # periods/s); 100 lasted 1 s, and a 600-period run lost one period's records for good.
+    depth: int = 1000
     # Liveliness lease [s] the writer promises (None: infinite). The pump's command reader
     # asks for it, so a dead controller process is noticed within the lease.
     lease_s: float | None = None
@@ -158,7 +163,7 @@ COMMAND_LEASE_S = 0.5
 QOS_COMMAND = Qos(lease_s=COMMAND_LEASE_S)
 QOS_CLOCK = Qos(depth=1)
 # /diagnostics: a late monitor or recorder still gets the last 100 statuses of every node.
-QOS_DIAG = Qos(durability='transient_local')
+QOS_DIAG = Qos(durability='transient_local', depth=100)
 
 
 # ----- topics (relative names: a loop lives in a namespace) -----

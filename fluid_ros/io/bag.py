@@ -148,7 +148,7 @@ def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth:
     return dump_yaml([prof])
 
 
-QOS_DATA = qos_yaml(depth=100)                               # msg_docs/topics.md: data
+QOS_DATA = qos_yaml(depth=1000)                              # msg_docs/topics.md: data
 QOS_DIAG = qos_yaml(durability='transient_local', depth=100)  # /diagnostics
 
 
