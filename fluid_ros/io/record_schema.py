@@ -121,10 +121,10 @@ def parse_record(msg: Any, fields: tuple[str, ...]) -> dict[str, float]:
 
 
 def field_labels(labels: Sequence[str], n_values: int) -> list[str]:
-    """The field names of a record's dimension labels: this layout's, or the older one's.
+    """The field names of an older bag's record, from its dimension labels.
 
-    This layout ends in the ``fields`` dimension (n + 1 labels for n values); the older one
-    had just the n names.
+    The multi-array layout ends in the ``fields`` dimension (n + 1 labels for n values); the
+    oldest one had just the n names.
     """
     names = list(labels)
     if len(names) == n_values + 1 and names[-1] == FIELDS_DIM:
@@ -133,7 +133,7 @@ def field_labels(labels: Sequence[str], n_values: int) -> list[str]:
 
 
 def parse_array(labels: Sequence[str], data: Any, fields: tuple[str, ...]) -> dict[str, float]:
-    """A record's fields by label; NaN (not available) left out. ValueError if malformed."""
+    """An older bag's multi-array record by label; NaN left out. ValueError if malformed."""
     data = [float(x) for x in data]
     names = field_labels(labels, len(data))
     known = [list(fields), *(list(f) for f in OLDER_LAYOUTS.get(fields, ()))]
