@@ -207,10 +207,10 @@ F64, F64A, STR = 'std_msgs/msg/Float64', 'std_msgs/msg/Float64MultiArray', 'std_
 # the records' types: our message package (fluid_ros_interfaces/msg/*.msg); F64A only in
 # bags recorded before it
 INTERFACES = 'fluid_ros_interfaces'
-STEP_MSG, END_MSG, SAMPLE_MSG, DECISION_MSG, ESTIMATE_MSG, PLAN_MSG = (
-    f'{INTERFACES}/msg/{n}' for n in ('PatientStep', 'SessionEnd', 'SensorSample',
-                                      'ControllerDecision', 'ControllerEstimate',
-                                      'ControllerPlan'))
+INTERFACE_TYPES = tuple(f'{INTERFACES}/msg/{n}' for n in (
+    'PatientStep', 'SessionEnd', 'SensorSample', 'ControllerDecision', 'ControllerEstimate',
+    'ControllerPlan'))
+STEP_MSG, END_MSG, SAMPLE_MSG, DECISION_MSG, ESTIMATE_MSG, PLAN_MSG = INTERFACE_TYPES
 TOPICS: tuple[Topic, ...] = (
     Topic(MEASURED_BV, F64, 'mL (measured)', (PATIENT,)),
     Topic(SAMPLE, SAMPLE_MSG, "min, the sensor's unit (msg_docs/topics.md)", (PATIENT,)),

@@ -27,6 +27,7 @@ from typing import Any, Iterator
 
 import yaml
 
+from fluid_ros import graph
 from fluid_ros.run.scenarios import SAFE_LOADER
 
 ROSBAG2_VERSION = 9          # metadata.yaml version written by rosbag2 in Jazzy/Kilted
@@ -39,9 +40,8 @@ class BagError(RuntimeError):
     """A bag cannot be written or read (with a reason a person can act on)."""
 
 
-INTERFACES = 'fluid_ros_interfaces'      # our message package (fluid_ros_interfaces/msg)
 # the checkout's .msg files: what a source tree without a built interface package reads
-CHECKOUT_MSG_DIR = Path(__file__).resolve().parents[2] / INTERFACES / 'msg'
+CHECKOUT_MSG_DIR = Path(__file__).resolve().parents[2] / graph.INTERFACES / 'msg'
 
 
 def _share_dirs() -> list[Path]:
@@ -54,7 +54,7 @@ def _share_dirs() -> list[Path]:
 def _msg_text(full_type: str) -> str:
     pkg, _, name = full_type.partition('/msg/')
     candidates = [d / pkg / 'msg' / f'{name}.msg' for d in _share_dirs()]
-    if pkg == INTERFACES:
+    if pkg == graph.INTERFACES:
         candidates.append(CHECKOUT_MSG_DIR / f'{name}.msg')
     for f in candidates:
         if f.is_file():
@@ -62,17 +62,12 @@ def _msg_text(full_type: str) -> str:
     raise BagError(f'message definition {full_type} not found under {_share_dirs()}')
 
 
-def interface_types() -> list[str]:
-    """Our message types, ``fluid_ros_interfaces/msg/<Name>``, from the checkout's .msg files."""
-    return [f'{INTERFACES}/msg/{f.stem}' for f in sorted(CHECKOUT_MSG_DIR.glob('*.msg'))]
-
-
 @functools.lru_cache(maxsize=None)
 def typestore() -> Any:
     """The ROS 2 Kilted typestore of rosbags, with our messages registered from their .msg text."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.ROS2_KILTED)
-    for t in interface_types():
+    for t in graph.INTERFACE_TYPES:        # their text: the installed package's, or the checkout's
         store.register(get_types_from_msg(_msg_text(t), t))
     return store
 

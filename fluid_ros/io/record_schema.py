@@ -238,5 +238,3 @@ def parse_plan(msg: Any) -> dict[str, Any]:
 
 RECORD_TOPICS = {graph.STEP: STEP_FIELDS, graph.SESSION_END: END_FIELDS,
                  graph.DECISION: DECISION_FIELDS}
-# every topic whose message is one of our records: relative topic → its fields
-RECORD_FIELDS = {**RECORD_TOPICS, graph.ESTIMATE: ESTIMATE_FIELDS, graph.SAMPLE: SAMPLE_FIELDS}

@@ -50,7 +50,7 @@ Accounting (``pump.accounting.VolumeAccount``): lockstep — per control period 
 (a second rate in the same period replaces the first); paced — the delivered rate
 integrated over sim time; serial — the device's own dispensed volume. Which command runs
 when (it waits for its period's clock, or for the activation) is
-``sim_clock.HeldCommands``'.
+``sim_clock.HeldCommands``.
 
 Process: ``ros2 run fluid_ros pump`` runs the pump with its supervisor (:func:`main`): two
 nodes, one process, the only one that may drive the pump's lifecycle.
