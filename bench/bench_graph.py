@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
 
 from fluid_ros import blas, graph
-from fluid_ros.graph import launcher
+from fluid_ros.graph import spawn
 from fluid_ros.io import records
 from fluid_ros.run import scenarios, sim
 
@@ -53,7 +53,7 @@ def lockstep_once(tmp: Path, spawn: str) -> tuple[float, float, dict[str, float]
     r = fluid_ros(['launch', '--scenario', 'paper', '--controllers', 'rhc,pid',
                    '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d),
                    '--spawn', spawn],
-                  dict(launcher.ros_env(d), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
+                  dict(spawn.ros_env(d), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
     whole = time.perf_counter() - t0
     if r.returncode != 0:
         raise SystemExit(f'launch failed:\n{r.stdout}\n{r.stderr}')
@@ -111,7 +111,7 @@ def paced_latency(tmp: Path, rate: float, minutes: float, live: bool = False,
 
     from fluid_ros.nodes import common as c
     d = graph.random_domain_id()
-    env = launcher.ros_env(d)
+    env = spawn.ros_env(d)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # benchmarks never leave loopback
     meas, cmd = [], []
     with ros_context(d, 'bench_probe') as (node, ex):
@@ -181,9 +181,9 @@ def lockstep_table(tmp: Path, reps: int) -> None:
     """Both loops, lockstep: in-process, then the graph with each spawn mode, interleaved."""
     params = scenarios.load('paper')
     inproc = [in_process_s(params) for _ in range(reps)]
-    runs: dict[str, list] = {m: [] for m in launcher.SPAWN_MODES}
+    runs: dict[str, list] = {m: [] for m in spawn.SPAWN_MODES}
     for _ in range(reps):
-        for mode in launcher.SPAWN_MODES:
+        for mode in spawn.SPAWN_MODES:
             runs[mode].append(lockstep_once(tmp, mode))
     print(f'60-minute paper scenario, RHC and PID loops, lockstep, {reps} reps interleaved '
           f'(load average {" ".join(f"{x:.2f}" for x in os.getloadavg())})')

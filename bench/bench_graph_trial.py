@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from fluid_ros import graph
-from fluid_ros.graph import launcher
+from fluid_ros.graph import spawn
 
 
 def trial(n: int, through_graph: bool) -> tuple[float, list[float]]:
@@ -35,7 +35,7 @@ def trial(n: int, through_graph: bool) -> tuple[float, list[float]]:
         if through_graph:
             dom = graph.random_domain_id()
             args += ['--through-graph', '--domain-id', str(dom)]
-            env = dict(launcher.ros_env(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+            env = dict(spawn.ros_env(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
         else:
             args += ['--jobs', '2']
         t0 = time.monotonic()

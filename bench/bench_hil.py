@@ -140,7 +140,7 @@ def fault_detection(kind: str, phase: float) -> float:
 
 def session_end(i: int) -> tuple[float, float]:
     """One hil-smoke launch: (session end -> STP [s, wall], dispensed - summary [mL])."""
-    from fluid_ros.graph import domains, launcher
+    from fluid_ros.graph import domains, spawn
     from fluid_ros.io import bag
     scale = 30.0
     with tempfile.TemporaryDirectory() as td, domains.reserve(1, 101) as dom:
@@ -148,7 +148,7 @@ def session_end(i: int) -> tuple[float, float]:
         emu = Ne1000Emulator(clock=lambda: t0 + (time.monotonic() - t0) * scale,
                              log_path=Path(td) / 'standin.jsonl')
         s = PtyStandin(emu, Path(td) / 'pump0')
-        env = launcher.ros_env(dom.domain_id, dict(os.environ))
+        env = spawn.ros_env(dom.domain_id, dict(os.environ))
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         try:
             r = subprocess.run([sys.executable, '-m', 'fluid_ros.cli', 'launch', '--scenario',

@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
 
 from fluid_ros import blas, graph
-from fluid_ros.graph import domains, launcher
+from fluid_ros.graph import domains, spawn
 from fluid_ros.io import bag, run_bag
 from fluid_ros.run import scenarios, schema, sim
 
@@ -42,7 +42,7 @@ def one_rate(tmp: Path, rate: float, seconds: float) -> tuple[int, int, float]:
 
     from fluid_ros.nodes import common as c
     d = graph.random_domain_id()
-    env = launcher.ros_env(d)
+    env = spawn.ros_env(d)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'    # benchmarks never leave loopback
     out = tmp / f'rec{int(rate)}_{d}'
     rec = subprocess.Popen([sys.executable, '-m', 'fluid_ros.nodes', 'recorder', '--ros-args',
@@ -81,13 +81,13 @@ def kill_loss(tmp: Path, phase: float, rate: float = 120.0) -> float:
     out = tmp / 'bag'
     procs = []
     with domains.reserve(10, graph.DOMAIN_ID_RANGE[1]) as dom:
-        env = launcher.ros_env(dom.domain_id)
+        env = spawn.ros_env(dom.domain_id)
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         rec_args = ('-p', f'recorder.output_dir:={out}',
                     '-p', f'recorder.flush_period_s:={FLUSH_S}')
         for exe, extra in [('recorder', rec_args)] + [
                 (e, ()) for _, e in graph.loop_processes('rhc', record=False)]:
-            procs.append(subprocess.Popen(launcher.node_command(exe, '/t', params, extra),
+            procs.append(subprocess.Popen(spawn.node_command(exe, '/t', params, extra),
                                           env=env, stdout=subprocess.DEVNULL,
                                           stderr=subprocess.STDOUT, start_new_session=True))
         try:

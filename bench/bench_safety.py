@@ -27,7 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # rosutil
 
 from fluid_ros import blas, graph
-from fluid_ros.graph import domains, launcher
+from fluid_ros.graph import domains, spawn
 from fluid_ros.run import scenarios, schema
 
 
@@ -55,11 +55,11 @@ def trial(rate: float, phase_s: float) -> float | None:
         tmp = Path(d)
         params = _params(tmp, rate)
         domain = reserved.domain_id
-        env = launcher.ros_env(domain)
+        env = spawn.ros_env(domain)
         procs = {}
         for _, exe in graph.loop_processes('rhc', record=False):
             log = open(tmp / f'{exe}.log', 'w')
-            procs[exe] = subprocess.Popen(launcher.node_command(exe, '/t', params), env=env,
+            procs[exe] = subprocess.Popen(spawn.node_command(exe, '/t', params), env=env,
                                           stdout=log, stderr=subprocess.STDOUT,
                                           start_new_session=True)
         try:

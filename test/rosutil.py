@@ -13,7 +13,7 @@ from typing import Any, Callable, Iterator
 from rclpy.executors import SingleThreadedExecutor
 
 from fluid_ros import graph
-from fluid_ros.graph import domains, launcher
+from fluid_ros.graph import domains, spawn
 from fluid_ros.run import scenarios, schema
 
 # The domains this run reserved (fluid_ros/graph/domains.py), oldest first: conftest's
@@ -42,7 +42,7 @@ def release_since(mark: int) -> None:
 
 
 def env_for(domain: int) -> dict[str, str]:
-    env = launcher.ros_env(domain, dict(os.environ))
+    env = spawn.ros_env(domain, dict(os.environ))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     return env
 
@@ -63,7 +63,7 @@ class Nodes:
 
     def start(self, exe: str, params: Path, ns: str = '/t', extra: tuple[str, ...] = ()):
         log = open(self.tmp / f'{exe}.log', 'w')
-        p = subprocess.Popen(launcher.node_command(exe, ns, params, extra), env=self.env,
+        p = subprocess.Popen(spawn.node_command(exe, ns, params, extra), env=self.env,
                              stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         self.procs[exe] = p
         return p

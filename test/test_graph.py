@@ -385,8 +385,8 @@ def test_a_controller_starts_only_once_its_writers_have_matched_the_recorder(tmp
 def test_invalid_parameter_files_give_a_clear_error(tmp_path, body, match, exe):
     f = tmp_path / 'bad.yaml'
     f.write_text(body)
-    from fluid_ros.graph import launcher
-    r = subprocess.run(launcher.node_command(exe, '/t', f), env=env_for(fresh_domain()),
+    from fluid_ros.graph import spawn
+    r = subprocess.run(spawn.node_command(exe, '/t', f), env=env_for(fresh_domain()),
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert match in r.stderr and 'Traceback' not in r.stderr
@@ -620,8 +620,8 @@ def test_a_hung_rclpy_shutdown_ends_the_node_with_its_stacks(exit_code, ends_by)
 
 
 def test_the_launcher_warns_of_a_hung_teardown_and_fails_a_failed_node(tmp_path):
-    """``launcher.failures`` / ``warnings`` read the exit status of each node process."""
-    from fluid_ros.graph import launcher
+    """``outcome.failures`` / ``warnings`` read the exit status of each node process."""
+    from fluid_ros.graph import launcher, outcome
 
     class Done:
         def __init__(self, rc):
@@ -634,5 +634,5 @@ def test_the_launcher_warns_of_a_hung_teardown_and_fails_a_failed_node(tmp_path)
                                                 tmp_path / 'a.log'),
                                   launcher.Proc('rhc/pump', Done(1), tmp_path / 'b.log'),
                                   launcher.Proc('rhc/patient', Done(0), tmp_path / 'c.log')])
-    assert [f.split(':')[0] for f in launcher.failures(g)] == ['rhc/pump']
-    assert [w.split(':')[0] for w in launcher.warnings(g)] == ['rhc/recorder']
+    assert [f.split(':')[0] for f in outcome.failures(g)] == ['rhc/pump']
+    assert [w.split(':')[0] for w in outcome.warnings(g)] == ['rhc/recorder']

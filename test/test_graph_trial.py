@@ -128,7 +128,7 @@ def test_a_pump_alarm_in_a_later_session_is_recorded_in_session_time(tmp_path):
     r = fluid_ros_cli(['trial', '--through-graph', '--cohort', 'mismatch', '--patients', '2',
                        '--controllers', 'pid', '--set', 'pump.fault_times_min=[5.0]',
                        '--out', str(tmp_path), '--domain-id', str(d)], env_for(d))
-    # the supervisor's fault fails the run (graph/launcher.failures); both sessions ran
+    # the supervisor's fault fails the run (graph/outcome.failures); both sessions ran
     assert r.returncode == 1 and 'pid/pump: exit status 3' in r.stderr, r.stderr[-3000:]
     for n in range(2):
         rec = records.from_bag(tmp_path / 'graph' / 'pid' / 'sessions' / f'session-{n:05d}')

@@ -141,7 +141,7 @@ def launcher_nodes(tmp_path: Path, params_file: str, controllers: tuple[str, ...
     """What fluid-ros launch spawns (its spawner replaced by one that keeps the lines)."""
     cmds: list[list[str]] = []
     g = launcher.Graph(tmp_path)
-    launcher._start_nodes(g, lambda g, name, cmd, log, env: cmds.append(cmd),
+    launcher._start_nodes(g, lambda name, cmd, log, env, external: cmds.append(cmd),
                           {'': Path(params_file)}, controllers, tmp_path, {}, True, live)
     return [parse_ros_args(c) for c in cmds]
 

@@ -242,7 +242,7 @@ def test_no_node_module_imports_dask_or_foxglove(module):
 
 
 def test_the_fork_servers_preload_imports_neither():
-    """What ``launcher.start_fork_server`` imports with --live: every node module + preload."""
+    """What ``spawn.start_fork_server`` imports with --live: every node module + preload."""
     from fluid_ros import graph
     assert heavy_after_import(*NODE_MODULES, *graph.PRELOAD_MODULES) == []
 

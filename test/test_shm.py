@@ -70,7 +70,7 @@ def test_a_killed_participants_segment_is_reclaimed_a_live_ones_is_not():
 @pytest.mark.ros
 @pytest.mark.skipif(not os.path.isdir(shm.SHM_DIR), reason='no /dev/shm')
 def test_the_launcher_reclaims_what_a_node_it_had_to_kill_left_and_says_so(tmp_path):
-    from fluid_ros.graph import launcher
+    from fluid_ros.graph import launcher, outcome
     d = fresh_domain()
     g = launcher.Graph(tmp_path)                  # its snapshot: before the node starts
     # a node that ignores SIGINT, SIGTERM (and SIGUSR1, the launcher's "your stacks,
@@ -88,5 +88,5 @@ def test_the_launcher_reclaims_what_a_node_it_had_to_kill_left_and_says_so(tmp_p
     launcher.stop(g, grace_s=0.5)
     assert node.returncode == -signal.SIGKILL
     assert set(g.reclaimed) == theirs and not theirs & shm.segments()
-    [w] = [w for w in launcher.warnings(g) if 'shared-memory' in w]
+    [w] = [w for w in outcome.warnings(g) if 'shared-memory' in w]
     assert all(name in w for name in theirs), w

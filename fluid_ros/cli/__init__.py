@@ -46,15 +46,15 @@ def _launch_head_start(argv: Sequence[str]) -> None:
     Every loop's nodes come from the same modules whichever the controllers; the live view
     only with ``--live``. Anything else here is decided later, by ``launch`` itself.
     """
-    from fluid_ros.graph import launcher
+    from fluid_ros.graph import spawn
     given = {a.partition('=')[0] for a in argv}
-    if {'--spawn', '-h', '--help'} & given or launcher.DEFAULT_SPAWN != 'fork':
+    if {'--spawn', '-h', '--help'} & given or spawn.DEFAULT_SPAWN != 'fork':
         return                              # left to the parsed arguments
     try:
-        env = launcher.ros_env()
+        env = spawn.ros_env()
     except ParameterError:
         return                              # e.g. a bad ROS_DOMAIN_ID: launch reports it
-    launcher.start_fork_server(launcher.executables(('rhc', 'pid'), live='--live' in argv), env)
+    spawn.start_fork_server(spawn.executables(('rhc', 'pid'), live='--live' in argv), env)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

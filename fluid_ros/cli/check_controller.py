@@ -10,7 +10,7 @@ from typing import Any
 from fluid_ros import graph
 from fluid_ros.cli import common
 from fluid_ros.errors import ParameterError
-from fluid_ros.graph import launcher
+from fluid_ros.graph import launcher, outcome, spawn
 from fluid_ros.io import conformance
 
 HELP = 'run the conformance battery against a controller and print a pass/fail table'
@@ -61,15 +61,16 @@ def _session(name: str, cmd: list[str] | None, session: str, params: dict[str, A
         params = {**params, 'graph.sessions_file': str((out / 'sessions.jsonl').resolve())}
         bags = {f'{session} {k + 1}': launcher.bag_dir(out, name, multi=True)
                 / sessions.bag_name(k) for k in range(2)}
-    g = launcher.start(params, [name], out, env, spawn='exec',
-                       external={name: cmd} if cmd is not None else None)
-    try:
-        launcher.wait_for_patients(g, launcher.session_timeout_s(params))
-        launcher.wait_for_bags(g)
-    finally:
-        launcher.stop(g)
+    from fluid_ros.nodes.monitor import Monitor
+    with Monitor([name], env) as monitor:
+        g = launcher.start(params, [name], out, env, spawn='exec',
+                           external={name: cmd} if cmd is not None else None)
+        try:
+            launcher.wait_for_loops(g, params, monitor)
+        finally:
+            launcher.stop(g)
     node = graph.controller_node(name)
-    exits = [f for f in launcher.failures(g) if f.startswith(f'{name}/{node}:')]
+    exits = [f for f in outcome.failures(g) if f.startswith(f'{name}/{node}:')]
     verdicts = []
     for label, path in bags.items():
         try:
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     """
     ctrls = _controllers(args.controller)
     root = common.out_dir(args.out)
-    env = launcher.ros_env(args.domain_id)
+    env = spawn.ros_env(args.domain_id)
     results: dict[str, list[conformance.Verdict]] = {}
     for name, cmd in ctrls.items():
         results[name] = []

@@ -1,6 +1,8 @@
 """``fluid-ros launch``: the ROS 2 node graph, one loop per controller, then its summary.
 
-The launcher itself stays rclpy-free (``graph.launcher``): nodes are separate processes.
+Nodes are separate processes (``graph.launcher``, rclpy-free); this process follows them
+on the ROS graph through its monitor (``nodes/monitor.py``) and each loop's state machine
+(``graph.startup``).
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ from typing import Any
 from fluid_ros import graph
 from fluid_ros.cli import common
 from fluid_ros.errors import ParameterError
-from fluid_ros.graph import launcher
+from fluid_ros.graph import launcher, outcome, spawn
+from fluid_ros.graph.progress import Progress
+from fluid_ros.graph.startup import State
 from fluid_ros.run import factory, schema
 
 HELP = 'the ROS 2 node graph, one loop per controller'
@@ -41,10 +45,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--pump', choices=spec['pump.backend'].choices, default=None,
                    help="pump backend (default: the scenario's pump.backend)")
     p.add_argument('--port', default=None, help='serial device for --pump serial')
-    p.add_argument('--spawn', choices=launcher.SPAWN_MODES, default=launcher.DEFAULT_SPAWN,
+    p.add_argument('--spawn', choices=spawn.SPAWN_MODES, default=spawn.DEFAULT_SPAWN,
                    help='node start-up: fork them from one fork server that imported the '
                    'node modules once, or exec a fresh interpreter each (default '
-                   f'{launcher.DEFAULT_SPAWN})')
+                   f'{spawn.DEFAULT_SPAWN})')
     p.add_argument('--live', action='store_true',
                    help='serve the running graph to Foxglove (WebSocket; msg_docs/live.md)')
     p.add_argument('--live-port', type=int, default=8765, help='--live: TCP port (8765)')
@@ -90,39 +94,42 @@ def _params(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
 
 
 def _run_graph(args: argparse.Namespace, params: dict[str, Any], names: list[str],
-               out: Path) -> tuple[launcher.Graph, float, bool]:
-    """Start the graph and wait for every loop's session: (graph, wall [s], finished).
+               out: Path) -> tuple[launcher.Graph, float, list[str]]:
+    """Start the graph and follow every loop's machine: (graph, wall [s], failed loops).
 
-    On return every bag is closed (or the session did not finish); the nodes of loops that
-    finished are still being stopped, in the background, while the caller reads the bags.
+    On return every bag is closed; the nodes of loops that finished may still be stopping,
+    in the background, while the caller reads the bags.
     """
-    env = launcher.ros_env(args.domain_id)
+    env = spawn.ros_env(args.domain_id)
     # the fork server's imports run in its own process while the pre-flight runs here
-    spawner = launcher.Spawner(args.spawn, launcher.executables(names, live=args.live), env)
+    spawner = spawn.Spawner(args.spawn, spawn.executables(names, live=args.live), env)
     for c in names:      # pre-flight: a controller that cannot be built fails here, not in a node
         if c not in args.external:
             factory.controller(c, {**params, **args.loop_params.get(c, {})})
     print(f"launching {', '.join(names)} ({params['graph.mode']}) on ROS_DOMAIN_ID="
           f"{env['ROS_DOMAIN_ID']}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     live = (args.live_host, args.live_port) if args.live else None
-    g = launcher.start(params, names, out, env, live=live, spawn=spawner,
-                       external=args.external, loop_params=args.loop_params)
-    if live is not None:
-        print(f'live view: ws://{live[0]}:{live[1]} (Foxglove: Open connection → Foxglove '
-              'WebSocket; layout foxglove/fluid_ros.json)')
-    t0 = time.monotonic()
-    from fluid_ros.io import report
-    report.preload_in_background()          # the figure's import, while the graph runs
-    try:
-        finished = launcher.wait_for_patients(g, launcher.session_timeout_s(params),
-                                              launcher.Progress(g, params))
-        if finished:
-            launcher.wait_for_bags(g)
-    except KeyboardInterrupt:
-        finished = False
-    if not finished:
-        launcher.stop(g)            # an unfinished loop's bag is closed by stopping its recorder
-    return g, time.monotonic() - t0, finished
+    from fluid_ros.nodes.monitor import Monitor
+    with Monitor(names, env) as monitor:      # on the graph before its first node
+        g = launcher.start(params, names, out, env, live=live, spawn=spawner,
+                           external=args.external, loop_params=args.loop_params)
+        if live is not None:
+            print(f'live view: ws://{live[0]}:{live[1]} (Foxglove: Open connection → '
+                  'Foxglove WebSocket; layout foxglove/fluid_ros.json)')
+        t0 = time.monotonic()
+        from fluid_ros.io import report
+        report.preload_in_background()          # the figure's import, while the graph runs
+        try:
+            machines = launcher.wait_for_loops(g, params, monitor,
+                                               Progress(g.loops(), params))
+            failed = [f'{m.loop}: the loop failed in its start-up or run: '
+                      + '; '.join(m.reasons or ["see its nodes' logs"])
+                      for m in machines.values() if m.state is not State.DONE]
+        except KeyboardInterrupt:
+            failed = ['interrupted: the session did not finish']
+        if failed:
+            launcher.stop(g)      # an unfinished loop's bag is closed by stopping its recorder
+    return g, time.monotonic() - t0, failed
 
 
 def _summarise(params: dict[str, Any], names: list[str], out: Path, wall: float,
@@ -156,15 +163,15 @@ def run(args: argparse.Namespace) -> int:
     """Run the node graph (one loop per controller), wait for the session, summarise."""
     params, names = _params(args)
     out = common.out_dir(args.out)
-    g, wall, finished = _run_graph(args, params, names, out)
+    g, wall, failed = _run_graph(args, params, names, out)
     bad: list[str] = []
     try:
         summary = _summarise(params, names, out, wall, bad)    # while the nodes tear down
     finally:
         launcher.stop(g)
-    for w in launcher.warnings(g):
+    for w in outcome.warnings(g):
         print(f'fluid-ros launch: WARNING {w}', file=sys.stderr)
-    bad[:0] = launcher.failures(g) + ([] if finished else ['session did not finish'])
+    bad[:0] = outcome.failures(g) + failed
     if summary['controllers']:
         common.print_summary(summary)
     print(f'wall time {wall:.2f} s; wrote {out}/summary.json, trajectory.csv, figure.png; '

@@ -6,7 +6,7 @@ import argparse
 import os
 
 from fluid_ros.cli.common import bag_dirs, domain_id
-from fluid_ros.graph import launcher
+from fluid_ros.graph import spawn
 
 HELP = 'republish a bag with /clock'
 
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
     """Republish a bag with its timing and /clock (loopback, like ros2 bag play)."""
     from fluid_ros.nodes import replay
     bag = bag_dirs([args.bag])[0]
-    env = launcher.ros_env(args.domain_id)
+    env = spawn.ros_env(args.domain_id)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
                                            'FASTDDS_DEFAULT_PROFILES_FILE')})
     ros_args = ['fluid-ros-replay', '--ros-args', '-p', f'replay.bag:={bag}',

@@ -6,7 +6,7 @@ import argparse
 import os
 
 from fluid_ros.cli.common import domain_id
-from fluid_ros.graph import launcher
+from fluid_ros.graph import spawn
 
 HELP = "request a new target BV from a loop's controller and print its answer"
 
@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     named by graph.target_source), 2 on bad arguments.
     """
     from fluid_ros.nodes import clinician
-    env = launcher.ros_env(args.domain_id)
+    env = spawn.ros_env(args.domain_id)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
                                            'FASTDDS_DEFAULT_PROFILES_FILE')})
     ros_args = ['fluid-ros-target', '--ros-args', '-r', f"__ns:=/{args.loop.strip('/')}"]

@@ -162,9 +162,9 @@ def _run_through_graph(co: cohort.Cohort, args: argparse.Namespace, names: list[
     """The patients as sessions of the node graph (io/graph_trial.py); failures to stderr."""
     from tqdm import tqdm
 
-    from fluid_ros.graph import launcher
+    from fluid_ros.graph import spawn
     from fluid_ros.io import graph_trial
-    env = launcher.ros_env(args.domain_id)
+    env = spawn.ros_env(args.domain_id)
     print(f"through the graph: {', '.join(names)} (lockstep) on ROS_DOMAIN_ID="
           f"{env['ROS_DOMAIN_ID']}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}",
           file=sys.stderr)

@@ -21,7 +21,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
-from fluid_ros.graph import launcher
+from fluid_ros.graph import launcher, outcome
 from fluid_ros.run import sessions, trial
 from fluid_ros.run.cohort import Cohort
 
@@ -154,4 +154,4 @@ def run(co: Cohort, patients: Sequence[int], loops: Sequence[str], seed: int, ou
     finally:
         journal.close()
         launcher.stop(g)
-    return launcher.failures(g) + stalled
+    return outcome.failures(g) + stalled

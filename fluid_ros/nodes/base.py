@@ -167,7 +167,7 @@ class FluidNode(Guarded, Node):
         self._publish_status(level, message, {**values, 'events': self._events})
         self._worst, self._events = None, 0
         standing = (level, message.split(':')[0])
-        if standing != self._standing:     # stdout: the launcher's progress line (launcher.py)
+        if standing != self._standing:     # the node's log: a change of its standing
             self._standing = standing
             print(f'health {self.get_name()} {int(level[0])} {message}', flush=True)
 

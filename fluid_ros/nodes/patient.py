@@ -262,9 +262,6 @@ class PatientNode(FluidNode):
         self._given_at_k = self.given_ml
         self.pub_step.publish(PatientStep(**record_schema.step_record(
             t, self._true_k, self._z, rate, self.body.bleed.rate_ml_min(t), self._outputs)))
-        # one line per period on stdout (the launcher's live progress, launcher.Progress)
-        print(f'progress t_min={t:.6g} true_bv_ml={self._true_k:.6g} '
-              f'measured_bv_ml={self._z:.6g} dose_ml_min={rate:.6g}', flush=True)
 
     def advance(self, rate: float, dt_min: float) -> None:
         self.body.advance(rate, dt_min)

@@ -3,7 +3,7 @@
 rclpy loads a type's support library at the first publisher, subscription or service of
 that type in a process, and the very first load also imports ``rosidl_generator_py``
 (about 45 ms on a 2-core machine). The fork server of ``fluid-ros launch``
-(``graph.launcher.Spawner``) imports this module before it forks, so every node finds them
+(``graph.spawn.Spawner``) imports this module before it forks, so every node finds them
 loaded. Only shared libraries load here: no rclpy context, no DDS participant, no thread.
 """
 

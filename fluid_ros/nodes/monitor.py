@@ -1,0 +1,136 @@
+"""``monitor``: the launcher's eyes on the ROS graph: each loop's health and progress.
+
+``fluid-ros launch`` runs one in its own process (a thread, its own rclpy context): it
+reads /diagnostics and each loop's ``patient/step`` and ``patient/session_end`` and turns
+them into :class:`graph.startup.Report` items that the launcher's loop machines and its
+progress line consume (graph/launcher.py). It only reads: no publisher, no /rosout, no
+parameter services, nothing a loop's readiness chain or its recorder would count as a peer
+writer. What it decides is the launcher's to act on, never a dose.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import threading
+from typing import Mapping, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from fluid_ros import graph
+from fluid_ros.graph.startup import Event, Report
+from fluid_ros.nodes import common as c
+from fluid_ros.nodes import type_supports  # noqa: F401 - before DDS threads (nodes/process.py)
+from fluid_ros_interfaces.msg import PatientStep, SessionEnd
+
+# The step records: best effort, so the monitor never holds a writer's history back.
+QOS_STEPS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+# The pump's words for its safe state (nodes/pump.py), at WARN or ERROR.
+SAFE_STATE_WORDS = ('safe state', 'pump stopped')
+ROS_ENV = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION',
+           'FASTDDS_DEFAULT_PROFILES_FILE', 'ROS_STATIC_PEERS')
+
+
+def classify(node: str, level: int, message: str) -> Event | None:
+    """The loop event a node's status means, if any (the supervisor's, the pump's)."""
+    if node == graph.SUPERVISOR and level == 0 and message == 'pump active':
+        return Event.PUMP_ACTIVE
+    if node == graph.PUMP and level >= 1 and any(w in message for w in SAFE_STATE_WORDS):
+        return Event.SAFE_STATE
+    return None
+
+
+class MonitorNode(Node):
+    """/diagnostics and each loop's records → :class:`Report` items on ``reports``."""
+
+    def __init__(self, loops: Sequence[str], context: rclpy.context.Context) -> None:
+        super().__init__('launch_monitor', context=context, enable_rosout=False,
+                         start_parameter_services=False)
+        self.loops = frozenset(loops)
+        self.reports: queue.SimpleQueue[Report] = queue.SimpleQueue()
+        self.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self.on_diagnostics,
+                                 c.QOS_DIAG)
+        for loop in loops:
+            self.create_subscription(PatientStep, f'/{loop}/{graph.STEP}',
+                                     lambda m, lp=loop: self.on_step(lp, m), QOS_STEPS)
+            self.create_subscription(SessionEnd, f'/{loop}/{graph.SESSION_END}',
+                                     lambda m, lp=loop: self.on_end(lp, m), c.QOS_DATA)
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            loop, _, rest = st.name.partition('/')
+            node = rest.split(':', 1)[0]
+            if loop not in self.loops:
+                continue
+            level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+            self.reports.put(Report(loop, classify(node, level, st.message), node, level,
+                                    st.message))
+
+    def on_step(self, loop: str, msg: PatientStep) -> None:
+        self.reports.put(Report(loop, Event.STEP, graph.PATIENT, 0, '', {
+            't_min': msg.t_min, 'true_bv_ml': msg.true_bv_ml,
+            'measured_bv_ml': msg.measured_bv_ml, 'dose_ml_min': msg.delivered_ml_min}))
+
+    def on_end(self, loop: str, msg: SessionEnd) -> None:
+        self.reports.put(Report(loop, Event.SESSION_END, graph.PATIENT, 0,
+                                f'exit code {msg.exit_code}', {'t_min': msg.t_min}))
+
+
+class Monitor:
+    """A :class:`MonitorNode` spinning in a thread of the launcher, on the nodes' domain.
+
+    Parameters
+    ----------
+    loops : sequence of str
+        The loops (namespaces) to follow.
+    env : mapping
+        The nodes' environment (``graph.spawn.ros_env``): its domain, discovery range and
+        RMW are this process's too, so the monitor joins the same graph, on loopback only.
+    """
+
+    def __init__(self, loops: Sequence[str], env: Mapping[str, str]) -> None:
+        os.environ.update({k: env[k] for k in ROS_ENV if k in env})
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context, domain_id=int(env['ROS_DOMAIN_ID']),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = MonitorNode(loops, self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='launch monitor', daemon=True)
+        self._thread.start()
+
+    def __enter__(self) -> Monitor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except (ExternalShutdownException, rclpy.executors.ShutdownException):
+            pass
+
+    def reports(self) -> list[Report]:
+        """What came in since the last call, in order."""
+        out = []
+        while True:
+            try:
+                out.append(self.node.reports.get_nowait())
+            except queue.Empty:
+                return out
+
+    def close(self) -> None:
+        """Stop spinning; destroy the node and its DDS participant."""
+        self._executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        if self._context.ok():
+            self._context.shutdown()
+        self._thread.join(timeout=2.0)
