@@ -15,9 +15,10 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / 'fluid_ros'
 # lowest first (msg_docs/architecture.md); a module may import its own layer and lower ones
-LAYERS = ('errors', 'blas', 'patient', 'ocp', 'control', 'pump', 'run', 'graph', 'io',
-          'nodes', 'cli')
-RANK = {'errors': 0, 'blas': 0, **{name: i for i, name in enumerate(LAYERS) if i >= 2}}
+LAYERS = ('errors', 'blas', 'state_machine', 'patient', 'ocp', 'control', 'pump', 'run',
+          'graph', 'io', 'nodes', 'cli')
+RANK = {'errors': 0, 'blas': 0, 'state_machine': 0,
+        **{name: i - 2 for i, name in enumerate(LAYERS) if i >= 3}}
 ROS = ('rclpy', 'std_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'rcl_interfaces',
        'lifecycle_msgs', 'builtin_interfaces', 'rmw')
 

@@ -18,6 +18,8 @@ import enum
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from fluid_ros.state_machine import StateMachine
+
 
 class State(enum.Enum):
     """Where a loop is, from its processes' start to the end of its recording."""
@@ -94,7 +96,6 @@ TRANSITIONS: dict[tuple[State, Event], State] = {
     (S.DRAINING, E.DEADLINE): S.FAILING,       # the stop itself hung
     (S.FAILING, E.DEADLINE): S.FAILED,
 }
-TERMINAL = frozenset({S.DONE, S.FAILED})
 FAILURES = frozenset({E.NODE_FAILED, E.CONTROLLER_FAILED, E.DEADLINE, E.ABORT})
 
 # Why a deadline failed a loop, by the state it passed in.
@@ -152,9 +153,8 @@ class Deadlines:
                 S.FAILING: self.stopping_s}.get(state)
 
 
-@dataclass
 class LoopMachine:
-    """One loop's state, driven by :meth:`handle` and :meth:`poll`.
+    """One loop's state (:data:`TRANSITIONS`), driven by :meth:`handle` and :meth:`poll`.
 
     Parameters
     ----------
@@ -166,46 +166,45 @@ class LoopMachine:
         When the loop's processes were started [s, the caller's monotonic clock].
     """
 
-    loop: str
-    deadlines: Deadlines
-    now: float
-    state: State = State.STARTING
-    reasons: list[str] = field(default_factory=list)      # why it failed, in order
-    history: list[tuple[State, Event, State]] = field(default_factory=list)
-    steps: int = 0
+    def __init__(self, loop: str, deadlines: Deadlines, now: float) -> None:
+        self.loop, self.deadlines, self.entered_at = loop, deadlines, now
+        self.fsm: StateMachine[State, Event] = StateMachine(TRANSITIONS, State.STARTING)
+        self.reasons: list[str] = []       # why it failed, in order
+        self.steps = 0
 
-    def __post_init__(self) -> None:
-        self.entered_at = self.now
+    @property
+    def state(self) -> State:
+        """The current state."""
+        return self.fsm.state
+
+    @property
+    def history(self) -> list[tuple[State, Event, State]]:
+        """Every event handled: (state, event, state after), unlisted pairs included."""
+        return self.fsm.history
 
     @property
     def done(self) -> bool:
-        """Whether the machine is in a terminal state."""
-        return self.state in TERMINAL
+        """Whether the machine is in a terminal state (DONE or FAILED)."""
+        return self.fsm.terminal
 
     def handle(self, event: Event, now: float, why: str = '') -> State | None:
         """Apply ``event`` at ``now``; the state entered, or None if nothing changed.
 
         ``why``: for a failure (:data:`FAILURES`) that the table applies, the reason kept
-        (a node's exit status and its last error, say; a deadline's is its state's). A
-        self-transition (a step while running) re-arms the
-        deadline and returns None.
+        (a node's exit status and its errors, say; a deadline's is its state's). A
+        self-transition (a step while running) re-arms the deadline and returns None.
         """
-        nxt = TRANSITIONS.get((self.state, event))
-        self.history.append((self.state, event, self.state if nxt is None else nxt))
+        before = self.state
+        nxt = self.fsm.fire(event)
         if nxt is None:
             return None
-        if event is Event.STEP:
-            self.steps += 1
+        self.steps += event is Event.STEP
         if event in FAILURES:
-            why = why or (DEADLINE_REASONS[self.state] if event is Event.DEADLINE
-                          else event.value)
+            why = why or (DEADLINE_REASONS[before] if event is Event.DEADLINE else event.value)
             if why:
                 self.reasons.append(why)
         self.entered_at = now
-        if nxt is self.state:
-            return None
-        self.state = nxt
-        return nxt
+        return None if nxt is before else nxt
 
     def poll(self, now: float) -> State | None:
         """Fire the deadline if it passed: the state entered, or None."""

@@ -23,6 +23,7 @@ from rclpy.task import Future
 from fluid_ros import graph
 from fluid_ros.nodes import common as c
 from fluid_ros.nodes.base import FluidNode
+from fluid_ros.pump.supervision import Outcome, Supervision
 
 
 class SupervisedPump(Protocol):
@@ -37,60 +38,60 @@ class SupervisedPump(Protocol):
     def trigger_activate(self) -> TransitionCallbackReturn: ...
 
 
-RETRY_S = 1.0
+class PumpLifecycle:
+    """A LifecycleNode pump as ``pump.supervision.Lifecycle`` sees it."""
+
+    def __init__(self, pump: SupervisedPump) -> None:
+        self.pump = pump
+
+    @property
+    def stopped(self) -> str | None:
+        return self.pump.stopped
+
+    def is_active(self) -> bool:
+        return self.pump.lifecycle_state() == State.PRIMARY_STATE_ACTIVE
+
+    def left_lifecycle(self) -> bool:
+        return self.pump.lifecycle_state() in (State.PRIMARY_STATE_UNCONFIGURED,
+                                               State.PRIMARY_STATE_FINALIZED)
+
+    def configure(self) -> bool:
+        return self.pump.trigger_configure() == TransitionCallbackReturn.SUCCESS
+
+    def activate(self) -> bool:
+        return self.pump.trigger_activate() == TransitionCallbackReturn.SUCCESS
+
+
 TICK_S = 0.1
+FAILS = (Outcome.CONFIGURE_REFUSED, Outcome.LEFT_LIFECYCLE, Outcome.TIMEOUT)
+QUIET = (Outcome.CONFIGURED, Outcome.ACTIVATE_REFUSED, Outcome.STOPPED)   # logged only
 
 
 class SupervisorNode(FluidNode):
-    """Drives its pump's lifecycle transitions (in-process)."""
+    """Drives its pump's lifecycle transitions (in-process): ``pump.supervision``'s table."""
 
     task = 'pump lifecycle'
 
     def __init__(self, pump: SupervisedPump) -> None:
         super().__init__(graph.SUPERVISOR, ('supervisor', 'scenario', 'graph'))
-        self.pump = pump
+        self.pump = PumpLifecycle(pump)
         self.done, self.exit_code = Future(), 0
-        self.state = 'starting'          # starting → activating → active (→ held / failed)
-        self.faults = 0
-        self.next_try = 0.0
-        self.created = time.monotonic()
+        self.supervision = Supervision(self.params['supervisor.activate_timeout_s'],
+                                       self.params['supervisor.resume_after_fault'],
+                                       time.monotonic())
         self.steady_timer(TICK_S, self.tick)
 
-    def fail(self, why: str) -> None:
-        self.diagnose(c.ERROR, why)
-        self.state = 'failed'
-        self.exit_code = c.EXIT_FAULT
-        if not self.done.done():
-            self.done.set_result(False)
-
     def tick(self) -> None:
-        now = time.monotonic()
-        pump_state = self.pump.lifecycle_state()
-        if self.state == 'starting':
-            self.state = 'configuring'
-            if self.pump.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                self.fail('pump refused to configure (see its log): not starting')
-                return
-            self.state = 'activating'
-        if self.state == 'activating' and now >= self.next_try:
-            if self.pump.stopped is not None:
-                self.state = 'held'
-            elif self.pump.trigger_activate() == TransitionCallbackReturn.SUCCESS:
-                self.state = 'active'
-                self.diagnose(c.OK, 'pump active')
-                return
-            self.next_try = now + RETRY_S
-        if self.state == 'active' and pump_state != State.PRIMARY_STATE_ACTIVE:
-            if pump_state in (State.PRIMARY_STATE_UNCONFIGURED, State.PRIMARY_STATE_FINALIZED):
-                self.fail(f'pump left the lifecycle (state {pump_state}): the loop has no pump')
-                return
-            self.faults += 1
-            self.exit_code = c.EXIT_FAULT           # a fault latched: the run is not clean
-            resume = self.params['supervisor.resume_after_fault'] and self.pump.stopped is None
-            self.diagnose(c.ERROR, f'pump left active (fault {self.faults}); '
-                          + ('re-activating when healthy' if resume else 'holding'))
-            self.state = 'activating' if resume else 'held'
-            self.next_try = now + RETRY_S
-        if self.state in ('configuring', 'activating') and self.faults == 0 and \
-                now - self.created > self.params['supervisor.activate_timeout_s']:
-            self.fail(f"pump not active after {self.params['supervisor.activate_timeout_s']:g} s")
+        happened = self.supervision.tick(self.pump, time.monotonic())
+        if happened is None:
+            return
+        outcome, message = happened
+        if outcome in QUIET:
+            self.get_logger().debug(message)
+        elif outcome is Outcome.ACTIVATED:
+            self.diagnose(c.OK, message)
+        else:
+            self.diagnose(c.ERROR, message)
+            self.exit_code = c.EXIT_FAULT      # a fault latched: the run is not clean
+            if outcome in FAILS and not self.done.done():
+                self.done.set_result(False)
