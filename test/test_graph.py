@@ -463,7 +463,7 @@ def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
     """
     import signal
 
-    from fluid_ros.graph import launcher
+    from fluid_ros.graph import processes
     log = tmp_path / 'stuck.log'
     code = ('import faulthandler, signal, time\n'
             'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
@@ -476,8 +476,8 @@ def test_a_node_that_ignores_sigint_leaves_its_stacks_before_sigterm(tmp_path):
         proc = subprocess.Popen([sys.executable, '-c', code], stdout=fh,
                                 stderr=subprocess.STDOUT)
     assert wait_until(lambda: 'ready' in log.read_text(), 30.0), log.read_text()
-    g = launcher.Graph(tmp_path, [launcher.Proc('rhc/controller', proc, log)])
-    launcher._stop(g, None, grace_s=0.3)
+    g = processes.Graph(tmp_path, [processes.Proc('rhc/controller', proc, log)])
+    processes._stop(g, None, grace_s=0.3)
     assert proc.wait(60.0) == -signal.SIGTERM      # a failure bound only
     assert 'stuck_in_shutdown' in log.read_text()
 
@@ -621,7 +621,7 @@ def test_a_hung_rclpy_shutdown_ends_the_node_with_its_stacks(exit_code, ends_by)
 
 def test_the_launcher_warns_of_a_hung_teardown_and_fails_a_failed_node(tmp_path):
     """``outcome.failures`` / ``warnings`` read the exit status of each node process."""
-    from fluid_ros.graph import launcher, outcome
+    from fluid_ros.graph import outcome, processes
 
     class Done:
         def __init__(self, rc):
@@ -630,9 +630,10 @@ def test_the_launcher_warns_of_a_hung_teardown_and_fails_a_failed_node(tmp_path)
         def poll(self):
             return self.returncode
 
-    g = launcher.Graph(tmp_path, [launcher.Proc('rhc/recorder', Done(-graph.TEARDOWN_HUNG_SIGNAL),
-                                                tmp_path / 'a.log'),
-                                  launcher.Proc('rhc/pump', Done(1), tmp_path / 'b.log'),
-                                  launcher.Proc('rhc/patient', Done(0), tmp_path / 'c.log')])
+    Proc = processes.Proc
+    g = processes.Graph(tmp_path, [Proc('rhc/recorder', Done(-graph.TEARDOWN_HUNG_SIGNAL),
+                                        tmp_path / 'a.log'),
+                                   Proc('rhc/pump', Done(1), tmp_path / 'b.log'),
+                                   Proc('rhc/patient', Done(0), tmp_path / 'c.log')])
     assert [f.split(':')[0] for f in outcome.failures(g)] == ['rhc/pump']
     assert [w.split(':')[0] for w in outcome.warnings(g)] == ['rhc/recorder']

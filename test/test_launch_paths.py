@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from fluid_ros import graph
-from fluid_ros.graph import launcher
+from fluid_ros.graph import launcher, processes
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARE = '/opt/share/fluid_ros'
@@ -140,7 +140,7 @@ def launcher_nodes(tmp_path: Path, params_file: str, controllers: tuple[str, ...
                    live: tuple[str, int] | None) -> list[dict[str, Any]]:
     """What fluid-ros launch spawns (its spawner replaced by one that keeps the lines)."""
     cmds: list[list[str]] = []
-    g = launcher.Graph(tmp_path)
+    g = processes.Graph(tmp_path)
     launcher._start_nodes(g, lambda name, cmd, log, env, external: cmds.append(cmd),
                           {'': Path(params_file)}, controllers, tmp_path, {}, True, live)
     return [parse_ros_args(c) for c in cmds]

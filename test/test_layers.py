@@ -161,6 +161,21 @@ def test_architecture_doc_names_every_layer_and_package():
             assert rel in doc, f'msg_docs/architecture.md does not list {rel}'
 
 
+MODULE_LINES = 300
+
+
+def test_long_modules_say_why():
+    """A module over 300 lines says why in one line; a shorter one carries no stale note."""
+    bad = []
+    for path in modules():
+        src = path.read_text(encoding='utf-8')
+        n = src.count('\n')
+        noted = re.search(r'^# Over 300 lines: \S.{10,}\.$', src, flags=re.M)
+        if (n > MODULE_LINES) != bool(noted):
+            bad.append(f'{dotted(path)}: {n} lines, ' + ('a stale note' if noted else 'no note'))
+    assert not bad, bad
+
+
 def test_long_functions_say_why():
     """No function over ~40 lines without a reason stated in it (a ``# Long (`` comment).
 

@@ -70,9 +70,9 @@ def test_a_killed_participants_segment_is_reclaimed_a_live_ones_is_not():
 @pytest.mark.ros
 @pytest.mark.skipif(not os.path.isdir(shm.SHM_DIR), reason='no /dev/shm')
 def test_the_launcher_reclaims_what_a_node_it_had_to_kill_left_and_says_so(tmp_path):
-    from fluid_ros.graph import launcher, outcome
+    from fluid_ros.graph import outcome, processes
     d = fresh_domain()
-    g = launcher.Graph(tmp_path)                  # its snapshot: before the node starts
+    g = processes.Graph(tmp_path)                  # its snapshot: before the node starts
     # a node that ignores SIGINT, SIGTERM (and SIGUSR1, the launcher's "your stacks,
     # please"): the launcher's stop ends in SIGKILL
     node = subprocess.Popen(
@@ -81,11 +81,11 @@ def test_the_launcher_reclaims_what_a_node_it_had_to_kill_left_and_says_so(tmp_p
          '(signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)]; rclpy.init(); '
          'n = rclpy.create_node("stubborn"); print(1, flush=True); sys.stdin.read()'],
         env=env_for(d), stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    g.procs.append(launcher.Proc('x/patient', node, tmp_path / 'x_patient.log'))
+    g.procs.append(processes.Proc('x/patient', node, tmp_path / 'x_patient.log'))
     assert node.stdout.readline().strip() == '1'
     theirs = shm.segments() - g.shm_before
     assert theirs
-    launcher.stop(g, grace_s=0.5)
+    processes.stop(g, grace_s=0.5)
     assert node.returncode == -signal.SIGKILL
     assert set(g.reclaimed) == theirs and not theirs & shm.segments()
     [w] = [w for w in outcome.warnings(g) if 'shared-memory' in w]

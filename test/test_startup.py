@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from fluid_ros.graph import launcher, startup
+from fluid_ros.graph import launcher, processes, startup
 from fluid_ros.graph.startup import Event, LoopMachine, Report, State
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -146,12 +146,12 @@ class Script:
         return step() if callable(step) else step
 
 
-def fake_graph(tmp_path: Path) -> tuple[launcher.Graph, dict[str, FakePopen]]:
-    g = launcher.Graph(tmp_path)
+def fake_graph(tmp_path: Path) -> tuple[processes.Graph, dict[str, FakePopen]]:
+    g = processes.Graph(tmp_path)
     procs = {}
     for role in ('recorder', 'patient', 'pump', 'controller'):
         procs[role] = FakePopen()
-        g.procs.append(launcher.Proc(f'rhc/{role}', procs[role], tmp_path / f'{role}.log'))
+        g.procs.append(processes.Proc(f'rhc/{role}', procs[role], tmp_path / f'{role}.log'))
     return g, procs
 
 
@@ -173,7 +173,7 @@ def test_the_launcher_drains_a_finished_loop_and_returns_once_its_bag_is_closed(
                      patient_leaves])
     machines = launcher.wait_for_loops(g, PARAMS, script)
     assert machines['rhc'].state is State.DONE
-    launcher.stop(g)
+    processes.stop(g)
     assert all(p.returncode is not None for p in procs.values())
 
 
@@ -189,7 +189,7 @@ def test_a_pump_that_fails_to_activate_fails_its_loop_with_the_pumps_last_error(
     assert m.state is State.FAILED
     assert m.reasons == ['rhc/pump: exit status 3 (error: supervisor: pump not active '
                          'after 30 s)']
-    launcher.stop(g)
+    processes.stop(g)
 
 
 def test_the_launcher_fails_a_loop_that_stops_stepping_at_its_deadline(tmp_path):
@@ -219,12 +219,12 @@ def launch_failing(tmp_path: Path, break_it, **overrides: object) -> LoopMachine
             break_it(g)
             machines = launcher.wait_for_loops(g, params, monitor)
         finally:
-            launcher.stop(g)
+            processes.stop(g)
     return machines['pid']
 
 
 def test_a_loop_whose_recorder_is_missing_fails_naming_it(tmp_path):
-    def kill_recorder(g: launcher.Graph) -> None:
+    def kill_recorder(g: processes.Graph) -> None:
         [rec] = [p for p in g.procs if p.role == 'recorder']
         rec.popen.send_signal(signal.SIGKILL)      # before its interpreter is even up
 

@@ -10,7 +10,7 @@ from typing import Any
 from fluid_ros import graph
 from fluid_ros.cli import common
 from fluid_ros.errors import ParameterError
-from fluid_ros.graph import launcher, outcome, spawn
+from fluid_ros.graph import launcher, outcome, processes, spawn
 from fluid_ros.io import conformance
 
 HELP = 'run the conformance battery against a controller and print a pass/fail table'
@@ -68,7 +68,7 @@ def _session(name: str, cmd: list[str] | None, session: str, params: dict[str, A
         try:
             launcher.wait_for_loops(g, params, monitor)
         finally:
-            launcher.stop(g)
+            processes.stop(g)
     node = graph.controller_node(name)
     exits = [f for f in outcome.failures(g) if f.startswith(f'{name}/{node}:')]
     verdicts = []

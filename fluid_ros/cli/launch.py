@@ -16,7 +16,7 @@ from typing import Any
 from fluid_ros import graph
 from fluid_ros.cli import common
 from fluid_ros.errors import ParameterError
-from fluid_ros.graph import launcher, outcome, spawn
+from fluid_ros.graph import launcher, outcome, processes, spawn
 from fluid_ros.graph.progress import Progress
 from fluid_ros.graph.startup import State
 from fluid_ros.run import factory, schema
@@ -94,7 +94,7 @@ def _params(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
 
 
 def _run_graph(args: argparse.Namespace, params: dict[str, Any], names: list[str],
-               out: Path) -> tuple[launcher.Graph, float, list[str]]:
+               out: Path) -> tuple[processes.Graph, float, list[str]]:
     """Start the graph and follow every loop's machine: (graph, wall [s], failed loops).
 
     On return every bag is closed; the nodes of loops that finished may still be stopping,
@@ -128,7 +128,7 @@ def _run_graph(args: argparse.Namespace, params: dict[str, Any], names: list[str
         except KeyboardInterrupt:
             failed = ['interrupted: the session did not finish']
         if failed:
-            launcher.stop(g)      # an unfinished loop's bag is closed by stopping its recorder
+            processes.stop(g)      # an unfinished loop's bag is closed by stopping its recorder
     return g, time.monotonic() - t0, failed
 
 
@@ -168,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         summary = _summarise(params, names, out, wall, bad)    # while the nodes tear down
     finally:
-        launcher.stop(g)
+        processes.stop(g)
     for w in outcome.warnings(g):
         print(f'fluid-ros launch: WARNING {w}', file=sys.stderr)
     bad[:0] = outcome.failures(g) + failed

@@ -4,6 +4,7 @@ Every place that needs a name of the graph — the nodes (``fluid_ros.nodes``), 
 records, the launcher and ``launch/testbed.launch.py`` — reads it from here, so they
 cannot drift apart. msg_docs/topics.md documents the same table for people.
 """
+# Over 300 lines: one table of nodes, topics and QoS; split, several to keep in step.
 
 from __future__ import annotations
 

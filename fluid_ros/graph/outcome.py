@@ -14,7 +14,7 @@ from fluid_ros import graph
 from fluid_ros.graph import shm
 
 if TYPE_CHECKING:
-    from fluid_ros.graph.launcher import Graph
+    from fluid_ros.graph.processes import Graph
 
 
 def failures(g: Graph) -> list[str]:

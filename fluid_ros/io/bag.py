@@ -12,6 +12,7 @@ Crash safety: the writer closes a chunk when it exceeds ``chunk_bytes`` *or* whe
 loses at most the chunk in progress. ``recover`` rewrites what is readable of an
 unfinished file into a complete bag (``fluid-ros bag-recover``).
 """
+# Over 300 lines: writer, reader, recovery and typestore agree on one MCAP layout.
 
 from __future__ import annotations
 

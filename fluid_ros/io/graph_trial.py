@@ -21,7 +21,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
-from fluid_ros.graph import launcher, outcome
+from fluid_ros.graph import launcher, outcome, processes
 from fluid_ros.run import sessions, trial
 from fluid_ros.run.cohort import Cohort
 
@@ -56,12 +56,12 @@ def loop_result(bag_path: Path, loop: str, params: Mapping[str, Any]) -> dict[st
     return out
 
 
-def _harvest(g: launcher.Graph, out: Path, loop: str, n: int, params: Mapping[str, Any],
+def _harvest(g: processes.Graph, out: Path, loop: str, n: int, params: Mapping[str, Any],
              ended: dict[str, float]) -> dict[str, Any] | None:
     """Session ``n``'s entry of ``loop`` once its bag is closed; None while it is not.
 
     A loop whose patient has ended cleanly closes its last bag as its recorder drains (at
-    most ``launcher.RECORDER_DRAIN_TIMEOUT_S``); one that failed is stopped at once. Either
+    most ``processes.RECORDER_DRAIN_TIMEOUT_S``); one that failed is stopped at once. Either
     way the stop closes any bag still open, and a session never recorded is a failure.
     """
     bag_path = session_bag(out, loop, n)
@@ -72,9 +72,9 @@ def _harvest(g: launcher.Graph, out: Path, loop: str, n: int, params: Mapping[st
         return None
     since = ended.setdefault(loop, time.monotonic())
     if patient.popen.returncode == 0 and g.alive([f'{loop}/{graph.RECORDER}']) and \
-            time.monotonic() - since < launcher.RECORDER_DRAIN_TIMEOUT_S:
+            time.monotonic() - since < processes.RECORDER_DRAIN_TIMEOUT_S:
         return None
-    launcher.stop(g, loop=loop, drain=patient.popen.returncode == 0)
+    processes.stop(g, loop=loop, drain=patient.popen.returncode == 0)
     if (bag_path / 'metadata.yaml').exists():
         return loop_result(bag_path, loop, params)
     return {'status': 'failed', 'reason': f'the loop ended before session {n} '
@@ -153,5 +153,5 @@ def run(co: Cohort, patients: Sequence[int], loops: Sequence[str], seed: int, ou
                 progress(1)
     finally:
         journal.close()
-        launcher.stop(g)
+        processes.stop(g)
     return outcome.failures(g) + stalled

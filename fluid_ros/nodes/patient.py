@@ -32,6 +32,7 @@ answered ``*/session_ready`` with its number (within ``graph.handshake_timeout_s
 the run ends with an error) and the pump's report at the last session's end is in
 (:meth:`PatientNode.maybe_start`); after the last one it ends as a single session does.
 """
+# Over 300 lines: sim time and the session (start, step, end) are one sequence.
 
 from __future__ import annotations
 

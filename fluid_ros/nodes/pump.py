@@ -55,6 +55,7 @@ when (it waits for its period's clock, or for the activation) is
 Process: ``ros2 run fluid_ros pump`` runs the pump with its supervisor (:func:`main`): two
 nodes, one process, the only one that may drive the pump's lifecycle.
 """
+# Over 300 lines: lifecycle, commands, watchdog, sessions act on one device state.
 
 from __future__ import annotations
 

@@ -34,6 +34,7 @@ loop's records) and is an intrusion. A writer the graph has not named yet is tak
 loop's: the loop's own writers are named before the session starts (the start-up chain),
 a stranger's first messages may slip in before the graph names it.
 """
+# Over 300 lines: one writer's life: matching, queue, drain, session bags, in order.
 
 from __future__ import annotations
 

@@ -7,6 +7,7 @@ constraint). On failure it retries cold, then with IPOPT (interior point: no wor
 if that fails too it raises ``SolverFailure`` and the controller takes its documented
 fallback. May import ``ocp.problem`` only.
 """
+# Over 300 lines: solve, independent check and failure chain are one safety path.
 
 from __future__ import annotations
 

@@ -38,6 +38,7 @@ Noise and faults draw from separate seeded generators (``[seed]``, ``[seed, 1]``
 without faults has exactly the noise it had before they existed, and a run is reproducible
 from (scenario, seed). Fault rates are the user's (``assumed``).
 """
+# Over 300 lines: three sensor kinds on one mechanism of samples, turnaround, faults.
 
 from __future__ import annotations
 

@@ -43,6 +43,7 @@ Publication #1200-02, sec. 5.4.1 (the NE-1000 series' rate change while pumping)
 *Alaris GP plus volumetric pump* brochure (specifications); FDA 510(k) summaries K141654
 and K242735 (Belmont Rapid Infuser RI-2).
 """
+# Over 300 lines: the device table with its provenance, beside the delivery model.
 
 from __future__ import annotations
 

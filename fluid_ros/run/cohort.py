@@ -31,6 +31,7 @@ Patient *i* of a trial with seed *S* draws from ``SeedSequence(S, spawn_key=(i,)
 same patient on any machine, executor or number of jobs. The controllers keep the
 nominal ``model.*`` of the base scenario: cohort files cannot set ``model.*``.
 """
+# Over 300 lines: cohort files, their validation and patient sampling share one schema.
 
 from __future__ import annotations
 

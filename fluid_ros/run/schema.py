@@ -6,6 +6,7 @@ simulator, the nodes (parameter descriptors), the CLI (choices) and msg_docs/par
 parameter set, including the rules that tie parameters together. May import ``errors``,
 ``patient`` (each family declares its own parameters) and ``pump`` (the device profiles).
 """
+# Over 300 lines: the one parameter table (range, unit, provenance) and its cross rules.
 
 from __future__ import annotations
 

@@ -16,6 +16,7 @@ status and reason and never stops the trial.
 Test-only: ``FLUID_ROS_TRIAL_HOLD`` (:func:`hold`) parks a trial at a point a test names, so
 the test can interrupt it exactly there. Nothing sets it outside test/test_trial.py.
 """
+# Over 300 lines: arms, paired statistics and back-ends share the per-patient rows.
 
 from __future__ import annotations
 

@@ -30,6 +30,7 @@ Choices made here (see msg_docs/ocp.md for the reasoning):
   receding-horizon step only changes the parameters p = (x₀, u_prev, target, v̂, T,
   V_left) and is solved by DAQP's own API (CasADi's qpOASES and IPOPT optional).
 """
+# Over 300 lines: the condensed QP follows the paper's derivation in order.
 
 from __future__ import annotations
 
