@@ -177,10 +177,11 @@ def test_long_modules_say_why():
 
 
 def test_long_functions_say_why():
-    """No function over ~40 lines without a reason stated in it (a ``# Long (`` comment).
+    """No function over ~40 lines of code without a reason stated in it (a ``# Long (``).
 
-    The note's "N lines" must be true: the function's lines without the note's own comment
-    lines (the ``# Long (`` line and the comment lines right after it).
+    Its docstring does not count (numpydoc sections are long by design). The note's "N
+    lines" must be true: the function's lines without its docstring and without the
+    note's own comment lines (the ``# Long (`` line and the comment lines right after it).
     """
     bad = []
     for path in modules():
@@ -189,6 +190,11 @@ def test_long_functions_say_why():
         for node in ast.walk(ast.parse(src)):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 body = lines[node.lineno - 1:node.end_lineno]
+                first = node.body[0]
+                if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+                        and isinstance(first.value.value, str):      # the docstring
+                    body = body[:first.lineno - node.lineno] + body[first.end_lineno
+                                                                     - node.lineno + 1:]
                 notes = [i for i, line in enumerate(body) if '# Long (' in line]
                 if len(body) > 40 and not notes:
                     bad.append(f'{dotted(path)}.{node.name}: {len(body)} lines')

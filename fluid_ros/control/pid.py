@@ -126,7 +126,7 @@ def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
          ti_td_ratio: float = 4.0, n_filter: float = 10.0,
          ms_max: float = 1.6) -> tuple[PidGains, dict[str, float]]:
     """Loop-shaping PID design; returns gains and the achieved margins."""
-    # Long (44 lines) on purpose: one derivation (the loop's phase margin, then the gains), kept
+    # Long (43 lines) on purpose: one derivation (the loop's phase margin, then the gains), kept
     # together to read like its equations.
     best: PidGains | None = None
     target = math.radians(phase_margin_deg) - math.pi

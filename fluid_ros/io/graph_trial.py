@@ -94,7 +94,7 @@ def run(co: Cohort, patients: Sequence[int], loops: Sequence[str], seed: int, ou
     stall: no session closed in any loop for ``STALL_S`` (the patients left are then
     journaled as failed, with that reason).
     """
-    # Long (73 lines) on purpose: draw, start, harvest in patient order, stop: one pass.
+    # Long (64 lines) on purpose: draw, start, harvest in patient order, stop: one pass.
     out.mkdir(parents=True, exist_ok=True)
     journal = trial.Journal(out / trial.JOURNAL)
     drawn: list[tuple[int, dict[str, Any]]] = []

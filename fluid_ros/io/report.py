@@ -58,7 +58,7 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
     period, drawn as steps) and infused_ml; optionally the estimates, status_code and
     fault_t_min.
     """
-    # Long (74 lines) on purpose: one figure, panel by panel: splitting it would scatter the shared
+    # Long (68 lines) on purpose: one figure, panel by panel: splitting it would scatter the shared
     # axes.
     import matplotlib
     matplotlib.use('Agg')

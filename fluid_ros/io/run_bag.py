@@ -50,7 +50,7 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
     Serialised with rosbags' ROS 2 Kilted typestore and our messages (``bag.typestore``:
     byte-identical CDR to rclpy's); log times are sim time, t = 0 at the session start.
     """
-    # Long (61 lines) on purpose: one message per topic per period, in the order a recorder
+    # Long (56 lines) on purpose: one message per topic per period, in the order a recorder
     # receives them; the two writers are closures over the bag.
     ts = bag.typestore()
     T = ts.types

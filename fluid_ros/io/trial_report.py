@@ -119,7 +119,7 @@ def gap_table(result: Mapping[str, Any]) -> str:
 def write(result: Mapping[str, Any], figs: Mapping[str, Any], target_bv_ml: float,
           h_min: float, out: Path) -> Path:
     """bands.png, metrics.png, volume.png and report.html (images embedded)."""
-    # Long (52 lines) on purpose: one HTML page, section by section.
+    # Long (51 lines) on purpose: one HTML page, section by section.
     imgs = [('BV and dose bands', bands_figure(figs, target_bv_ml, h_min, out / 'bands.png')),
             ('Key metrics', boxes_figure(figs, out / 'metrics.png'))]
     pair = result.get('paired_controllers')

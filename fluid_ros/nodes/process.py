@@ -101,7 +101,7 @@ def run(factory: Callable[[], Node] | Sequence[Callable[[], Node]],
     port locks held (its threads still run until the teardown), which blocked another
     process's publish for good.
     """
-    # Long (93 lines) on purpose: every exit path of a node in one place, with the order
+    # Long (72 lines) on purpose: every exit path of a node in one place, with the order
     # that keeps its output safe.
     import faulthandler
     import gc

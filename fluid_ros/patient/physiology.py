@@ -142,7 +142,7 @@ class BighamianModel:
         basis functions (the RHC's plan check) keeps their values instead of recomputing
         them.
         """
-        # Long (45 lines) on purpose: one variation-of-constants solve, two branches (modal; K → 0)
+        # Long (37 lines) on purpose: one variation-of-constants solve, two branches (modal; K → 0)
         # kept side by side.
         n_int, g_pts = w_q.shape
         s, wq = gauss_legendre(g_pts)

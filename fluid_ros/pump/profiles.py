@@ -425,7 +425,7 @@ def ne1000_profile(diameter_mm: float = 26.59, reservoir_ml: float = 60.0,
     plunger speed range times the bore area, on the grid of the rate the driver sends
     (mL/min, at most 4 digits and 3 decimals; fluid_ros/pump/ne1000.format_number).
     """
-    # Long (45 lines) on purpose: most of it is the provenance table, one source per number,
+    # Long (39 lines) on purpose: most of it is the provenance table, one source per number,
     # next to the number it explains.
     require_range('ne1000 profile: diameter_mm', diameter_mm, 0.1, 50.0)
     area_cm2 = math.pi * (diameter_mm / 20.0) ** 2

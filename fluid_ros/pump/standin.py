@@ -78,7 +78,7 @@ class Ne1000Emulator:
 
     def handle(self, line: str) -> bytes | None:
         """One command line (without CR) → the reply frame (None: no reply)."""
-        # Long (58 lines) on purpose: one dispatch over the NE-1000 command set
+        # Long (57 lines) on purpose: one dispatch over the NE-1000 command set
         # (msg_docs/pump_protocol.md), in the manual's order.
         self.advance()
         text = line.strip()
@@ -217,7 +217,7 @@ class PtyStandin:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``pump_standin``."""
-    # Long (48 lines) on purpose: argument parsing, the pty and the serve loop of a stand-alone
+    # Long (47 lines) on purpose: argument parsing, the pty and the serve loop of a stand-alone
     # tool.
     ap = argparse.ArgumentParser(prog='pump_standin', description=__doc__.splitlines()[0])
     ap.add_argument('--link', required=True, help='stable path for the serial device')

@@ -276,7 +276,7 @@ def parse(tree: Any, source: str = '<cohort>',
     ``extra``: parameter values set on top of the cohort's base (``fluid-ros trial --set``:
     a design sweep may set any parameter the cohort does not draw).
     """
-    # Long (39 lines) on purpose: one pass over a cohort file, each key checked where it is read.
+    # Long (34 lines) on purpose: one pass over a cohort file, each key checked where it is read.
     if not isinstance(tree, Mapping) or set(tree) != {'cohort'} or \
             not isinstance(tree['cohort'], Mapping):
         raise ParameterError(f'{source}: expected one top-level mapping "cohort"')

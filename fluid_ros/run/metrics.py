@@ -117,7 +117,7 @@ def compute(t_min: Sequence[float], true_bv_ml: Sequence[float], delivered_ml_mi
     the controller asked, one rate per period (``volume_commanded_ml``: what it asked for in
     all, beside ``total_volume_ml``, what the patient got).
     """
-    # Long (63 lines) on purpose: every metric of a run from the same arrays, in the order of
+    # Long (53 lines) on purpose: every metric of a run from the same arrays, in the order of
     # msg_docs.
     t = np.asarray(t_min, dtype=float)
     bv = np.asarray(true_bv_ml, dtype=float)

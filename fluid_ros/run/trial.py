@@ -337,7 +337,7 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
     lines are journaled when the task ends. More than 1 divides the client's and the
     scheduler's work per patient (a large Dask cluster: msg_docs/trial.md).
     """
-    # Long (50 lines) on purpose: the submit / wait / journal loop and what an interrupt or
+    # Long (41 lines) on purpose: the submit / wait / journal loop and what an interrupt or
     # a failure leaves behind, in one place.
     task = task or journal_line
     out.mkdir(parents=True, exist_ok=True)
@@ -549,7 +549,7 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
     The paired differences are the first controller minus the second, per patient; each
     controller's gap to the clairvoyant reference is its own minus the reference's.
     """
-    # Long (66 lines) on purpose: the one pass writes the rows and feeds the tallies.
+    # Long (60 lines) on purpose: the one pass writes the rows and feeds the tallies.
     import csv
     ref = clairvoyant.NAME
     columns = [*controllers, ref]

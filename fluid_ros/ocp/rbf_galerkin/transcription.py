@@ -206,7 +206,7 @@ class RbfGalerkinOcp:
         ū alone: N unknowns, box bounds at the nodes, linear bounds at the
         inner check points, û(−1) = u_prev and the volume integral.
         """
-        # Long (63 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
+        # Long (49 lines) on purpose: the condensed QP's derivation (msg_docs/ocp.md) in one place:
         # its pieces only make sense together.
         n = self.settings.n_nodes
         self._u_scale = self.bounds.u_max_ml_min
@@ -335,7 +335,7 @@ class RbfGalerkinOcp:
         ``relax``: the urgency rule (rhc.py) — no dose-change penalty and no continuity
         with u_prev for this solve; bounds, volume cap and dynamics stay.
         """
-        # Long (41 lines) on purpose: the per-step QP from the horizon terms, term by term as in
+        # Long (30 lines) on purpose: the per-step QP from the horizon terms, term by term as in
         # the docstring's formula.
         x1, x2, u_prev, target, v, horizon, v_left = p
         vb0 = self.model.V_B0_ml
