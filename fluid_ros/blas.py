@@ -18,7 +18,16 @@ _limited = False
 
 
 def set_env(env: MutableMapping[str, str] | None = None) -> None:
-    """One BLAS thread for processes started with ``env`` (default: this one's children)."""
+    """One BLAS thread for processes started with ``env`` (default: this one's children).
+
+    Sets each of ``VARS`` to ``'1'`` unless it is already set (a value the user set wins).
+
+    Parameters
+    ----------
+    env : MutableMapping[str, str] or None, optional
+        The environment to change in place, e.g. one passed to a subprocess. Default
+        None: ``os.environ``, which this process's children inherit.
+    """
     env = os.environ if env is None else env
     for var in VARS:
         env.setdefault(var, '1')

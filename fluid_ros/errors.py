@@ -16,7 +16,31 @@ class ParameterError(ValueError):
 
 def require_range(name: str, value: float, lo: float, hi: float,
                   lo_open: bool = False) -> float:
-    """Return ``value`` as float if finite and in [lo, hi] (or (lo, hi]), else raise."""
+    """Return ``value`` as float if finite and in [lo, hi] (or (lo, hi]), else raise.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, quoted at the head of the error message.
+    value : float
+        The value to check; anything ``float()`` accepts (a number, a numeric string).
+    lo, hi : float
+        The bounds of the allowed range, in the parameter's own unit.
+    lo_open : bool, optional
+        If True the lower bound is excluded: the range is (lo, hi] instead of [lo, hi].
+        Default False.
+
+    Returns
+    -------
+    float
+        ``float(value)``.
+
+    Raises
+    ------
+    ParameterError
+        If ``value`` cannot be converted to float, is not finite, or lies outside the
+        range.
+    """
     try:
         x = float(value)
     except (TypeError, ValueError):

@@ -164,15 +164,31 @@ def test_architecture_doc_names_every_layer_and_package():
 MODULE_LINES = 300
 
 
+def code_lines(src: str) -> int:
+    """A module's lines without its docstrings (module, class and function ones)."""
+    doc = set()
+    for node in ast.walk(ast.parse(src)):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            first = node.body[0] if node.body else None
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+                    and isinstance(first.value.value, str):
+                doc |= set(range(first.lineno, first.end_lineno + 1))
+    return src.count('\n') - len(doc)
+
+
 def test_long_modules_say_why():
-    """A module over 300 lines says why in one line; a shorter one carries no stale note."""
+    """A module over 300 lines of code says why in one line; a shorter one has no stale note.
+
+    Docstrings do not count (the public API's numpydoc sections are long by design).
+    """
     bad = []
     for path in modules():
         src = path.read_text(encoding='utf-8')
-        n = src.count('\n')
+        n = code_lines(src)
         noted = re.search(r'^# Over 300 lines: \S.{10,}\.$', src, flags=re.M)
         if (n > MODULE_LINES) != bool(noted):
-            bad.append(f'{dotted(path)}: {n} lines, ' + ('a stale note' if noted else 'no note'))
+            bad.append(f'{dotted(path)}: {n} lines of code, '
+                       + ('a stale note' if noted else 'no note'))
     assert not bad, bad
 
 

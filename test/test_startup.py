@@ -105,7 +105,7 @@ def test_events_the_table_does_not_list_change_nothing_but_are_kept():
 
 def test_the_architecture_doc_holds_the_transition_table_the_code_runs():
     text = (ROOT / 'msg_docs' / 'architecture.md').read_text(encoding='utf-8')
-    section = text.split('## Start-up and shutdown', 1)[1].split('\n## ', 1)[0]
+    section = text.split('## Start-up and shutdown', 1)[1].split('\n### ', 1)[0]
     doc: dict[tuple[str, str], str] = {}
     for row in re.findall(r'^\| `(\w+)` \| (.+?) \| `(\w+)` \|', section, flags=re.M):
         for ev in re.findall(r'`([a-z ]+)`', row[1]):

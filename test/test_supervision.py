@@ -105,7 +105,7 @@ def test_a_pump_that_leaves_the_lifecycle_fails_the_supervisor():
 
 def test_the_pumps_doc_holds_the_supervisors_table():
     text = (ROOT / 'msg_docs' / 'architecture.md').read_text(encoding='utf-8')
-    section = text.split('### The pump supervisor', 1)[1].split('\n## ', 1)[0]
+    section = text.split('### The pump supervisor', 1)[1].split('\n### ', 1)[0]
     doc = {(m[0], m[1]): m[2] for m in
            re.findall(r'^\| `(\w+)` \| `([a-z ,]+)` \| `(\w+)` \|', section, flags=re.M)}
     assert doc == {(p.name, o.value): n.name for (p, o), n in supervision.TRANSITIONS.items()}

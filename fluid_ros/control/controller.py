@@ -47,6 +47,18 @@ def decision_flags(dec: Decision) -> dict[str, bool]:
 
     The solver failed; a backup solver solved it; the controller holds its fallback for
     want of a sample (measurement.max_gap_min).
+
+    Parameters
+    ----------
+    dec : Decision
+        The decision whose ``reasons`` (and ``status``) are read.
+
+    Returns
+    -------
+    dict of str to bool
+        ``solver_failed`` (a reason starts with 'solver failed'), ``backup_solve`` (a
+        reason contains 'solved by') and ``sample_lost`` (status fallback and a reason
+        starts with 'measurements lost').
     """
     return {'solver_failed': any(r.startswith('solver failed') for r in dec.reasons),
             'backup_solve': any('solved by' in r for r in dec.reasons),
@@ -65,7 +77,26 @@ def _bv_reading(measurement: float | Sample | None) -> float | None:
 
 
 class Controller(ABC):
-    """Base: measurement gate, then the controller's law, then output limits."""
+    """Base: measurement gate, then the controller's law, then output limits.
+
+    Parameters
+    ----------
+    bounds : OcpBounds
+        The rate bounds [mL/min] and optional total-volume cap [mL] every output is held
+        to (:meth:`limit`).
+    gate : MeasurementGate
+        The gate every period's measurement passes first.
+    period_min : float
+        The control period Δ [min].
+    fallback_rate_ml_min : float, optional
+        The rate [mL/min] held when measurements are lost or a rate is not finite.
+        Default 0.
+
+    Raises
+    ------
+    ParameterError
+        If ``fallback_rate_ml_min`` is outside [u_min, u_max].
+    """
 
     name = 'controller'
 

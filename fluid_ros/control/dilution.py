@@ -47,7 +47,48 @@ M_SIGMA_RELATIVE = 0.0005
 
 
 class DilutionObserver(MultiRateFilter):
-    """EKF on (X1, X2, d, m, n) from concentration samples (module docstring)."""
+    """EKF on (X1, X2, d, m, n) from concentration samples (module docstring).
+
+    The indicator content m starts unknown (NaN) and is initialised from the first sample
+    fused; d starts at 0 and n at 0.
+
+    Parameters
+    ----------
+    model : BighamianModel
+        The eq. (7) model the controller believes (K, α, V_B0).
+    period_min : float
+        The control period Δ [min], in (0, 60].
+    x0 : tuple of float
+        The initial estimate (X1 [mL], X2 [mL/min]).
+    sigma_x1_ml : float
+        Process noise σ of X1 per period [mL].
+    sigma_x2_ml_min : float
+        Process noise σ of X2 per period [mL/min].
+    sigma_white : float
+        The sensor's white-noise σ, in the sensor's unit (g/dL or -), in [0, 1e4]; floored
+        at 1e-4 for the measurement variance R.
+    initial_bv_sigma_ml : float
+        Prior σ of the initial blood volume (of X1) [mL].
+    sigma_d_ml_min : float, optional
+        σ_d of the random walk of d per period [mL/min], in [0, 1e3]; 0 (default) turns the
+        offset-free state off (d stays 0).
+    d0_sigma_ml_min : float, optional
+        Prior σ of d [mL/min], used only when offset-free. Default 20.
+    ar_sd : float, optional
+        Stationary σ_n of the sensor's AR(1) noise n, in the sensor's unit; 0 (default)
+        leaves n out of the measurement.
+    ar_phi : float, optional
+        The AR(1) coefficient φ of n, in [0, 1]. Default 0.
+    feedforward_ml_min : float, optional
+        The assumed bleed v̂_ff [mL/min] with which m leaves (negative counts as 0).
+        Default 0.
+
+    Raises
+    ------
+    ParameterError
+        If ``period_min``, ``sigma_d_ml_min``, ``ar_phi`` or ``sigma_white`` is not a finite
+        number in its range (``require_range``).
+    """
 
     def __init__(self, model: BighamianModel, period_min: float, x0: tuple[float, float],
                  sigma_x1_ml: float, sigma_x2_ml_min: float, sigma_white: float,

@@ -35,7 +35,25 @@ class GateResult:
 
 
 class MeasurementGate:
-    """Accepts plausible, fresh, in-order samples; counts rejections and the gap [min]."""
+    """Accepts plausible, fresh, in-order samples; counts rejections and the gap [min].
+
+    Parameters
+    ----------
+    min_ml, max_ml : float
+        The plausibility window of a blood-volume reading [mL], 0 ≤ min < max (the
+        concentration sensors' windows are ``PLAUSIBLE``).
+    max_consecutive_rejects : int
+        How many unusable samples in a row are tolerated before the gate is ``lost``.
+    max_gap_min : float, optional
+        The longest time without a usable sample [min] before the gate is ``lost``.
+        Default inf.
+
+    Raises
+    ------
+    ParameterError
+        If the window is not finite with 0 ≤ ``min_ml`` < ``max_ml``, if
+        ``max_consecutive_rejects`` < 0, or if ``max_gap_min`` is not > 0.
+    """
 
     def __init__(self, min_ml: float, max_ml: float, max_consecutive_rejects: int,
                  max_gap_min: float = math.inf) -> None:
@@ -120,6 +138,11 @@ class DilutionTransform:
     the measured-feedback PID's view of BV from a hemoglobin or hematocrit sensor. Blind to
     a bleed of whole blood (it keeps z), and one baseline draw's error stays in every value
     (the RHC's EKF, control/dilution.py, has neither flaw). A blood-volume sample passes.
+
+    Parameters
+    ----------
+    baseline_bv_ml : float
+        V_B0 [mL], the blood volume taken for the baseline sample z₀.
     """
 
     def __init__(self, baseline_bv_ml: float) -> None:

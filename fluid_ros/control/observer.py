@@ -108,8 +108,43 @@ class BloodVolumeObserver(MultiRateFilter):
     states: numpy's per-call cost is most of a 3 × 3 product's time, and the filter runs in
     every control period. Without the disturbance the third state is held at exactly 0
     (no process noise, no prior variance, no coupling), so the same three-state code is
-    the two-state filter. ``initial_bv_sigma_ml``: the prior σ of the initial BV (0: the
-    measurement's σ).
+    the two-state filter.
+
+    Parameters
+    ----------
+    model : BighamianModel
+        The eq. (7) model the controller believes (K, α, V_B0).
+    period_min : float
+        The control period Δ [min], in (0, 60].
+    x0 : array_like
+        The initial estimate (X1 [mL], X2 [mL/min]), shape (2,).
+    sigma_x1_ml : float
+        Process noise σ₁ of X1 per period [mL], in [0, 1e4].
+    sigma_x2_ml_min : float
+        Process noise σ₂ of X2 per period [mL/min], in [0, 1e4].
+    sigma_meas_ml : float
+        Measurement noise σ_z [mL], in [0, 1e4]; R = max(σ_z, 0.1)² (the floor keeps the
+        gain finite in the noiseless case).
+    p0_diag : tuple of float or None, optional
+        The prior variances, one per state (2, or 3 offset-free). Default None:
+        (``initial_bv_sigma_ml``² or R, 1, ``d0_sigma_ml_min``²).
+    sigma_d_ml_min : float, optional
+        σ_d of the random walk of d per period [mL/min], in [0, 1e3]; > 0 makes the filter
+        offset-free (three states). Default 0.
+    d0_sigma_ml_min : float, optional
+        Prior σ of d [mL/min], in [0, 1e3]. Default 20.
+    initial_bv_sigma_ml : float, optional
+        The prior σ of the initial BV [mL] (0, the default: the measurement's σ).
+
+    Raises
+    ------
+    ValueError
+        If ``p0_diag`` does not give one variance per state, or ``x0`` is not of shape
+        (2,).
+    ParameterError
+        If ``period_min``, ``sigma_x1_ml``, ``sigma_x2_ml_min``, ``sigma_meas_ml``,
+        ``sigma_d_ml_min`` or ``d0_sigma_ml_min`` is not a finite number in its range
+        (``require_range``).
     """
 
     def __init__(self, model: BighamianModel, period_min: float, x0: ArrayLike,

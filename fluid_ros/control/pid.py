@@ -114,7 +114,27 @@ def _loop(model: BighamianModel, gains: PidGains, h: float) -> tuple[np.ndarray,
 
 
 def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float]:
-    """Phase margin [deg], gain margin [dB], Ms and crossover ω_c [rad/min] of the loop."""
+    """Phase margin [deg], gain margin [dB], Ms and crossover ω_c [rad/min] of the loop.
+
+    Evaluated on 6,000 log-spaced frequencies up to the Nyquist frequency π/h, for the
+    loop L = C·G of the discrete PID law and the ZOH discretisation of eq. (7).
+
+    Parameters
+    ----------
+    model : BighamianModel
+        The eq. (7) plant (K, α, V_B0).
+    gains : PidGains
+        The PID gains.
+    h : float
+        The sampling (control) period [min].
+
+    Returns
+    -------
+    dict of str to float
+        ``phase_margin_deg`` and ``crossover_rad_min`` (NaN if |L| never crosses 1 from
+        above), ``gain_margin_db`` (inf if the phase never crosses −180°) and ``ms``, the
+        maximum sensitivity max 1/|1 + L|.
+    """
     _, L, mag, ms, wc, pm = _loop(model, gains, h)
     ph = np.unwrap(np.angle(L))
     pc = np.nonzero((ph[:-1] > -np.pi) & (ph[1:] <= -np.pi))[0]
@@ -125,7 +145,41 @@ def margins(model: BighamianModel, gains: PidGains, h: float) -> dict[str, float
 def tune(model: BighamianModel, h: float, phase_margin_deg: float = 60.0,
          ti_td_ratio: float = 4.0, n_filter: float = 10.0,
          ms_max: float = 1.6) -> tuple[PidGains, dict[str, float]]:
-    """Loop-shaping PID design; returns gains and the achieved margins."""
+    """Loop-shaping PID design; returns gains and the achieved margins.
+
+    For 120 candidate crossovers ω_c (log-spaced up to 0.8 π/h), Ti is solved for the
+    design phase margin (with Td = Ti / ``ti_td_ratio``) and Kp for |L(e^{jω_c h})| = 1;
+    the fastest candidate with 0 < Kp < 100, Kd ≤ 1000, Ms ≤ ``ms_max`` and a phase
+    margin within 1° of the target is kept.
+
+    Parameters
+    ----------
+    model : BighamianModel
+        The eq. (7) plant the design is for (K, α, V_B0).
+    h : float
+        The control period [min].
+    phase_margin_deg : float, optional
+        The design phase margin [deg]. Default 60 (the PID Tuner's default).
+    ti_td_ratio : float, optional
+        The fixed ratio Ti/Td. Default 4.
+    n_filter : float, optional
+        The derivative filter's N (Td/N). Default 10.
+    ms_max : float, optional
+        The largest maximum sensitivity Ms allowed. Default 1.6.
+
+    Returns
+    -------
+    gains : PidGains
+        The design's gains.
+    margins : dict of str to float
+        Its :func:`margins`.
+
+    Raises
+    ------
+    ParameterError
+        If no candidate meets the phase margin and Ms targets (``PidGains`` also refuses
+        an ``n_filter`` outside [1, 100]).
+    """
     # Long (43 lines) on purpose: one derivation (the loop's phase margin, then the gains), kept
     # together to read like its equations.
     best: PidGains | None = None
@@ -178,6 +232,35 @@ class PidController(Controller):
     of the RHC's advantage under noise is the filter and how much the optimiser. Between
     an intermittent sensor's samples the measured BV is held (a zero-order hold); from a
     concentration sensor it is the dilution transform (``measurement.DilutionTransform``).
+
+    Parameters
+    ----------
+    gains : PidGains
+        The PID gains (e.g. from :func:`tune`).
+    bounds : OcpBounds
+        The rate bounds [mL/min] (the output's saturation) and optional volume cap [mL].
+    gate : MeasurementGate
+        The gate every period's measurement passes first.
+    target_bv_ml : float
+        The target blood volume V* [mL].
+    period_min : float
+        The control period h [min].
+    fallback_rate_ml_min : float, optional
+        The rate [mL/min] held when measurements are lost. Default 0.
+    tuning : dict of str to float or None, optional
+        The design's margins (:func:`tune`), reported by :meth:`describe`. Default None:
+        none.
+    observer : BloodVolumeObserver or DilutionObserver or None, optional
+        The Kalman estimate fed back instead of the measured BV. Default None: the
+        measured BV.
+    baseline_bv_ml : float, optional
+        V_B0 [mL] of the dilution transform, used only with a concentration sensor.
+        Default 0.
+
+    Raises
+    ------
+    ParameterError
+        If ``fallback_rate_ml_min`` is outside the rate bounds (:class:`Controller`).
     """
 
     name = 'pid'

@@ -37,7 +37,47 @@ from fluid_ros.patient.physiology import BighamianModel
 
 
 class RecedingHorizonController(Controller):
-    """Receding-horizon controller for fluid dosing on any transcription of the OCP."""
+    """Receding-horizon controller for fluid dosing on any transcription of the OCP.
+
+    At construction the transcription prepares the horizons the steps will use (one per
+    step of a shrinking session, one for a moving horizon), so that no step pays for them.
+
+    Parameters
+    ----------
+    transcription : Transcription
+        The direct method (``ocp.transcription``; RBF-Galerkin by default, ``run.factory``);
+        its model and bounds are the controller's.
+    gate : MeasurementGate
+        The gate every period's measurement passes first.
+    observer : BloodVolumeObserver
+        The filter whose estimate the OCP starts from (a ``DilutionObserver`` offers the
+        same readings, for a concentration sensor).
+    target_bv_ml : float
+        The target blood volume V* [mL].
+    session_end_min : float
+        The end of the session t_f [min]: the end of a shrinking horizon.
+    period_min : float
+        The control period Δ [min].
+    horizon_mode : str, optional
+        ``'shrinking'`` (default: to the end of the session, as in the paper) or
+        ``'moving'`` (a fixed length ``horizon_min``).
+    horizon_min : float, optional
+        The horizon length T [min] of a moving horizon; unused when shrinking. Default 60.
+    hemorrhage_estimate_ml_min : float, optional
+        The feed-forward bleed estimate v̂_ff [mL/min]. Default 0.
+    fallback_rate_ml_min : float, optional
+        The rate [mL/min] held when measurements are lost, or when the solver fails with no
+        previous plan to shift. Default 0.
+    urgency_deficit_ml : float, optional
+        The deficit below target [mL] beyond which, while BV is falling, the urgency rule
+        relaxes the solve; 0 (default) turns the rule off.
+
+    Raises
+    ------
+    ParameterError
+        If ``horizon_mode`` is neither 'shrinking' nor 'moving', or
+        ``fallback_rate_ml_min`` is outside the rate bounds (:class:`Controller`).
+    """
 
     name = 'rhc'
 

@@ -4,7 +4,6 @@ Every place that needs a name of the graph — the nodes (``fluid_ros.nodes``), 
 records, the launcher and ``launch/testbed.launch.py`` — reads it from here, so they
 cannot drift apart. msg_docs/topics.md documents the same table for people.
 """
-# Over 300 lines: one table of nodes, topics and QoS; split, several to keep in step.
 
 from __future__ import annotations
 
@@ -49,18 +48,54 @@ TEARDOWN_HUNG_SIGNAL = signal.SIGALRM
 
 
 def entry_point(exe: str) -> Callable[[], int]:
-    """Import the ``main()`` of one executable (``EXECUTABLES``), e.g. for a forked node."""
+    """Import the ``main()`` of one executable (``EXECUTABLES``), e.g. for a forked node.
+
+    Parameters
+    ----------
+    exe : str
+        The executable's name, a key of ``EXECUTABLES`` (a ``KeyError`` if it is not one).
+
+    Returns
+    -------
+    Callable[[], int]
+        The entry point's function (``module:func`` of ``EXECUTABLES``), its module imported.
+    """
     module, _, func = EXECUTABLES[exe].partition(':')
     return getattr(importlib.import_module(module), func)
 
 
 def controller_node(loop: str) -> str:
-    """The controller node of a loop: ours by name (``rhc``, ``pid``), else an outside one."""
+    """The controller node of a loop: ours by name (``rhc``, ``pid``), else an outside one.
+
+    Parameters
+    ----------
+    loop : str
+        The loop's name (its controller's): ``rhc``, ``pid`` or an outside controller's.
+
+    Returns
+    -------
+    str
+        The node name: ``CONTROLLER_NODE[loop]``, else ``EXTERNAL_CONTROLLER``.
+    """
     return CONTROLLER_NODE.get(loop, EXTERNAL_CONTROLLER)
 
 
 def loop_nodes(controller: str, record: bool = True) -> tuple[str, ...]:
-    """The nodes of one loop in start order (the readiness chain's order, common.py)."""
+    """The nodes of one loop in start order (the readiness chain's order, common.py).
+
+    Parameters
+    ----------
+    controller : str
+        The loop's controller (:func:`controller_node`).
+    record : bool, optional
+        Whether the loop has a recorder, first in the order. Default True.
+
+    Returns
+    -------
+    tuple of str
+        The node names: the recorder if ``record``, then the pump, the supervisor, the
+        controller and the patient.
+    """
     nodes = (PUMP, SUPERVISOR, controller_node(controller), PATIENT)
     return ((RECORDER,) + nodes) if record else nodes
 
@@ -75,6 +110,19 @@ def loop_processes(controller: str, record: bool = True) -> tuple[tuple[str, str
     bench/bench_graph.py). The controller, the patient and the
     recorder stay apart: the pump must outlive a controller that dies (its liveliness
     watchdog), and the bag must outlive any node that crashes.
+
+    Parameters
+    ----------
+    controller : str
+        The loop's controller (:func:`controller_node`).
+    record : bool, optional
+        Whether the loop has a recorder. Default True.
+
+    Returns
+    -------
+    tuple of (str, str)
+        One ``(name, executable)`` pair per process, in start order (the name and the
+        executable are the same).
     """
     procs = [(n, n) for n in loop_nodes(controller, record) if n != SUPERVISOR]
     return tuple(procs)
@@ -97,7 +145,18 @@ class NodeLaunch:
 
 
 def follows_the_clock(exe: str) -> bool:
-    """Whether a node of this executable runs on sim time: all but the patient, which owns it."""
+    """Whether a node of this executable runs on sim time: all but the patient, which owns it.
+
+    Parameters
+    ----------
+    exe : str
+        The node's executable.
+
+    Returns
+    -------
+    bool
+        False for the patient's executable, True for every other.
+    """
     return exe != PATIENT
 
 
@@ -106,6 +165,23 @@ def loop_node(name: str, exe: str, namespace: str,
     """A node of the loop in ``namespace``, on the loop's clock; ``parameters`` first.
 
     Every node but the patient, who owns that clock, runs on sim time.
+
+    Parameters
+    ----------
+    name : str
+        The node's role (``PATIENT``, ``PUMP``, ...).
+    exe : str
+        Its executable.
+    namespace : str
+        The loop's namespace, e.g. ``'/rhc'``; ``/clock`` is remapped into it.
+    parameters : tuple of (str, object), optional
+        Parameters set on the node, before ``use_sim_time`` (added for all but the
+        patient). Default none.
+
+    Returns
+    -------
+    NodeLaunch
+        The node process, its ``/clock`` remapped to ``{namespace}/clock``.
     """
     return NodeLaunch(name, exe, namespace, ((CLOCK, f'{namespace}{CLOCK}'),),
                       parameters + ((('use_sim_time', True),) if follows_the_clock(exe)
@@ -120,6 +196,22 @@ def loop_launch(controller: str, record: bool, bag_dir: str,
     a node that did not lost the session's first decision to the race with the recorder's
     subscriptions); the pump obeys the loop's controller only; the recorder writes to
     ``bag_dir`` and keeps ``params_file`` in the bag.
+
+    Parameters
+    ----------
+    controller : str
+        The loop's controller; the loop's namespace is ``/{controller}``.
+    record : bool
+        Whether the loop has a recorder (and its nodes wait for it).
+    bag_dir : str
+        The recorder's output directory.
+    params_file : str
+        The parameter file the recorder keeps in the bag.
+
+    Returns
+    -------
+    tuple of NodeLaunch
+        The loop's processes, in start order (:func:`loop_processes`).
     """
     ns, node = f'/{controller}', controller_node(controller)
     expect = (('graph.expect_recorder', record),)
@@ -133,7 +225,22 @@ def loop_launch(controller: str, record: bool, bag_dir: str,
 
 
 def live_launch(loops: tuple[str, ...], host: str, port: int) -> NodeLaunch:
-    """The Foxglove live view of ``loops`` (outside every loop: wall time, no namespace)."""
+    """The Foxglove live view of ``loops`` (outside every loop: wall time, no namespace).
+
+    Parameters
+    ----------
+    loops : tuple of str
+        The loops it shows.
+    host : str
+        The address its Foxglove server listens on.
+    port : int
+        Its port.
+
+    Returns
+    -------
+    NodeLaunch
+        The ``LIVE`` node, with ``live.loops``, ``live.host`` and ``live.port`` set.
+    """
     return NodeLaunch(LIVE, LIVE, '', (), (('live.loops', list(loops)), ('live.host', host),
                                           ('live.port', int(port))))
 
@@ -243,6 +350,17 @@ def measurement_topic(params: Mapping[str, Any]) -> str:
     The paper's sensor (blood volume, every period, at once): ``patient/blood_volume``, plain
     std_msgs/Float64 any tool can read. Any other sensor: ``patient/sample``, whose records
     carry the time each sample was taken.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        The loop's effective parameters (``sensor.kind`` and the sensor's timing).
+
+    Returns
+    -------
+    str
+        ``MEASURED_BV`` for a blood-volume sensor sampled every control period and
+        delivered at once (the paper's), else ``SAMPLE``.
     """
     from fluid_ros.run import factory
     plain = params['sensor.kind'] == 'blood-volume' and factory.schedule(params).plain
@@ -254,6 +372,16 @@ def unused_sensor_topics(params: Mapping[str, Any]) -> set[str]:
 
     ``patient/blood_volume`` carries a blood-volume sensor only; ``patient/sample`` every
     sensor but the paper's (:func:`measurement_topic`).
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        The loop's effective parameters.
+
+    Returns
+    -------
+    set of str
+        The unwritten topics among ``MEASURED_BV`` and ``SAMPLE`` (relative names).
     """
     unused = set() if params['sensor.kind'] == 'blood-volume' else {MEASURED_BV}
     return unused | ({SAMPLE} if measurement_topic(params) != SAMPLE else set())
@@ -264,6 +392,16 @@ def unused_topics(params: Mapping[str, Any]) -> set[str]:
 
     The unused sensor topics, and the session handshake's unless the loop runs several
     sessions (``graph.sessions_file``).
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        The loop's effective parameters.
+
+    Returns
+    -------
+    set of str
+        The unwritten topics (relative names).
     """
     sessions = set() if params['graph.sessions_file'] else {
         SESSION_START, PUMP_READY, CONTROLLER_READY, RECORDER_READY}
@@ -293,6 +431,24 @@ def random_domain_id(lo: int = 10) -> int:
 
     Per-run isolation: no other fluid_ros run or test suite on the host gets it meanwhile
     (graph/domains.py; scripts pick the same range). Waits for a free id if all are taken.
+
+    Parameters
+    ----------
+    lo : int, optional
+        The lowest id to pick. Default 10.
+
+    Returns
+    -------
+    int
+        The reserved domain id.
+
+    Raises
+    ------
+    NoFreeDomain
+        From :func:`fluid_ros.graph.domains.reserve`, when every id stayed held by other
+        runs for its whole timeout (``domains.DEFAULT_TIMEOUT_S`` [s]).
+    ParameterError
+        From the same, when ``lo`` is above 101 (no id to reserve).
     """
     from fluid_ros.graph import domains
     r = domains.reserve(lo, DOMAIN_ID_RANGE[1])
@@ -301,7 +457,23 @@ def random_domain_id(lo: int = 10) -> int:
 
 
 def check_domain_id(value: int | str) -> int:
-    """A valid ROS_DOMAIN_ID, or ValueError naming the range."""
+    """A valid ROS_DOMAIN_ID, or ValueError naming the range.
+
+    Parameters
+    ----------
+    value : int or str
+        The domain id to check, as given (e.g. an environment variable's text).
+
+    Returns
+    -------
+    int
+        The id, as an integer.
+
+    Raises
+    ------
+    ValueError
+        When ``value`` is not an integer, or lies outside ``DOMAIN_ID_RANGE``.
+    """
     try:
         d = int(value)
     except (TypeError, ValueError):

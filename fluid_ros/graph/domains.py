@@ -36,12 +36,27 @@ class NoFreeDomain(ParameterError):
 
 
 def lock_dir() -> Path:
-    """The directory of the per-id lock files (shared by every user of the host)."""
+    """The directory of the per-id lock files (shared by every user of the host).
+
+    Returns
+    -------
+    Path
+        ``<tempdir>/fluid_ros_domains`` (``tempfile.gettempdir()``; not created here).
+    """
     return Path(tempfile.gettempdir()) / LOCK_DIR_NAME
 
 
 class Reservation:
-    """One held domain id: its open, locked file. Freed by ``release()``, ``with``, or exit."""
+    """One held domain id: its open, locked file. Freed by ``release()``, ``with``, or exit.
+
+    Parameters
+    ----------
+    domain_id : int
+        The reserved ROS domain id.
+    fd : int
+        The descriptor of its lock file, locked exclusively; the reservation owns it
+        (``release()`` closes it).
+    """
 
     def __init__(self, domain_id: int, fd: int) -> None:
         self.domain_id = domain_id
@@ -105,6 +120,27 @@ def reserve(lo: int = 1, hi: int = 101, exclude: Iterable[int] = (),
     Non-blocking per id; while every id is held elsewhere, retries every ``POLL_S`` until
     ``timeout_s`` [s] has passed, then raises ``NoFreeDomain``. Random order, so that
     concurrent runs seldom race for the same id (the lock settles any race).
+
+    Parameters
+    ----------
+    lo, hi : int, optional
+        The range of ids, both included. Default [1, 101].
+    exclude : Iterable[int], optional
+        Ids not to reserve. Default none.
+    timeout_s : float, optional
+        How long [s] to retry while every id is held. Default ``DEFAULT_TIMEOUT_S``.
+
+    Returns
+    -------
+    Reservation
+        The held id.
+
+    Raises
+    ------
+    ParameterError
+        When no id is left in [lo, hi] once ``exclude`` is taken out.
+    NoFreeDomain
+        When every id stayed held by other runs for ``timeout_s``.
     """
     skip = set(exclude)
     ids = [i for i in range(lo, hi + 1) if i not in skip]

@@ -41,18 +41,49 @@ def start(params: Mapping[str, Any], controllers: Sequence[str], out: Path,
           loop_params: Mapping[str, Mapping[str, Any]] | None = None) -> Graph:
     """Write OUT/params.yaml and start every node of every loop (and the live view).
 
-    ``loop_params``: loop → its own overrides (the CLI lets only ``sensor.*`` differ),
-    written to ``OUT/params-LOOP.yaml`` for that loop's nodes.
+    Nothing is written while a loop's bag directory holds a recording already, nor while a
+    parameter set is invalid. If starting the nodes fails, whatever started is stopped
+    (:func:`stop`) before the error propagates: never half a graph left running.
 
-    ``external``: loop name → an outside controller's command line (started with the
-    loop's ``--ros-args``: :func:`external_command`), or None for one the user starts
-    (``wait``: its command line is printed).
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        The launch's parameters, validated and written to ``OUT/params.yaml``.
+    controllers : Sequence[str]
+        The loops, one per controller (``rhc``, ``pid``, or an outside controller's name).
+    out : Path
+        The output directory OUT: the parameter files, ``logs/``, each loop's recording.
+    env : Mapping[str, str]
+        The nodes' environment (:func:`fluid_ros.graph.spawn.ros_env`).
+    record : bool, optional
+        Whether each loop has a recorder. Default True.
+    live : tuple of (str, int), optional
+        (host, port) of the Foxglove WebSocket server of ``nodes/live.py``; it starts
+        first, so that a client connecting early sees every loop from its first sample.
+        Default None: no live view.
+    spawn : str or Spawner, optional
+        ``fork`` or ``exec`` (graph/spawn.py), or a :class:`Spawner` made earlier
+        (``fluid-ros launch`` starts its fork server before its pre-flight checks, so that
+        the server's imports overlap them). Default ``DEFAULT_SPAWN``.
+    external : Mapping[str, Sequence[str] or None], optional
+        Loop name → an outside controller's command line (started with the loop's
+        ``--ros-args``: :func:`external_command`), or None for one the user starts
+        (``wait``: its command line is printed).
+    loop_params : Mapping[str, Mapping[str, Any]], optional
+        Loop → its own overrides (the CLI lets only ``sensor.*`` differ), written to
+        ``OUT/params-LOOP.yaml`` for that loop's nodes.
 
-    ``live``: (host, port) of the Foxglove WebSocket server of ``nodes/live.py``; it starts
-    first, so that a client connecting early sees every loop from its first sample.
-    ``spawn``: ``fork`` or ``exec`` (module docstring), or a :class:`Spawner` made earlier
-    (``fluid-ros launch`` starts its fork server before its pre-flight checks, so that the
-    server's imports overlap them).
+    Returns
+    -------
+    Graph
+        The running graph: every started process, its log.
+
+    Raises
+    ------
+    ParameterError
+        When a loop's bag directory (:func:`bag_dir`) exists and is not an empty directory
+        (a bag is never overwritten). Also, from :func:`write_params` and
+        :class:`Spawner`, for an invalid parameter set or ``spawn`` mode.
     """
     for ctrl in controllers if record else ():
         bag = bag_dir(out, ctrl, bool(params.get('graph.sessions_file')))
@@ -82,6 +113,25 @@ def checked_params(params: Mapping[str, Any],
 
     Each set's sensor is built too: one that reads what the patient does not model is
     refused (ParameterError) before anything starts.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        The launch's parameters.
+    loop_params : Mapping[str, Mapping[str, Any]]
+        Loop → its own overrides, applied on top of ``params``.
+
+    Returns
+    -------
+    dict of str to dict
+        ``''`` → the launch's validated set, and each loop of ``loop_params`` → its own
+        (``params`` with its overrides, validated).
+
+    Raises
+    ------
+    ParameterError
+        From the schema's validation or the sensor's construction, for a set that cannot
+        run.
     """
     from fluid_ros.run import factory, schema
     checked = {}
@@ -97,6 +147,26 @@ def write_params(out: Path, params: Mapping[str, Any],
 
     Every set is checked first (:func:`checked_params`), so nothing is written for a launch
     that cannot run.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory OUT (must exist).
+    params : Mapping[str, Any]
+        The launch's parameters.
+    loop_params : Mapping[str, Mapping[str, Any]]
+        Loop → its own overrides.
+
+    Returns
+    -------
+    dict of str to Path
+        ``''`` → ``OUT/params.yaml``, and each loop of ``loop_params`` →
+        ``OUT/params-LOOP.yaml``.
+
+    Raises
+    ------
+    ParameterError
+        From :func:`checked_params`, for a set that cannot run.
     """
     from fluid_ros.run import scenarios
     files = {}
@@ -276,12 +346,39 @@ def bag_dir(out: Path, loop: str, multi: bool = False) -> Path:
     """Where a loop records: ``OUT/LOOP/bag``; ``multi`` sessions: ``OUT/LOOP/sessions``.
 
     ``sessions`` holds a bag per session (nodes/recorder.py).
+
+    Parameters
+    ----------
+    out : Path
+        The launch's output directory OUT.
+    loop : str
+        The loop's name.
+    multi : bool, optional
+        Whether the loop runs several sessions (``graph.sessions_file``). Default False.
+
+    Returns
+    -------
+    Path
+        ``OUT/LOOP/sessions`` if ``multi``, else ``OUT/LOOP/bag``.
     """
     return out / loop / ('sessions' if multi else 'bag')
 
 
 def session_timeout_s(params: Mapping[str, Any]) -> float:
-    """Wall time a run may take before the launcher gives up on it."""
+    """Wall time a run may take before the launcher gives up on it.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        The launch's parameters (``graph.mode``; if paced, ``scenario.duration_min`` and
+        ``graph.real_time_factor``).
+
+    Returns
+    -------
+    float
+        The limit [s]: a paced run's scenario duration at its real-time factor plus 60 s;
+        600 s in any other mode.
+    """
     if params['graph.mode'] == 'paced':
         return params['scenario.duration_min'] * 60.0 / params['graph.real_time_factor'] + 60.0
     return 600.0

@@ -28,8 +28,19 @@ ENV = 'FLUID_ROS_LAUNCHER_PID'       # the launcher's pid, in every node's envir
 def die_with_parent(sig: int = signal.SIGTERM, parent: int | None = None) -> bool:
     """Have the kernel send ``sig`` to this process when its parent dies; True if set.
 
-    ``parent``: the pid the parent must have; if it is no longer the parent once the
-    request is in force (it died before), ``sig`` is sent at once.
+    Parameters
+    ----------
+    sig : int, optional
+        The signal to receive. Default SIGTERM.
+    parent : int, optional
+        The pid the parent must have; if it is no longer the parent once the request is in
+        force (it died before), ``sig`` is sent at once. Default None: not checked.
+
+    Returns
+    -------
+    bool
+        True if the request is in force; False elsewhere than Linux or if ``prctl``
+        refused it.
     """
     if not sys.platform.startswith('linux'):
         return False
@@ -42,7 +53,19 @@ def die_with_parent(sig: int = signal.SIGTERM, parent: int | None = None) -> boo
 
 
 def die_with_launcher(sig: int = signal.SIGTERM) -> bool:
-    """:func:`die_with_parent` if this process was started by the launcher named in ``ENV``."""
+    """:func:`die_with_parent` if this process was started by the launcher named in ``ENV``.
+
+    Parameters
+    ----------
+    sig : int, optional
+        The signal to receive at the launcher's death. Default SIGTERM.
+
+    Returns
+    -------
+    bool
+        True if the request is in force; False if ``ENV`` does not name this process's
+        parent, or :func:`die_with_parent` could not set it.
+    """
     launcher = os.environ.get(ENV, '')
     if not launcher.isdigit() or int(launcher) != os.getppid():
         return False

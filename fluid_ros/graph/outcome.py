@@ -18,7 +18,22 @@ if TYPE_CHECKING:
 
 
 def failures(g: Graph) -> list[str]:
-    """Nodes that failed: non-zero exit, or needed more than SIGINT to stop."""
+    """Nodes that failed: non-zero exit, or needed more than SIGINT to stop.
+
+    An exit by SIGINT, or by ``graph.TEARDOWN_HUNG_SIGNAL`` (a clean finish whose DDS
+    teardown hung: :func:`warnings`), is not a failure; a node still running is.
+
+    Parameters
+    ----------
+    g : Graph
+        The launch's graph, its processes ended.
+
+    Returns
+    -------
+    list of str
+        One line per failed node: its name and what it ended as (exit status and log, and
+        the log's tail: :func:`log_tail`); empty if none failed.
+    """
     bad = []
     for p in g.procs:
         rc = p.popen.returncode
@@ -38,6 +53,17 @@ def warnings(g: Graph) -> list[str]:
     A node whose work ended cleanly but whose teardown hung (nodes/process.run); the
     shared-memory segments of nodes that ended without destroying their participant,
     removed by :func:`stop` (graph/shm.py).
+
+    Parameters
+    ----------
+    g : Graph
+        The launch's graph, its processes ended.
+
+    Returns
+    -------
+    list of str
+        One line per hung teardown, then one for the reclaimed segments if any; empty if
+        there is nothing to warn of.
     """
     hung = [f'{p.name}: its DDS teardown hung after a clean finish; ended without it '
             f'(stacks in {p.log})' for p in g.procs
@@ -53,7 +79,22 @@ LOG_TAIL_LINES = 60     # a failed node's stacks (faulthandler) fit, so CI outpu
 
 
 def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
-    """The last ``lines`` of a node's log, each on its own indented line ('' if none)."""
+    """The last ``lines`` of a node's log, each on its own indented line ('' if none).
+
+    Parameters
+    ----------
+    path : Path
+        The log file.
+    lines : int, optional
+        How many lines, at most (only the last ``200 * lines`` bytes are read). Default
+        ``LOG_TAIL_LINES``.
+
+    Returns
+    -------
+    str
+        Each line on a new line, indented as ``    | line``; ``''`` if the log is empty or
+        cannot be read.
+    """
     try:
         with open(path, 'rb') as f:
             f.seek(0, os.SEEK_END)

@@ -71,6 +71,20 @@ def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None,
     recorders go last; with ``drain`` (the session ended) each is first given time to
     finish on its own, once its queue is drained. Stopping the whole graph first waits for
     the loops already being stopped (:func:`stop_in_background`).
+
+    Parameters
+    ----------
+    g : Graph
+        The running graph.
+    grace_s : float, optional
+        How long [s] the pumps, then the other nodes, then the recorders each get after
+        SIGINT before SIGTERM (then 3 s before SIGKILL). Default 5.0.
+    loop : str, optional
+        The loop to stop; None (the default): the whole graph, whose shared-memory
+        segments left behind are then reclaimed (``g.reclaimed``, graph/shm.py).
+    drain : bool, optional
+        Whether the session ended: each recorder is first given up to
+        ``RECORDER_DRAIN_TIMEOUT_S`` [s] to end on its own. Default False.
     """
     if loop is None:
         for t in g.stoppers:
@@ -92,10 +106,20 @@ def stop(g: Graph, grace_s: float = 5.0, loop: str | None = None,
 
 
 def stop_in_background(g: Graph, loop: str, drain: bool = True) -> None:
-    """Stop one loop (:func:`stop`; ``drain``: its session ended) in a thread of its own.
+    """Stop one loop (:func:`stop`) in a thread of its own.
 
     Its nodes' teardown takes a few tenths of a second; meanwhile the launcher goes on
-    watching the other loops, and reads the finished bags.
+    watching the other loops, and reads the finished bags. The thread is kept in
+    ``g.stoppers``, so that stopping the whole graph waits for it.
+
+    Parameters
+    ----------
+    g : Graph
+        The running graph.
+    loop : str
+        The loop to stop.
+    drain : bool, optional
+        Whether its session ended (:func:`stop`). Default True.
     """
     t = threading.Thread(target=stop, args=(g,), kwargs={'loop': loop, 'drain': drain},
                          name=f'stop {loop}')

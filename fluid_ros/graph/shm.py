@@ -23,7 +23,18 @@ _SEGMENT = re.compile(r'^fastdds_[0-9a-z]{16}$')    # not fastdds_port*: ports a
 
 
 def segments(shm_dir: str = SHM_DIR) -> frozenset[str]:
-    """The participants' segment names in ``shm_dir`` (empty where there is none)."""
+    """The participants' segment names in ``shm_dir`` (empty where there is none).
+
+    Parameters
+    ----------
+    shm_dir : str, optional
+        The shared-memory directory. Default ``SHM_DIR``.
+
+    Returns
+    -------
+    frozenset of str
+        The names ``fastdds_<16 hex>`` in it; empty if it cannot be listed.
+    """
     try:
         return frozenset(f for f in os.listdir(shm_dir) if _SEGMENT.match(f))
     except OSError:
@@ -31,7 +42,27 @@ def segments(shm_dir: str = SHM_DIR) -> frozenset[str]:
 
 
 def owned(name: str, shm_dir: str = SHM_DIR) -> bool:
-    """Whether a live process holds the lock of segment ``name`` (a missing lock: no)."""
+    """Whether a live process holds the lock of segment ``name`` (a missing lock: no).
+
+    Parameters
+    ----------
+    name : str
+        The segment's name (its lock file is ``<name>_el``).
+    shm_dir : str, optional
+        The shared-memory directory. Default ``SHM_DIR``.
+
+    Returns
+    -------
+    bool
+        True if the lock file is locked by another open file; False if it is missing or
+        free (taken and dropped again at once).
+
+    Raises
+    ------
+    OSError
+        When the lock file cannot be opened other than for being missing, or ``flock``
+        fails other than for the lock being held.
+    """
     try:
         fd = os.open(os.path.join(shm_dir, name + '_el'), os.O_RDONLY)
     except FileNotFoundError:
@@ -52,6 +83,18 @@ def reclaim(before: frozenset[str], shm_dir: str = SHM_DIR) -> list[str]:
 
     A participant locks before it creates its segment, so one being created is never
     taken for a leftover; one being destroyed right now may be removed twice (harmless).
+
+    Parameters
+    ----------
+    before : frozenset of str
+        The segments there were before the launch (:func:`segments`).
+    shm_dir : str, optional
+        The shared-memory directory. Default ``SHM_DIR``.
+
+    Returns
+    -------
+    list of str
+        The removed segments' names, sorted (each with its lock file).
     """
     gone = []
     for name in sorted(segments(shm_dir) - before):

@@ -36,6 +36,11 @@ class Forked:
     Thread-safe, as ``subprocess.Popen`` is: the loops are stopped from threads of their own
     (:func:`stop_in_background`), and multiprocessing reads a child's exit status from the
     fork server's pipe, where two concurrent readers could each get part of it.
+
+    Parameters
+    ----------
+    process : multiprocessing.process.BaseProcess
+        The started process of the fork server's context.
     """
 
     def __init__(self, process: multiprocessing.process.BaseProcess) -> None:
@@ -66,7 +71,23 @@ class Forked:
 
 def executables(controllers: Sequence[str], record: bool = True,
                 live: bool = False) -> list[str]:
-    """The executables a launch of these loops starts (the fork server preloads them)."""
+    """The executables a launch of these loops starts (the fork server preloads them).
+
+    Parameters
+    ----------
+    controllers : Sequence[str]
+        The launch's loops.
+    record : bool, optional
+        Whether the loops have recorders. Default True.
+    live : bool, optional
+        Whether the launch has the live view. Default False.
+
+    Returns
+    -------
+    list of str
+        Each loop's executables in start order (an outside controller's left out), then
+        ``graph.LIVE`` if ``live``.
+    """
     exes = [e for c in controllers for _, e in graph.loop_processes(c, record)
             if e in graph.EXECUTABLES]                 # not an outside controller
     return exes + ([graph.LIVE] if live else [])
@@ -99,6 +120,14 @@ def start_fork_server(exes: Sequence[str], env: Mapping[str, str]) -> None:
     It imports numpy & co. under the nodes' environment (BLAS threads). Idempotent: the
     first call decides what the server preloads, so ``fluid-ros launch`` makes it before its
     own imports (cli/__init__.py), and the server's imports run alongside them.
+
+    Parameters
+    ----------
+    exes : Sequence[str]
+        The executables whose modules it preloads (keys of ``graph.EXECUTABLES``), besides
+        ``graph.PRELOAD_MODULES``.
+    env : Mapping[str, str]
+        The environment the server starts under (this process's is restored after).
     """
     from multiprocessing import forkserver
     ctx = multiprocessing.get_context('forkserver')
@@ -114,7 +143,24 @@ def start_fork_server(exes: Sequence[str], env: Mapping[str, str]) -> None:
 
 
 class Spawner:
-    """Starts node processes: ``exec`` (a fresh interpreter each) or ``fork`` (fork server)."""
+    """Starts node processes: ``exec`` (a fresh interpreter each) or ``fork`` (fork server).
+
+    Parameters
+    ----------
+    mode : str
+        ``fork`` or ``exec`` (``SPAWN_MODES``). With ``fork`` the fork server is started at
+        once (:func:`start_fork_server`).
+    exes : Sequence[str]
+        The executables the fork server preloads (:func:`executables`); unused with
+        ``exec``.
+    env : Mapping[str, str]
+        The environment the fork server starts under; unused with ``exec``.
+
+    Raises
+    ------
+    ParameterError
+        When ``mode`` is not one of ``SPAWN_MODES``.
+    """
 
     def __init__(self, mode: str, exes: Sequence[str], env: Mapping[str, str]) -> None:
         if mode not in SPAWN_MODES:
@@ -156,7 +202,33 @@ class Spawner:
 
 
 def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for the nodes: loopback-only discovery and an isolated domain."""
+    """Environment for the nodes: loopback-only discovery and an isolated domain.
+
+    Besides ``ROS_DOMAIN_ID``: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
+    ``RMW_IMPLEMENTATION`` and ``FASTDDS_DEFAULT_PROFILES_FILE`` (``graph.FASTDDS_PROFILE``)
+    unless set, one BLAS thread per node, unbuffered output, and this process's pid as the
+    nodes' launcher (graph/orphans.py).
+
+    Parameters
+    ----------
+    domain_id : int, optional
+        The ROS domain id to use. Default None: the one ``base`` names if any (checked),
+        else a fresh one reserved on this host (:func:`graph.random_domain_id`).
+    base : Mapping[str, str], optional
+        The environment to start from. Default None: this process's.
+
+    Returns
+    -------
+    dict of str to str
+        The nodes' environment.
+
+    Raises
+    ------
+    ParameterError
+        When the ``ROS_DOMAIN_ID`` of ``base`` is not a valid domain id.
+    ValueError
+        From :func:`graph.check_domain_id`, when ``domain_id`` is not a valid domain id.
+    """
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if domain_id is not None:
@@ -178,7 +250,21 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None)
 
 
 def command(spec: graph.NodeLaunch, params_file: Path) -> list[str]:
-    """Command line of one node (graph.NodeLaunch), the way ``ros2 run`` passes --ros-args."""
+    """Command line of one node (graph.NodeLaunch), the way ``ros2 run`` passes --ros-args.
+
+    Parameters
+    ----------
+    spec : graph.NodeLaunch
+        The node: its executable, namespace, remappings and parameters.
+    params_file : Path
+        The parameter file (``--params-file``); the node's own parameters follow it
+        (``-p``).
+
+    Returns
+    -------
+    list of str
+        ``[python, -m, fluid_ros.nodes, EXE, --ros-args, ...]``.
+    """
     cmd = [sys.executable, '-m', 'fluid_ros.nodes', spec.executable, '--ros-args']
     if spec.namespace:
         cmd += ['-r', f'__ns:={spec.namespace}']
@@ -204,6 +290,22 @@ def node_command(exe: str, namespace: str, params_file: Path,
     """Command line of one node of a loop in ``namespace``, plus ``extra`` ``--ros-args``.
 
     Its clock remapped, sim time unless it is the patient (tests, benchmarks).
+
+    Parameters
+    ----------
+    exe : str
+        The node's executable (also its name).
+    namespace : str
+        The loop's namespace, e.g. ``'/rhc'``.
+    params_file : Path
+        The parameter file.
+    extra : Sequence[str], optional
+        More ``--ros-args`` arguments, appended. Default none.
+
+    Returns
+    -------
+    list of str
+        The command line (:func:`command`), then ``extra``.
     """
     return command(graph.loop_node(exe, exe, namespace), params_file) + list(extra)
 
@@ -215,6 +317,21 @@ def external_command(user_cmd: Sequence[str], spec: graph.NodeLaunch,
     Its namespace, its node name (graph.EXTERNAL_CONTROLLER), the loop's clock, the
     parameter file and sim time: a node that passes its arguments to ``rclpy.init`` (or
     ``rclcpp::init``) takes them, as every ``ros2 run`` node does.
+
+    Parameters
+    ----------
+    user_cmd : Sequence[str]
+        The outside controller's own command line.
+    spec : graph.NodeLaunch
+        Its node in the loop (``graph.loop_launch``).
+    params_file : Path
+        The loop's parameter file.
+
+    Returns
+    -------
+    list of str
+        ``user_cmd``, then ``--ros-args`` with the node's name remapped to
+        ``graph.EXTERNAL_CONTROLLER`` and the rest of :func:`command`'s arguments.
     """
     ros_args = command(spec, params_file)[4:]            # from '--ros-args' on
     return [*user_cmd, ros_args[0], '-r', f'__node:={graph.EXTERNAL_CONTROLLER}',

@@ -65,7 +65,22 @@ def _msg_text(full_type: str) -> str:
 
 @functools.lru_cache(maxsize=None)
 def typestore() -> Any:
-    """The ROS 2 Kilted typestore of rosbags, with our messages registered from their .msg text."""
+    """The ROS 2 Kilted typestore of rosbags, with our messages registered from their .msg text.
+
+    Each of ``graph.INTERFACE_TYPES`` is registered from the installed package's ``.msg``
+    file, or the checkout's when no package is installed. Built once and cached.
+
+    Returns
+    -------
+    rosbags.typesys.store.Typestore
+        The Kilted typestore with our interface types added.
+
+    Raises
+    ------
+    BagError
+        When the ``.msg`` text of one of our types is found neither under the share
+        directories nor in the checkout.
+    """
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.ROS2_KILTED)
     for t in graph.INTERFACE_TYPES:        # their text: the installed package's, or the checkout's
@@ -93,7 +108,24 @@ def _deps(text: str, pkg: str) -> list[str]:
 
 
 def message_definition(full_type: str) -> str:
-    """Complete ``ros2msg`` definition of ``pkg/msg/Type`` with all dependencies."""
+    """Complete ``ros2msg`` definition of ``pkg/msg/Type`` with all dependencies.
+
+    Parameters
+    ----------
+    full_type : str
+        The message type, ``pkg/msg/Type``.
+
+    Returns
+    -------
+    str
+        The type's ``.msg`` text, then each dependency's after a line of 80 '=' and
+        ``MSG: pkg/msg/Dep`` (rosbag2's message_definition_encoding ``ros2msg``).
+
+    Raises
+    ------
+    BagError
+        When the ``.msg`` file of the type or of one of its dependencies is not found.
+    """
     top = _msg_text(full_type)
     seen: dict[str, str] = {}
     stack = _deps(top, full_type.split('/')[0])
@@ -117,7 +149,18 @@ class _Dumper(getattr(yaml, 'CSafeDumper', yaml.SafeDumper)):   # libyaml: 6x th
 
 
 def dump_yaml(doc: Any) -> str:
-    """Block YAML, keys in insertion order, no anchors/aliases (rosbag2 never writes them)."""
+    """Block YAML, keys in insertion order, no anchors/aliases (rosbag2 never writes them).
+
+    Parameters
+    ----------
+    doc : Any
+        The document to dump (plain dicts, lists and scalars).
+
+    Returns
+    -------
+    str
+        The YAML text.
+    """
     return yaml.dump(doc, Dumper=_Dumper, sort_keys=False)
 
 
@@ -125,7 +168,16 @@ def dump_yaml(doc: Any) -> str:
 def rihs01_hash(msg_type: str) -> str:
     """RIHS01 type description hash of a ROS 2 Kilted message type (rosbags computes it).
 
-    '' for a type rosbags does not know (rosbag2 then leaves the field empty too).
+    Parameters
+    ----------
+    msg_type : str
+        The message type, ``pkg/msg/Type``.
+
+    Returns
+    -------
+    str
+        The ``RIHS01_...`` hash; '' for a type rosbags does not know (rosbag2 then leaves
+        the field empty too).
     """
     try:
         return typestore().hash_rihs01(msg_type)
@@ -135,7 +187,27 @@ def rihs01_hash(msg_type: str) -> str:
 
 def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile', depth: int = 10,
              history: str = 'keep_last') -> str:
-    """``offered_qos_profiles`` as rosbag2 stores it in MCAP channel metadata (YAML text)."""
+    """``offered_qos_profiles`` as rosbag2 stores it in MCAP channel metadata (YAML text).
+
+    Deadline, lifespan and liveliness lease duration are infinite; liveliness is
+    ``automatic``.
+
+    Parameters
+    ----------
+    reliability : str, default 'reliable'
+        QoS reliability policy.
+    durability : str, default 'volatile'
+        QoS durability policy.
+    depth : int, default 10
+        History depth [messages].
+    history : str, default 'keep_last'
+        QoS history policy.
+
+    Returns
+    -------
+    str
+        YAML list holding the one profile.
+    """
     never = {'sec': 9223372036, 'nsec': 854775807}
     prof = {'history': history, 'depth': depth, 'reliability': reliability,
             'durability': durability, 'deadline': never, 'lifespan': never,
@@ -304,7 +376,25 @@ class BagWriter:
 
 
 def mcap_file(bag: str | Path) -> Path:
-    """The MCAP file of a bag directory (or the file itself)."""
+    """The MCAP file of a bag directory (or the file itself).
+
+    Parameters
+    ----------
+    bag : str or Path
+        A bag directory, or an MCAP file.
+
+    Returns
+    -------
+    Path
+        ``bag`` itself if it is a file; otherwise the first ``*.mcap`` file of the
+        directory in sorted order.
+
+    Raises
+    ------
+    BagError
+        When ``bag`` does not exist, is neither a directory nor a file, holds no
+        ``.mcap`` file, or its first ``.mcap`` entry is not a regular file.
+    """
     p = Path(bag)
     if p.is_file():
         return p
@@ -363,7 +453,31 @@ def _decode_errors() -> tuple[type[BaseException], ...]:
 
 def read(bag: str | Path, topics: set[str] | None = None,
          validate_crcs: bool = True) -> Iterator[Message]:
-    """Decoded messages in log-time order (chunk CRCs checked); BagError on a bad file."""
+    """Decoded messages in log-time order (chunk CRCs checked); BagError on a bad file.
+
+    A bag directory with a ``metadata.yaml`` has it checked against the MCAP first (see
+    `info`). A generator: the errors are raised while iterating.
+
+    Parameters
+    ----------
+    bag : str or Path
+        A bag directory, or an MCAP file.
+    topics : set of str, optional
+        Only the messages of these topics; None (or empty) reads every topic.
+    validate_crcs : bool, default True
+        Check the CRCs while reading.
+
+    Yields
+    ------
+    Message
+        One decoded message, with its raw CDR data, log time and publish time [ns].
+
+    Raises
+    ------
+    BagError
+        When the bag is missing or is not an MCAP file, when its metadata.yaml is malformed
+        or disagrees with the MCAP, or when the MCAP is unreadable, truncated or corrupted.
+    """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     path = mcap_file(bag)
@@ -387,7 +501,28 @@ def read(bag: str | Path, topics: set[str] | None = None,
 
 
 def info(bag: str | Path) -> dict[str, Any]:
-    """The bag's metadata.yaml (``rosbag2_bagfile_information``), checked to exist."""
+    """The bag's metadata.yaml (``rosbag2_bagfile_information``), checked to exist.
+
+    Its per-topic message counts are also checked against the MCAP's summary, when the
+    MCAP has one (an unfinished file has none and is not compared).
+
+    Parameters
+    ----------
+    bag : str or Path
+        A bag directory, or an MCAP file (its directory's metadata.yaml is read).
+
+    Returns
+    -------
+    dict
+        The ``rosbag2_bagfile_information`` mapping.
+
+    Raises
+    ------
+    BagError
+        When metadata.yaml is missing or malformed, when the MCAP file cannot be found or
+        is not an MCAP file, or when the metadata's per-topic counts disagree with the
+        MCAP's.
+    """
     p = Path(bag)
     meta = (p if p.is_dir() else p.parent) / 'metadata.yaml'
     try:
@@ -423,7 +558,25 @@ def _channel_counts(path: Path) -> dict[str, int] | None:
 
 
 def records_of(bag: str | Path, name: str) -> list[dict[str, str]]:
-    """The MCAP metadata records called ``name`` (e.g. ``rosbag2``, ``fluid_ros``)."""
+    """The MCAP metadata records called ``name`` (e.g. ``rosbag2``, ``fluid_ros``).
+
+    Parameters
+    ----------
+    bag : str or Path
+        A bag directory, or an MCAP file.
+    name : str
+        The metadata record's name.
+
+    Returns
+    -------
+    list of dict
+        Each record's key-value pairs, in file order; empty if there is none.
+
+    Raises
+    ------
+    BagError
+        When the bag is missing, is not an MCAP file, or cannot be read.
+    """
     from mcap.reader import make_reader
     path = mcap_file(bag)
     _check_magic(path)
@@ -438,7 +591,28 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, int]:
     """Rewrite every complete record of a (possibly unfinished) bag into a new, complete bag.
 
     Streams the file from the start and stops at the first incomplete or corrupt record:
-    after a SIGKILL that is the chunk that was being written. Returns per-topic counts.
+    after a SIGKILL that is the chunk that was being written. Schemas, channels, messages
+    and metadata records are copied; the old ``rosbag2`` record is not (the new bag writes
+    its own).
+
+    Parameters
+    ----------
+    src : str or Path
+        The bag to recover: a bag directory, or an MCAP file.
+    dst : str or Path
+        The new bag directory (must not exist, or be empty).
+
+    Returns
+    -------
+    dict of str to int
+        Per-topic counts: messages recovered per topic.
+
+    Raises
+    ------
+    BagError
+        When ``src`` is missing or is not an MCAP file, when ``dst`` exists and is not
+        empty or cannot be written, or when no complete message could be recovered (the
+        empty bag is still written to ``dst``).
     """
     from mcap.records import Channel, Metadata, Schema
     from mcap.records import Message as McapMessage

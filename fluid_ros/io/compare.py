@@ -18,7 +18,28 @@ from fluid_ros.io import bag, record_schema
 
 def difference(t_min: np.ndarray, a: np.ndarray, b: np.ndarray,
                tol: float = 1e-9) -> dict[str, Any]:
-    """max/RMS of b − a and the first time they differ by more than ``tol``."""
+    """max/RMS of b − a and the first time they differ by more than ``tol``.
+
+    Only the first ``min(a.size, b.size)`` samples are compared. A non-finite difference
+    counts as a divergence but is left out of the max and the RMS.
+
+    Parameters
+    ----------
+    t_min : ndarray
+        Time of each sample of ``a`` [min].
+    a, b : ndarray
+        The two series, sample by sample.
+    tol : float, default 1e-9
+        Largest absolute difference that is not a divergence (in the series' unit).
+
+    Returns
+    -------
+    dict
+        ``compared`` (number of samples compared), ``max_abs_diff`` and ``rms_diff``
+        (over the finite differences; ``rms_diff`` None if none is finite) and
+        ``first_divergence_min`` (time of the first divergence [min], None if none);
+        all but ``compared`` are None when nothing was compared.
+    """
     m = min(a.size, b.size)
     d = np.asarray(b[:m], dtype=float) - np.asarray(a[:m], dtype=float)
     if m == 0:
@@ -37,7 +58,31 @@ def _key(topic: str) -> str:
 
 
 def compare(a: str | Path, b: str | Path, tol: float = 1e-9) -> dict[str, Any]:
-    """Per-topic comparison of two bags (Float64 topics by value, records per field, in order)."""
+    """Per-topic comparison of two bags (Float64 topics by value, records per field, in order).
+
+    Topics are matched by their name below the loop namespace; messages are paired in
+    log-time order, and the times are bag ``a``'s. A malformed record has none of its
+    fields, so each of them then differs (NaN).
+
+    Parameters
+    ----------
+    a, b : str or Path
+        The two bags (bag directories, or MCAP files); differences are b − a.
+    tol : float, default 1e-9
+        Largest absolute difference that is not a divergence (see `difference`).
+
+    Returns
+    -------
+    dict
+        Keyed by topic (below the namespace) and, for the typed records, by
+        ``topic.field``: ``count_a`` and ``count_b`` (messages in each bag), and for the
+        Float64 topics and the record fields the entries of `difference`.
+
+    Raises
+    ------
+    BagError
+        When either bag cannot be read (from `bag.read`).
+    """
     def load(path: str | Path) -> dict[str, list[tuple[int, Any]]]:
         out: dict[str, list[tuple[int, Any]]] = {}
         for m in bag.read(path):

@@ -50,8 +50,26 @@ def judge(session: str, rec: Record | None, params: Mapping[str, Any],
           clean_exit: str | None) -> list[Verdict]:
     """The verdicts of one session.
 
-    ``rec``: its recording (None: no usable one); ``clean_exit``: None if the controller's
-    process ended cleanly, else why not.
+    Always judged: clean start and end, and an answer every period; then the commands'
+    bounds (no NaN or inf, no negative rate, none above ``pump.u_max_ml_min``), the volume
+    cap when it is enabled, and the resumption after a pump alarm when one is scheduled.
+
+    Parameters
+    ----------
+    session : str
+        The session's name (a key of ``SESSIONS``), copied into each verdict.
+    rec : Record or None
+        Its recording (None: no usable one).
+    params : Mapping
+        The session's effective parameters (flat ``section.name`` keys).
+    clean_exit : str or None
+        None if the controller's process ended cleanly, else why not.
+
+    Returns
+    -------
+    list of Verdict
+        One verdict per check. With no recording only two: the clean-exit one and a failed
+        'answers every period'.
     """
     n = round(params['scenario.duration_min'] / params['scenario.control_period_min'])
     out = [Verdict(session, 'starts and ends cleanly', clean_exit is None, clean_exit or '')]
@@ -101,7 +119,18 @@ def _bounds(session: str, cmds: Sequence[float], params: Mapping[str, Any]) -> l
 
 
 def table(results: Mapping[str, Sequence[Verdict]]) -> str:
-    """The pass/fail table, one row per controller, session and check."""
+    """The pass/fail table, one row per controller, session and check.
+
+    Parameters
+    ----------
+    results : Mapping of str to sequence of Verdict
+        Each controller's verdicts, keyed by controller name.
+
+    Returns
+    -------
+    str
+        The table as fixed-width text, a header line first.
+    """
     rows = ['controller  session           check                             result  detail']
     for ctrl, verdicts in results.items():
         for v in verdicts:

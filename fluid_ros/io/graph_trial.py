@@ -31,12 +31,47 @@ STALL_S = 120.0
 
 
 def session_bag(out: Path, loop: str, n: int) -> Path:
-    """Session ``n``'s bag of ``loop`` (nodes/recorder.py)."""
+    """Session ``n``'s bag of ``loop`` (nodes/recorder.py).
+
+    Parameters
+    ----------
+    out : Path
+        The trial's output directory.
+    loop : str
+        The loop's name (its namespace).
+    n : int
+        The session's index in the loop, from 0.
+
+    Returns
+    -------
+    Path
+        ``OUT/graph/LOOP/sessions/session-NNNNN``.
+    """
     return launcher.bag_dir(out / 'graph', loop, multi=True) / sessions.bag_name(n)
 
 
 def loop_result(bag_path: Path, loop: str, params: Mapping[str, Any]) -> dict[str, Any]:
-    """One loop's journal entry for one session, from its bag."""
+    """One loop's journal entry for one session, from its bag.
+
+    A bag that cannot be read, has no records of ``loop``, ends early, has another number
+    of steps than the session's periods or a non-zero exit code gives a failed entry.
+
+    Parameters
+    ----------
+    bag_path : Path
+        The session's bag.
+    loop : str
+        The loop's name (its namespace in the bag).
+    params : Mapping
+        The session's parameters (flat ``section.name`` keys).
+
+    Returns
+    -------
+    dict
+        ``{'status': 'failed', 'reason': ...}``, or the entry of ``trial.result_entry``
+        from the session's metrics, decisions and trajectories (with a ``reason`` naming
+        the bag's /diagnostics when its status is not ``ok``).
+    """
     from fluid_ros.io import bag, records
     try:
         rec = records.from_bag(bag_path)[loop]
@@ -87,12 +122,46 @@ def run(co: Cohort, patients: Sequence[int], loops: Sequence[str], seed: int, ou
         loop_params: Mapping[str, Mapping[str, Any]] | None = None) -> list[str]:
     """Run ``patients`` through the graph's ``loops``; the journal as run/trial.py's.
 
-    ``loop_params``: a loop's own sensor parameters (``--loop-set``), on every session of
-    that loop (its own sessions file).
+    A patient whose draw is invalid is journaled as failed and not run. The graph is
+    stopped and the journal closed on the way out, whatever happens.
 
-    Returns the launcher's failures (nodes that failed; empty when all ran cleanly), and a
-    stall: no session closed in any loop for ``STALL_S`` (the patients left are then
-    journaled as failed, with that reason).
+    Parameters
+    ----------
+    co : Cohort
+        The cohort the patients are drawn from (and its base parameters).
+    patients : sequence of int
+        The patients' indices in the cohort.
+    loops : sequence of str
+        The loops to run side by side (``rhc``, ``pid``, an outside controller's name).
+    seed : int
+        The trial's seed (the patients' draws).
+    out : Path
+        The output directory (created if missing): the journal, the sessions files and
+        ``graph/`` (the parameters, logs and bags of the loops).
+    env : Mapping of str to str
+        The environment of the node processes.
+    external : Mapping of str to (sequence of str or None), optional
+        Loop name → an outside controller's command line, or None for one the user starts
+        (as ``launcher.start``).
+    progress : callable, optional
+        Called with 1 each time a patient has been journaled.
+    loop_params : Mapping of str to Mapping, optional
+        A loop's own sensor parameters (``--loop-set``), on every session of that loop
+        (its own sessions file).
+
+    Returns
+    -------
+    list of str
+        The launcher's failures (nodes that failed; empty when all ran cleanly), and a
+        stall: no session closed in any loop for ``STALL_S`` (the patients left are then
+        journaled as failed, with that reason). Empty when no draw was valid (the graph is
+        then not started).
+
+    Raises
+    ------
+    ParameterError
+        When a loop's sessions directory holds a recording already (from
+        ``launcher.start``; nothing is run).
     """
     # Long (64 lines) on purpose: draw, start, harvest in patient order, stop: one pass.
     out.mkdir(parents=True, exist_ok=True)

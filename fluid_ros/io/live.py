@@ -52,7 +52,20 @@ def _object(props: Mapping[str, Any], title: str) -> dict[str, Any]:
 
 
 def schemas(loop: str) -> dict[str, dict[str, Any]]:
-    """Channel name → JSON schema, for one loop's namespace."""
+    """Channel name → JSON schema, for one loop's namespace.
+
+    Parameters
+    ----------
+    loop : str
+        The loop's namespace (``rhc``; leading and trailing '/' are ignored).
+
+    Returns
+    -------
+    dict of str to dict
+        ``/LOOP/topic`` → its JSON schema: ``{t_min, data}`` for each Float64 topic, the
+        fields of each record topic, and the derived channels ``controller/plan``,
+        ``pump/state``, ``progress`` and ``target_band``.
+    """
     ns = '/' + loop.strip('/')
     out = {f'{ns}/{rel}': _object({'t_min': NUMBER, 'data': NUMBER}, f'{rel} [{unit}]')
            for rel, unit in SCALAR_TOPICS.items()}
@@ -77,19 +90,66 @@ DIAGNOSTICS_SCHEMA = _object({'name': {'type': 'string'}, 'level': NUMBER,
 
 
 def finite(x: float) -> float | None:
-    """JSON has no NaN: a missing value is null (Foxglove leaves a gap)."""
+    """JSON has no NaN: a missing value is null (Foxglove leaves a gap).
+
+    Parameters
+    ----------
+    x : float
+        The value (anything ``float()`` accepts).
+
+    Returns
+    -------
+    float or None
+        ``x`` as a float, or None if it is NaN or infinite.
+    """
     x = float(x)
     return x if math.isfinite(x) else None
 
 
 def record_payload(rel: str, msg: Any) -> dict[str, Any]:
-    """A record as {field: value} (null: not available); ValueError if it is malformed."""
+    """A record as {field: value} (null: not available); ValueError if it is malformed.
+
+    Parameters
+    ----------
+    rel : str
+        The record's topic below the loop namespace (a key of ``RECORD_TOPICS``).
+    msg : Any
+        The record message (see ``record_schema.parse_record``).
+
+    Returns
+    -------
+    dict of str to (float or None)
+        Every field of the record's layout; None where it is NaN, infinite or missing.
+
+    Raises
+    ------
+    ValueError
+        When the record is malformed (from ``record_schema.parse_record``).
+    """
     values = record_schema.parse_record(msg, RECORD_TOPICS[rel])    # NaN left out
     return {k: finite(values[k]) if k in values else None for k in RECORD_TOPICS[rel]}
 
 
 def plan_payload(msg: Any) -> dict[str, Any]:
-    """``controller/plan`` (record_schema.parse_plan) as named series with their times."""
+    """``controller/plan`` (record_schema.parse_plan) as named series with their times.
+
+    Parameters
+    ----------
+    msg : Any
+        A ControllerPlan, or an older bag's Float64MultiArray plan.
+
+    Returns
+    -------
+    dict
+        ``t0_min`` and ``dt_min`` [min], ``t_min`` (the sample times
+        t0_min + i · dt_min [min]), ``u_ml_min`` [mL/min] and ``bv_pred_ml`` [mL]; a
+        non-finite t0_min, dt_min, rate or volume is None.
+
+    Raises
+    ------
+    ValueError
+        When the plan is malformed (from ``record_schema.parse_plan``).
+    """
     plan = record_schema.parse_plan(msg)
     t0, dt, n = plan['t0_min'], plan['dt_min'], len(plan['u_ml_min'])
     return {'t0_min': finite(t0), 'dt_min': finite(dt), 't_min': [t0 + dt * i for i in range(n)],
@@ -104,6 +164,11 @@ class SimTimeline:
     source time s belongs to the last clock sample published before s. Arrival order does
     not matter: the pump's rate for t_k may arrive after the patient's clock for t_k+1 (it
     caused it), and is still stamped t_k.
+
+    Parameters
+    ----------
+    keep : int, default 64
+        How many clock samples are kept (those with the latest source time stamps).
     """
 
     def __init__(self, keep: int = 64) -> None:
@@ -124,7 +189,18 @@ class SimTimeline:
 
 
 def require_foxglove(what: str) -> None:
-    """ParameterError naming the extra if foxglove-sdk is not installed (nothing imported)."""
+    """ParameterError naming the extra if foxglove-sdk is not installed (nothing imported).
+
+    Parameters
+    ----------
+    what : str
+        What needs it, the error message's first words.
+
+    Raises
+    ------
+    ParameterError
+        When the ``foxglove`` module cannot be found.
+    """
     import importlib.util
     if importlib.util.find_spec('foxglove') is None:
         raise ParameterError(f'{what}: the live view needs foxglove-sdk, which is not '
@@ -132,7 +208,25 @@ def require_foxglove(what: str) -> None:
 
 
 class LiveView:
-    """A foxglove-sdk WebSocket server and the channels of the loops it shows."""
+    """A foxglove-sdk WebSocket server and the channels of the loops it shows.
+
+    The server starts in the constructor; each loop gets the channels of `schemas`, and
+    ``/diagnostics`` is shared by all.
+
+    Parameters
+    ----------
+    loops : iterable of str
+        The loops' namespaces.
+    host : str, default '127.0.0.1'
+        The address the server listens on.
+    port : int, default 8765
+        The server's TCP port (the one it got is in the attribute ``port``).
+
+    Raises
+    ------
+    ParameterError
+        When foxglove-sdk is not installed (from `require_foxglove`).
+    """
 
     def __init__(self, loops: Iterable[str], host: str = DEFAULT_HOST,
                  port: int = DEFAULT_PORT) -> None:

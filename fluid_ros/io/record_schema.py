@@ -82,7 +82,22 @@ INT_FIELDS = frozenset({'status', 'exit_code'})
 
 
 def record(fields: tuple[str, ...], values: Mapping[str, Any]) -> dict[str, Any]:
-    """A record's field values as its message types them: NaN for a missing float64."""
+    """A record's field values as its message types them: NaN for a missing float64.
+
+    A missing (or None) bool field is False, a missing integer one 0.
+
+    Parameters
+    ----------
+    fields : tuple of str
+        The record's field names, in order (``STEP_FIELDS``, ...).
+    values : Mapping
+        Field name → value; names not in ``fields`` are ignored.
+
+    Returns
+    -------
+    dict
+        Each of ``fields`` → its value as bool, int or float.
+    """
     out: dict[str, Any] = {}
     for name in fields:
         v = values.get(name)
@@ -102,9 +117,24 @@ def _float(v: Any) -> float:
 def parse_record(msg: Any, fields: tuple[str, ...]) -> dict[str, float]:
     """A record's fields by name, as floats, NaN (not available) left out.
 
-    ``msg``: our message (rclpy's, rosbags' or mcap's decoded object alike), or a
-    Float64MultiArray of a bag recorded before it. ValueError if it lacks a field, or a
-    multi-array's layout does not match.
+    Parameters
+    ----------
+    msg : Any
+        Our message (rclpy's, rosbags' or mcap's decoded object alike), or a
+        Float64MultiArray of a bag recorded before it (read by `parse_array`).
+    fields : tuple of str
+        The record's field names (``STEP_FIELDS``, ...).
+
+    Returns
+    -------
+    dict of str to float
+        Field name → value, the NaN ones left out.
+
+    Raises
+    ------
+    ValueError
+        If it lacks a field (or a field is not numeric), or a multi-array's layout does
+        not match.
     """
     if hasattr(msg, 'layout'):
         return parse_array([d.label for d in msg.layout.dim], msg.data, fields)
@@ -125,6 +155,19 @@ def field_labels(labels: Sequence[str], n_values: int) -> list[str]:
 
     The multi-array layout ends in the ``fields`` dimension (n + 1 labels for n values); the
     oldest one had just the n names.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        The multi-array's dimension labels.
+    n_values : int
+        The number of values in its data.
+
+    Returns
+    -------
+    list of str
+        The labels without a last ``fields`` dimension when there are n + 1 of them; the
+        labels as they are otherwise.
     """
     names = list(labels)
     if len(names) == n_values + 1 and names[-1] == FIELDS_DIM:
@@ -133,7 +176,28 @@ def field_labels(labels: Sequence[str], n_values: int) -> list[str]:
 
 
 def parse_array(labels: Sequence[str], data: Any, fields: tuple[str, ...]) -> dict[str, float]:
-    """An older bag's multi-array record by label; NaN left out. ValueError if malformed."""
+    """An older bag's multi-array record by label; NaN left out. ValueError if malformed.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        The multi-array's dimension labels (see `field_labels`).
+    data : Any
+        Its values (an iterable of numbers).
+    fields : tuple of str
+        The record's field names; the layouts of ``OLDER_LAYOUTS`` for them are accepted too.
+
+    Returns
+    -------
+    dict of str to float
+        Label → value, the NaN ones left out.
+
+    Raises
+    ------
+    ValueError
+        When the number of names and values differ, or the names do not begin with
+        ``fields`` or one of its older layouts.
+    """
     data = [float(x) for x in data]
     names = field_labels(labels, len(data))
     known = [list(fields), *(list(f) for f in OLDER_LAYOUTS.get(fields, ()))]
@@ -151,6 +215,26 @@ def step_record(t_min: float, true_bv_ml: float, measured_bv_ml: float,
     The period's fields, then from ``outputs`` the family's outputs at t_k
     (``patient.family.OUTPUTS``) and the sample delivered in the period (``sample_time_min``,
     ``sample_value``): NaN where they have none.
+
+    Parameters
+    ----------
+    t_min : float
+        The control instant t_k [min].
+    true_bv_ml : float
+        The true blood volume [mL].
+    measured_bv_ml : float
+        The measured blood volume [mL].
+    delivered_ml_min : float
+        The rate the pump delivered [mL/min].
+    hemorrhage_ml_min : float
+        The hemorrhage rate [mL/min].
+    outputs : Mapping of str to float, optional
+        The family's outputs and the period's sample, by field name.
+
+    Returns
+    -------
+    dict
+        The ``STEP_FIELDS`` values (see `record`).
     """
     return record(STEP_FIELDS, {**(outputs or {}), 't_min': t_min, 'true_bv_ml': true_bv_ml,
                                 'measured_bv_ml': measured_bv_ml,
@@ -160,18 +244,67 @@ def step_record(t_min: float, true_bv_ml: float, measured_bv_ml: float,
 
 def end_record(t_min: float, true_bv_ml: float, infused_ml: float, session_wall_s: float,
                exit_code: int = 0) -> dict[str, Any]:
-    """The patient's ``patient/session_end`` record (SessionEnd)."""
+    """The patient's ``patient/session_end`` record (SessionEnd).
+
+    Parameters
+    ----------
+    t_min : float
+        The session's end time [min].
+    true_bv_ml : float
+        The true blood volume there [mL].
+    infused_ml : float
+        The volume infused in the session [mL].
+    session_wall_s : float
+        The session's wall time [s].
+    exit_code : int, default 0
+        The session's exit code.
+
+    Returns
+    -------
+    dict
+        The ``END_FIELDS`` values (see `record`).
+    """
     return record(END_FIELDS, locals())
 
 
 def sample_record(t_min: float, sample_time_min: float | None,
                   value: float | None) -> dict[str, Any]:
-    """``patient/sample`` (SensorSample): delivered at t_min, taken at sample_time_min."""
+    """``patient/sample`` (SensorSample): delivered at t_min, taken at sample_time_min.
+
+    Parameters
+    ----------
+    t_min : float
+        The control instant the sample is delivered at [min].
+    sample_time_min : float or None
+        When it was taken [min]; None (NaN): no new sample this period.
+    value : float or None
+        Its value, in the sensor's unit; None (NaN): a dropout.
+
+    Returns
+    -------
+    dict
+        The ``SAMPLE_FIELDS`` values (see `record`).
+    """
     return record(SAMPLE_FIELDS, locals())
 
 
 def decision_record(dec: Decision, fidelity_ml: float | None) -> dict[str, Any]:
-    """A controller's ``controller/decision`` record (ControllerDecision)."""
+    """A controller's ``controller/decision`` record (ControllerDecision).
+
+    Parameters
+    ----------
+    dec : Decision
+        The decision.
+    fidelity_ml : float or None
+        The fidelity of its plan [mL] (``Plan.fidelity_ml``); None (NaN): no plan.
+
+    Returns
+    -------
+    dict
+        The ``DECISION_FIELDS`` values (see `record`): the status as its code (2, fallback,
+        for an unknown status), the compute and solve times in [ms], and the flags of
+        ``decision_flags``.
+    """
     return record(DECISION_FIELDS, {
         't_min': dec.t_min, 'command_ml_min': dec.rate_ml_min,
         'status': STATUS_CODE.get(dec.status, 2.0), 'compute_time_ms': dec.compute_time_s * 1e3,
@@ -183,7 +316,19 @@ def decision_record(dec: Decision, fidelity_ml: float | None) -> dict[str, Any]:
 
 
 def decision_event(dec: Decision) -> tuple[int, str] | None:
-    """(level, message) of the health event a decision raises: None if it gives no reason."""
+    """(level, message) of the health event a decision raises: None if it gives no reason.
+
+    Parameters
+    ----------
+    dec : Decision
+        The decision.
+
+    Returns
+    -------
+    tuple of (int, str) or None
+        The DiagnosticStatus level of its status (``STATUS_LEVEL``; error for an unknown
+        one) and a message naming the status, time and reasons; None if it has no reason.
+    """
     if not dec.reasons:
         return None
     message = f'{dec.status} at t={dec.t_min:g} min: ' + '; '.join(dec.reasons)
@@ -194,6 +339,17 @@ def estimate_record(dec: Decision) -> dict[str, Any] | None:
     """``controller/estimate`` (ControllerEstimate); None for a decision without an estimate.
 
     (The PID on measured BV has none.)
+
+    Parameters
+    ----------
+    dec : Decision
+        The decision.
+
+    Returns
+    -------
+    dict or None
+        The ``ESTIMATE_FIELDS`` values (see `record`), or None if ``dec.estimate_bv_ml``
+        is None.
     """
     if dec.estimate_bv_ml is None:
         return None
@@ -205,6 +361,19 @@ def plan_record(plan: Any, samples_per_min: int = 1) -> dict[str, Any]:
     """``controller/plan`` (ControllerPlan): the plan sampled every 1/samples_per_min min.
 
     u_ml_min[i], bv_pred_ml[i] at t0_min + i · dt_min over the horizon (n ≥ 2 samples).
+
+    Parameters
+    ----------
+    plan : Plan
+        A solved plan (``ocp.transcription.Plan``).
+    samples_per_min : int, default 1
+        Samples per minute of the horizon [1/min].
+
+    Returns
+    -------
+    dict
+        ``t0_min`` and ``dt_min`` [min], ``u_ml_min`` (the planned rates [mL/min]) and
+        ``bv_pred_ml`` (the predicted blood volumes [mL]).
     """
     n = max(2, int(round(plan.horizon_min * samples_per_min)) + 1)
     dt = plan.horizon_min / (n - 1)
@@ -219,6 +388,23 @@ def parse_plan(msg: Any) -> dict[str, Any]:
 
     ``msg``: a ControllerPlan, or the Float64MultiArray of a bag recorded before it
     (``data = [t0_min, dt_min, n, u_1..u_n, bv_1..bv_n]``, its first dimension ``header``).
+
+    Parameters
+    ----------
+    msg : Any
+        A ControllerPlan, or the Float64MultiArray of a bag recorded before it.
+
+    Returns
+    -------
+    dict
+        ``t0_min`` and ``dt_min`` [min], ``u_ml_min`` (list of rates [mL/min]) and
+        ``bv_pred_ml`` (list of predicted blood volumes [mL]).
+
+    Raises
+    ------
+    ValueError
+        When the rates and volumes differ in number, or a multi-array's first dimension
+        is not ``header``, it has fewer than 3 values, or its length is not 3 + 2n.
     """
     if not hasattr(msg, 'layout'):
         u, bv = [float(v) for v in msg.u_ml_min], [float(v) for v in msg.bv_pred_ml]

@@ -107,7 +107,26 @@ def from_bag(path: str | Path) -> dict[str, Record]:
     """Records per loop namespace, from its typed record topics.
 
     ``patient/step``, ``patient/session_end`` and ``controller/decision``
-    (msg_docs/topics.md).
+    (msg_docs/topics.md). Also filed per loop: its ``infusion_rate/command`` values in the
+    order received (not those under ``foreign/``), and the pump's ERROR events from
+    /diagnostics, in session time (a recorded ``session/start`` gives the session's t0).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag (a bag directory, or an MCAP file).
+
+    Returns
+    -------
+    dict of str to Record
+        Loop namespace → its records; loops with no step, session-end or decision record
+        are left out.
+
+    Raises
+    ------
+    BagError
+        When the bag cannot be read (from `bag.read`), a record is malformed, or the bag has
+        no fluid_ros record at all.
     """
     out: dict[str, Record] = {}
     faults: list[tuple[str, float, str]] = []
@@ -195,7 +214,23 @@ def _split(topic: str) -> tuple[str, str]:
 
 
 def summary(rec: Record, params: Mapping[str, Any]) -> dict[str, Any]:
-    """Metrics of one loop, as ``sim.summary`` computes them."""
+    """Metrics of one loop, as ``sim.summary`` computes them.
+
+    Parameters
+    ----------
+    rec : Record
+        The loop's records.
+    params : Mapping
+        The run's effective parameters (flat ``section.name`` keys): the target, the pump's
+        bounds and the volume cap.
+
+    Returns
+    -------
+    dict
+        The metrics of ``metrics.compute``, and ``status_counts`` (decisions per status),
+        ``plan_fidelity_ml`` (the worst plan fidelity [mL], only when a decision has one),
+        ``steps_recorded`` and ``complete`` (whether the session-end record is there).
+    """
     s = rec.series()
     out = metrics.compute(s['t_min'], s['true_bv_ml'], s['delivered_ml_min'], s['infused_ml'],
                           params['scenario.target_bv_ml'], params['pump.u_min_ml_min'],

@@ -23,7 +23,42 @@ from fluid_ros.run import factory
 
 def redrive(src: str | Path, controller: str, params: Mapping[str, Any],
             out_bag: str | Path) -> dict[str, Any]:
-    """Run ``controller`` open loop on ``src``'s measurements; write ``out_bag``."""
+    """Run ``controller`` open loop on ``src``'s measurements; write ``out_bag``.
+
+    Each recorded control instant is one step of the new controller: it gets the recorded
+    measured BV (the paper's sensor) or the recorded sample with its time (any other
+    sensor), the recorded infused volume, and the rate delivered over the previous period.
+    The new run is recorded with the source's true BV, delivered rates and infused volumes.
+
+    Parameters
+    ----------
+    src : str or Path
+        The recording (a bag of one loop).
+    controller : str
+        The controller to build (``factory.controller``: ``rhc``, ``pid``, a variant); also
+        the new bag's namespace.
+    params : Mapping
+        Validated parameters (flat ``section.name`` keys): the controller's, the sensor's
+        (``sensor.kind``, the measurement topic); embedded in ``out_bag``.
+    out_bag : str or Path
+        The new bag directory (must not exist, or be empty).
+
+    Returns
+    -------
+    dict
+        ``controller``, ``steps`` (the number of steps re-driven) and the entries of
+        `difference` between the recorded commands and the new ones [mL/min] (new −
+        recorded; the divergence time in [min]).
+
+    Raises
+    ------
+    BagError
+        When ``src`` cannot be read or holds no records (from `records.from_bag`), holds
+        more than one loop, or ``out_bag`` cannot be written.
+    ParameterError
+        When ``controller`` is not a known controller or ``params`` do not suit it (from
+        ``factory.controller``).
+    """
     from fluid_ros.run.sim import Run, Step
     recs = records.from_bag(src)
     if len(recs) != 1:

@@ -34,6 +34,11 @@ def preload_in_background() -> threading.Thread:
     For ``fluid-ros launch``: its import (about 1.5 s of CPU on a slow 2-core machine) is
     most of the figure's cost; done while the graph runs, it takes CPU only when the nodes
     leave some, and :func:`figure` then finds it loaded.
+
+    Returns
+    -------
+    threading.Thread
+        The started daemon thread (join it to wait for the import).
     """
     def work() -> None:
         try:
@@ -54,9 +59,29 @@ def figure(series: Mapping[str, Mapping[str, Sequence[float]]], target_bv_ml: fl
            volume_cap_ml: float | None = None) -> Path:
     """Write the four-panel PNG.
 
-    ``series[name]`` has t_min, true_bv_ml, measured_bv_ml, delivered_ml_min (one rate per
-    period, drawn as steps) and infused_ml; optionally the estimates, status_code and
-    fault_t_min.
+    Parameters
+    ----------
+    series : Mapping of str to Mapping of str to sequence of float
+        Per controller (the names of ``STYLE`` get its colour and label), its series:
+        ``series[name]`` has t_min [min], true_bv_ml [mL], measured_bv_ml [mL],
+        delivered_ml_min [mL/min] (one rate per period, drawn as steps) and infused_ml
+        [mL]; optionally the estimates (estimate_bv_ml [mL], estimate_loss_ml_min
+        [mL/min]), hemorrhage_ml_min [mL/min], status_code and fault_t_min [min].
+    target_bv_ml : float
+        The target blood volume [mL], drawn with its ±2 % band.
+    title : str
+        The figure's title.
+    path : str or Path
+        The PNG file to write.
+    show_measured : bool, default False
+        Draw the measured BV too.
+    volume_cap_ml : float or None, optional
+        The volume cap [mL], drawn on the infused-volume panel; None: no cap.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     # Long (68 lines) on purpose: one figure, panel by panel: splitting it would scatter the shared
     # axes.
@@ -147,6 +172,19 @@ def write_trajectory_csv(series: Mapping[str, Mapping[str, Sequence[float]]],
     The last row is the end of the session: true BV only (no decision there). A run that
     ended early (a loop's incomplete bag) has empty cells after its last instant; the
     times are the longest run's (every run of a launch shares the one grid t = k·h).
+
+    Parameters
+    ----------
+    series : Mapping of str to Mapping of str to sequence of float
+        Per controller, its series: t_min [min] and the TRAJECTORY_FIELDS (BVs [mL], rates
+        [mL/min], infused volume [mL]).
+    path : str or Path
+        The CSV file to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     names = list(series)
     t_ref = max((series[c]['t_min'] for c in names), key=len)

@@ -28,12 +28,47 @@ from fluid_ros.run import scenarios, schema
 
 
 def params_record(params: Mapping[str, Any]) -> dict[str, str]:
-    """The ``fluid_ros`` MCAP metadata record: the run's effective parameters."""
+    """The ``fluid_ros`` MCAP metadata record: the run's effective parameters.
+
+    Parameters
+    ----------
+    params : Mapping
+        The run's parameters (flat ``section.name`` keys); validated, defaults filled in.
+
+    Returns
+    -------
+    dict of str to str
+        ``{'parameters_yaml': ...}``: the whole parameter set as ROS 2 parameter YAML.
+
+    Raises
+    ------
+    ParameterError
+        When ``params`` do not validate (from ``schema.validate``).
+    """
     return {'parameters_yaml': scenarios.render_yaml(schema.validate(dict(params)))}
 
 
 def params_from_bag(path: str | Path) -> dict[str, Any] | None:
-    """Parameters embedded in a bag (None if it has none)."""
+    """Parameters embedded in a bag (None if it has none).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag (a bag directory, or an MCAP file).
+
+    Returns
+    -------
+    dict or None
+        The validated parameters (flat ``section.name`` keys) of its first ``fluid_ros``
+        record; None if the bag has no such record, or it has no ``parameters_yaml``.
+
+    Raises
+    ------
+    BagError
+        When the bag cannot be read (from `bag.records_of`).
+    ParameterError
+        When the embedded parameters do not validate (from ``schema.validate``).
+    """
     import yaml
 
     recs = bag.records_of(path, 'fluid_ros')
@@ -49,6 +84,30 @@ def write_run_bag(run: Any, params: Mapping[str, Any], path: str | Path,
 
     Serialised with rosbags' ROS 2 Kilted typestore and our messages (``bag.typestore``:
     byte-identical CDR to rclpy's); log times are sim time, t = 0 at the session start.
+
+    Parameters
+    ----------
+    run : sim.Run
+        The run to record.
+    params : Mapping
+        Its effective parameters (flat ``section.name`` keys): which topics exist, and the
+        ``fluid_ros`` record embedded in the bag.
+    path : str or Path
+        The new bag directory (must not exist, or be empty).
+    namespace : str
+        The loop's namespace (``rhc``; leading and trailing '/' are ignored).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    BagError
+        When ``path`` exists and is not empty, or the bag cannot be written.
+    ParameterError
+        When ``params`` do not validate (from ``schema.validate``).
     """
     # Long (56 lines) on purpose: one message per topic per period, in the order a recorder
     # receives them; the two writers are closures over the bag.

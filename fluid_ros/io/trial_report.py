@@ -37,7 +37,26 @@ def _png(fig: Any, path: Path) -> str:
 
 def bands_figure(figs: Mapping[str, Any], target_bv_ml: float, h_min: float,
                  path: Path) -> str:
-    """BV percentile bands (5–95, 25–75, median) per controller, dose bands under them."""
+    """BV percentile bands (5–95, 25–75, median) per controller, dose bands under them.
+
+    Parameters
+    ----------
+    figs : Mapping
+        The figure data of ``trial.aggregate``: ``figs['bands']`` maps each controller to
+        its (BV [mL], rate [mL/min]) percentiles, arrays of 5 rows (5, 25, 50, 75 and
+        95th) by control period.
+    target_bv_ml : float
+        The target blood volume [mL].
+    h_min : float
+        The control period [min] (the bands' time step).
+    path : Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str
+        The PNG, base64-encoded (for embedding in report.html).
+    """
     plt = _plt()
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
     for c, (bv, rate) in figs['bands'].items():
@@ -62,7 +81,21 @@ def bands_figure(figs: Mapping[str, Any], target_bv_ml: float, h_min: float,
 
 
 def boxes_figure(figs: Mapping[str, Any], path: Path) -> str:
-    """Box plots of the key metrics, controllers side by side."""
+    """Box plots of the key metrics, controllers side by side.
+
+    Parameters
+    ----------
+    figs : Mapping
+        The figure data of ``trial.aggregate``: ``figs['values'][controller][metric]`` are
+        the metric's values over the patients (non-finite ones left out).
+    path : Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str
+        The PNG, base64-encoded (for embedding in report.html).
+    """
     plt = _plt()
     fig, axes = plt.subplots(1, len(KEY_METRICS), figsize=(13, 3.6))
     ctrls = list(figs['values'])
@@ -77,7 +110,23 @@ def boxes_figure(figs: Mapping[str, Any], path: Path) -> str:
 
 
 def volume_scatter(figs: Mapping[str, Any], pair: list[str], path: Path) -> str:
-    """Paired total volume per patient: first controller against the second."""
+    """Paired total volume per patient: first controller against the second.
+
+    Parameters
+    ----------
+    figs : Mapping
+        The figure data of ``trial.aggregate``: ``figs['volume_pairs']``, the (first,
+        second) controller's total volume [mL] per patient.
+    pair : list of str
+        The two controllers' names (the axis labels).
+    path : Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str
+        The PNG, base64-encoded (for embedding in report.html).
+    """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(4.8, 4.5))
     v = np.asarray(figs['volume_pairs'], dtype=float).reshape(-1, 2)
@@ -94,7 +143,19 @@ def volume_scatter(figs: Mapping[str, Any], pair: list[str], path: Path) -> str:
 
 
 def gap_table(result: Mapping[str, Any]) -> str:
-    """Each controller's paired gap to the clairvoyant reference (controller − reference)."""
+    """Each controller's paired gap to the clairvoyant reference (controller − reference).
+
+    Parameters
+    ----------
+    result : Mapping
+        The trial's result (``trial.aggregate``); its ``gap_to_reference`` is read.
+
+    Returns
+    -------
+    str
+        An HTML heading, explanation and table (median difference and bootstrap 95 % CI
+        per metric); '' when there is no gap to show.
+    """
     gaps = result.get('gap_to_reference') or {}
     if not gaps:
         return ''
@@ -118,7 +179,28 @@ def gap_table(result: Mapping[str, Any]) -> str:
 
 def write(result: Mapping[str, Any], figs: Mapping[str, Any], target_bv_ml: float,
           h_min: float, out: Path) -> Path:
-    """bands.png, metrics.png, volume.png and report.html (images embedded)."""
+    """bands.png, metrics.png, volume.png and report.html (images embedded).
+
+    volume.png and the paired differences only when the result has paired controllers.
+
+    Parameters
+    ----------
+    result : Mapping
+        The trial's result (``trial.aggregate``, as trial.json holds it).
+    figs : Mapping
+        The figure data of ``trial.aggregate``.
+    target_bv_ml : float
+        The target blood volume [mL].
+    h_min : float
+        The control period [min].
+    out : Path
+        The directory the files are written to.
+
+    Returns
+    -------
+    Path
+        The report.html written.
+    """
     # Long (51 lines) on purpose: one HTML page, section by section.
     imgs = [('BV and dose bands', bands_figure(figs, target_bv_ml, h_min, out / 'bands.png')),
             ('Key metrics', boxes_figure(figs, out / 'metrics.png'))]

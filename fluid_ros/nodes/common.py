@@ -25,20 +25,8 @@ from rclpy.qos import (
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError  # noqa: F401 - the nodes' one error type, here
 
-# Start-up is a readiness chain, so no sample is published before the reader that must act
-# on it is matched (see :func:`peer_matched`): the patient subscribes
-# pump/infusion_rate → the pump, once the patient is matched, subscribes the command → the
-# controller, once the pump is matched on its command, subscribes the measurement → the
-# patient, once the controller (and, with a recorder, the recorder) is matched, starts.
-# The recorder subscribes the true BV last, once it has matched every writer of the loop's
-# nodes (each topic's own: DDS discovers each writer on its own, nodes/recorder.py); and
-# with a recorder, each link waits until its own writers have matched the recorder's
-# readers too (``FluidNode.recorder_matched``: the two ends of a match are separate).
-# With sim time, the pump and the controller also wait until the patient's clock writer is
-# named and matched (``Guarded.clock_ready``): its readings are followed from that one
-# writer only, and one from a writer not yet named is held; and the patient starts only
-# once its own clock and session-end writers have matched those readers (the two ends of a
-# match are separate, and a volatile reading sent before is never delivered).
+# Start-up is a readiness chain (msg_docs/architecture.md, "Inside each loop"): no sample is
+# published before the reader that must act on it is matched (:func:`peer_matched`).
 
 # Topic contract (msg_docs/topics.md), from the one table in fluid_ros.graph.
 MEASURED_BV, TRUE_BV, HEMORRHAGE = graph.MEASURED_BV, graph.TRUE_BV, graph.HEMORRHAGE

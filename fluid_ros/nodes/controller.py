@@ -28,7 +28,6 @@ release its steps early), builds
 a new core controller from the session's parameters (what a controller may know:
 run/sessions.py) and answers ``controller/session_ready``.
 """
-# Over 300 lines: one node for every controller; its callbacks share one decision state.
 
 from __future__ import annotations
 

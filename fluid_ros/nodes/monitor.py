@@ -93,14 +93,25 @@ class Monitor:
     env : mapping
         The nodes' environment (``graph.spawn.ros_env``): its domain, discovery range and
         RMW are this process's too, so the monitor joins the same graph, on loopback only.
+
+    Raises
+    ------
+    OSError
+        rclpy or DDS could not start (the message says which domain).
     """
 
     def __init__(self, loops: Sequence[str], env: Mapping[str, str]) -> None:
         os.environ.update({k: env[k] for k in ROS_ENV if k in env})
         self._context = rclpy.Context()
-        rclpy.init(context=self._context, domain_id=int(env['ROS_DOMAIN_ID']),
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = MonitorNode(loops, self._context)
+        try:
+            rclpy.init(context=self._context, domain_id=int(env['ROS_DOMAIN_ID']),
+                       signal_handler_options=SignalHandlerOptions.NO)
+            self.node = MonitorNode(loops, self._context)
+        except Exception as exc:  # noqa: BLE001 - rcl/rmw errors have no common base here
+            if self._context.ok():
+                self._context.shutdown()
+            raise OSError(f'the launch monitor cannot join ROS domain '
+                          f"{env['ROS_DOMAIN_ID']} ({type(exc).__name__}: {exc})") from None
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name='launch monitor', daemon=True)

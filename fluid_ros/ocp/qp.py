@@ -7,7 +7,6 @@ constraint). On failure it retries cold, then with IPOPT (interior point: no wor
 if that fails too it raises ``SolverFailure`` and the controller takes its documented
 fallback. May import ``ocp.problem`` only.
 """
-# Over 300 lines: solve, independent check and failure chain are one safety path.
 
 from __future__ import annotations
 
@@ -33,7 +32,16 @@ VIOLATION_TOL = 1e-6     # constraint violation a verified answer may have (scal
 
 @contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
-    """Silence C-level stdout (fd 1): solver banners must not corrupt JSON output."""
+    """Silence C-level stdout (fd 1): solver banners must not corrupt JSON output.
+
+    A context manager: flushes Python's stdout, points fd 1 at ``os.devnull`` for the
+    body and restores it after. Without an fd 1 (e.g. closed) it does nothing.
+
+    Yields
+    ------
+    None
+        Control returns to the ``with`` body while fd 1 is silenced.
+    """
     sys.stdout.flush()
     try:
         saved = os.dup(1)
@@ -54,7 +62,20 @@ _DAQP_EXIT = {1: 'optimal', 2: 'soft optimal', -1: 'infeasible', -2: 'cycling',
 
 
 class Workspace:
-    """One DAQP workspace (factorised H) and what its solves need to know of it."""
+    """One DAQP workspace (factorised H) and what its solves need to know of it.
+
+    Parameters
+    ----------
+    model : daqp.Model
+        The DAQP model, set up (H factorised).
+    eq : bytes
+        Which rows of the stacked bounds are equalities (``lo == hi``), as the mask's
+        bytes: a workspace serves only solves with the same pattern.
+    sense : NDArray[np.int32]
+        DAQP's constraint types without an active set (equality rows marked).
+    offset : NDArray[np.intp]
+        Each row's offset into ``DaqpSolver._SENSE`` (3 on equality rows, else 0).
+    """
 
     __slots__ = ('model', 'eq', 'sense', 'offset', 'solved', 'user')
 
@@ -110,6 +131,15 @@ class DaqpSolver:
     scenario cold starts take 3.8× as many iterations (bench/bench_core.py counts both);
     on the paper scenario the active set changes at every early step and it makes no
     difference.
+
+    Parameters
+    ----------
+    n : int
+        The number of unknowns: the first n multipliers DAQP returns are the bounds' on x
+        (``lam_x``), the rest those of Ax (``lam_a``).
+    pool : WorkspacePool or None, optional
+        Where the workspaces are kept, possibly shared with other solvers of the same A.
+        Default None: a pool of its own.
     """
 
     ACTIVE, LOWER, EQUALITY = 1, 2, 5
@@ -227,7 +257,26 @@ class DaqpSolver:
 
 def make_solver(n: int, m: int, name: str,
                 pool: WorkspacePool | None = None) -> ca.Function | DaqpSolver:
-    """DAQP (its workspaces in ``pool``), or a CasADi conic (QP) function for dense H and A."""
+    """DAQP (its workspaces in ``pool``), or a CasADi conic (QP) function for dense H and A.
+
+    Parameters
+    ----------
+    n : int
+        The number of unknowns (H is n × n).
+    m : int
+        The number of rows of the constraint matrix A (m × n).
+    name : str
+        The solver, one of ``SOLVERS``: ``'daqp'`` (DAQP's own API), ``'ipopt'`` (CasADi's
+        ``nlpsol`` plugin through ``conic``) or a CasADi conic plugin, each with quiet
+        output (and tight tolerances for IPOPT and OSQP).
+    pool : WorkspacePool or None, optional
+        DAQP's workspaces (``'daqp'`` only; ignored otherwise). Default None: a new pool.
+
+    Returns
+    -------
+    casadi.Function or DaqpSolver
+        A :class:`DaqpSolver` for ``'daqp'``, else the CasADi conic function ``'ocp'``.
+    """
     if name == 'daqp':
         return DaqpSolver(n, pool)
     sp = {'h': ca.Sparsity.dense(n, n), 'a': ca.Sparsity.dense(m, n)}
@@ -253,7 +302,18 @@ class VerifiedQp:
     """One QP structure (A fixed, n unknowns), solved with a warm start and verified.
 
     ``C_all`` = [I; A]: the product that checks every constraint of an answer at once.
-    ``pool``: DAQP's workspaces, shared with other VerifiedQps of the same A (else its own).
+    A CasADi solver is called once at construction on a dummy QP, with stdout silenced
+    (qpOASES prints a licence banner on first use).
+
+    Parameters
+    ----------
+    a : FloatArray
+        The constraint matrix A (m × n), fixed for this structure.
+    name : str
+        The solver (one of ``SOLVERS``, :func:`make_solver`).
+    pool : WorkspacePool or None, optional
+        DAQP's workspaces, shared with other VerifiedQps of the same A. Default None: its
+        own.
     """
 
     def __init__(self, a: FloatArray, name: str, pool: WorkspacePool | None = None) -> None:

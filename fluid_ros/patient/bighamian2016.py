@@ -30,7 +30,21 @@ ASSUMED = 'assumed'
 
 
 class Bighamian2016(PatientFamily):
-    """Eq. (7) with (K, α, V_B0) and the red-cell balance."""
+    """Eq. (7) with (K, α, V_B0) and the red-cell balance.
+
+    Parameters
+    ----------
+    values : Mapping[str, Any]
+        Parameter values by full dotted name: ``patient.K_per_min`` K [1/min],
+        ``patient.alpha`` α [-], ``patient.V_B0_ml`` V_B0 [mL]; defaults where absent.
+    start : SessionStart
+        What the patient is started from (V_B(0), H(0), the infused fluid).
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value is not a finite number within its range.
+    """
 
     name = 'bighamian2016'
     source = ('Bighamian R, Reisner AT, Hahn JO. Front Physiol 2016;7:390 (eq. 7 of '

@@ -12,7 +12,17 @@ from fluid_ros.patient.physiology import HemorrhageProfile
 
 
 class Patient:
-    """The true patient: one family's state, the bleed profile, the sim time [min]."""
+    """The true patient: one family's state, the bleed profile, the sim time [min].
+
+    Starts at the family's ``initial_state()`` at sim time 0 min.
+
+    Parameters
+    ----------
+    family : PatientFamily
+        The virtual-patient model whose state this patient carries.
+    bleed : HemorrhageProfile
+        The hemorrhage rate v(t) [mL/min] over sim time.
+    """
 
     def __init__(self, family: PatientFamily, bleed: HemorrhageProfile) -> None:
         self.family, self.bleed = family, bleed

@@ -84,7 +84,22 @@ class SessionStart:
 
 
 class PatientFamily(ABC):
-    """A virtual-patient model: state, parameters, ZOH step and outputs."""
+    """A virtual-patient model: state, parameters, ZOH step and outputs.
+
+    Parameters
+    ----------
+    values : Mapping[str, Any]
+        Parameter values by full dotted name (``FamilyParam.name``); a parameter absent
+        from it takes its default. Each is range-checked and kept in ``self.p``.
+    start : SessionStart
+        What the family is started from, kept as ``self.start``.
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value is not a finite number within its ``FamilyParam`` range
+        (from ``require_range``).
+    """
 
     name: ClassVar[str]
     source: ClassVar[str]                      # the publication(s) the equations come from
@@ -156,7 +171,24 @@ class PatientFamily(ABC):
 
 
 def rk4(f: Any, x: FloatArray, h_min: float, n_sub: int) -> FloatArray:
-    """X after h [min] of ẋ = f(x) by n_sub classical Runge–Kutta steps (batched x)."""
+    """X after h [min] of ẋ = f(x) by n_sub classical Runge–Kutta steps (batched x).
+
+    Parameters
+    ----------
+    f : callable
+        The right-hand side, ``f(x)`` → ẋ, of the same shape as ``x``.
+    x : FloatArray
+        The state at the start (one state or a batch along leading axes).
+    h_min : float
+        The step length h [min].
+    n_sub : int
+        The number of equal RK4 substeps of h.
+
+    Returns
+    -------
+    FloatArray
+        The state after h [min].
+    """
     dt = h_min / n_sub
     for _ in range(n_sub):
         k1 = f(x)
@@ -168,5 +200,19 @@ def rk4(f: Any, x: FloatArray, h_min: float, n_sub: int) -> FloatArray:
 
 
 def substeps(h_min: float, max_sub_min: float) -> int:
-    """Number of equal substeps of h [min] no longer than max_sub_min [min] (≥ 1)."""
+    """Number of equal substeps of h [min] no longer than max_sub_min [min] (≥ 1).
+
+    Parameters
+    ----------
+    h_min : float
+        The step length h [min].
+    max_sub_min : float
+        The longest substep allowed [min].
+
+    Returns
+    -------
+    int
+        max(1, ⌈h / max_sub_min − 1e-9⌉): the 1e-9 keeps an exact multiple from being
+        rounded up by rounding error.
+    """
     return max(1, math.ceil(h_min / max_sub_min - 1e-9))

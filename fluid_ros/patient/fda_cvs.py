@@ -71,7 +71,20 @@ LIMITS = {'hematocrit': (0.0, 0.5), 'sv_L': (0.0, 0.1), 'hr_bpm': (0.0, 300.0),
 
 @functools.lru_cache(maxsize=1)
 def calibrated() -> FloatArray:
-    """The 26 × 22 calibrated parameter matrix (rows: sheep; columns: ``COLUMNS``)."""
+    """The 26 × 22 calibrated parameter matrix (rows: sheep; columns: ``COLUMNS``).
+
+    Read once from ``DATA`` (lines starting with ``#`` skipped) and cached.
+
+    Returns
+    -------
+    FloatArray
+        The matrix, read-only: one row per calibrated sheep, in the model's units.
+
+    Raises
+    ------
+    ParameterError
+        If the file's header row is not ``COLUMNS``.
+    """
     rows = [line for line in DATA.read_text(encoding='utf-8').splitlines()
             if line and not line.startswith('#')]
     if tuple(rows[0].split(',')) != COLUMNS:
@@ -86,7 +99,23 @@ def _spow(x: Any, p: float) -> Any:
 
 
 class FdaCardiovascular(PatientFamily):
-    """The FDA CVS model (BV, Hct, HR, SV, CO, MAP) with the testbed's scale and urine."""
+    """The FDA CVS model (BV, Hct, HR, SV, CO, MAP) with the testbed's scale and urine.
+
+    Parameters
+    ----------
+    values : Mapping[str, Any]
+        Parameter values by full dotted name (``patient.fda.*``, see ``params``);
+        defaults where absent. A ``patient.fda.{bv,sv,bp,hr}_subject`` value picks, by its
+        integer part, the calibrated row of that sub-model's parameters.
+    start : SessionStart
+        What the patient is started from; V_B(0) sets the scale s = 2.338 L / V_B0.
+
+    Raises
+    ------
+    ParameterError
+        If the infused fluid is a colloid, a parameter value is not a finite number within
+        its range, or the calibrated data file's header is wrong (``calibrated``).
+    """
 
     name = 'fda-cvs-2024'
     source = SRC + ', after Bighamian et al. 2018 (Control Eng Pract 73:149)'

@@ -57,7 +57,24 @@ V1, V2, COLLOID, RBC, WITHDRAWN, URINE = range(6)
 
 
 class HahnVolumeKinetics(PatientFamily):
-    """Two-volume kinetics with withdrawal-dependent elimination, colloid pool, red cells."""
+    """Two-volume kinetics with withdrawal-dependent elimination, colloid pool, red cells.
+
+    V1 is the plasma at t = 0, V_B(0)·(1 − H(0)); V2 = ``patient.hahn.total_space_ml`` − V1.
+
+    Parameters
+    ----------
+    values : Mapping[str, Any]
+        Parameter values by full dotted name (``patient.hahn.*``, see ``params``);
+        defaults where absent.
+    start : SessionStart
+        What the patient is started from (V_B(0), H(0), prior loss, the infused fluid).
+
+    Raises
+    ------
+    ParameterError
+        If ``patient.hahn.total_space_ml`` is not larger than the plasma volume V1, or a
+        parameter value is not a finite number within its range.
+    """
 
     name = 'hahn-volume-kinetics'
     source = ('Svensen & Hahn 1997 Anesthesiology 87:204; Drobin & Hahn 1999 Anesthesiology '

@@ -184,7 +184,19 @@ class BighamianModel:
 
 @functools.lru_cache(maxsize=16)
 def gauss_legendre(n: int) -> tuple[FloatArray, FloatArray]:
-    """n-point Gauss–Legendre nodes and weights on [−1, 1] (cached, read-only)."""
+    """n-point Gauss–Legendre nodes and weights on [−1, 1] (cached, read-only).
+
+    Parameters
+    ----------
+    n : int
+        The number of points.
+
+    Returns
+    -------
+    s, w : FloatArray
+        The n nodes and the n weights (``numpy.polynomial.legendre.leggauss``), both
+        read-only.
+    """
     s, w = legendre.leggauss(n)
     s.setflags(write=False)
     w.setflags(write=False)

@@ -38,7 +38,6 @@ Noise and faults draw from separate seeded generators (``[seed]``, ``[seed, 1]``
 without faults has exactly the noise it had before they existed, and a run is reproducible
 from (scenario, seed). Fault rates are the user's (``assumed``).
 """
-# Over 300 lines: three sensor kinds on one mechanism of samples, turnaround, faults.
 
 from __future__ import annotations
 
@@ -75,12 +74,34 @@ class Sample:
 
 
 def nothing_new(kind: str) -> Sample:
-    """What a controller gets in a period without a delivery (a NaN time)."""
+    """What a controller gets in a period without a delivery (a NaN time).
+
+    Parameters
+    ----------
+    kind : str
+        The sensor kind (a key of ``KINDS``).
+
+    Returns
+    -------
+    Sample
+        A sample of that kind whose time and value are both NaN.
+    """
     return Sample(math.nan, math.nan, kind)
 
 
 def sample_fields(s: Sample) -> dict[str, float]:
-    """The delivered sample in the ``patient/step`` record: its time [min] and value."""
+    """The delivered sample in the ``patient/step`` record: its time [min] and value.
+
+    Parameters
+    ----------
+    s : Sample
+        The sample delivered (NaN fields if none, :func:`nothing_new`).
+
+    Returns
+    -------
+    dict of str to float
+        ``sample_time_min`` [min] and ``sample_value`` (in the kind's unit, ``KINDS``).
+    """
     return {'sample_time_min': s.t_sample_min, 'sample_value': s.value}
 
 
@@ -147,7 +168,19 @@ class Faults:
 
 
 class Sensor(ABC):
-    """A sensor: its reading model (a subclass), its schedule and its faults."""
+    """A sensor: its reading model (a subclass), its schedule and its faults.
+
+    Parameters
+    ----------
+    seed : int, optional
+        Seeds the noise generator (``[seed]``) and the fault generator (``[seed, 1]``).
+        Default 0.
+    faults : Faults or None, optional
+        The fault chances and sizes. Default None: ``Faults()``, no faults.
+    schedule : Schedule or None, optional
+        When samples are taken and delivered. Default None: ``Schedule()``, one sample
+        per control period of 1 min, delivered at once.
+    """
 
     kind = ''
 
@@ -221,7 +254,33 @@ class Sensor(ABC):
 
 
 class BloodVolumeSensor(Sensor):
-    """The paper's sensor: V_B [mL] plus seeded white noise (none, uniform or gaussian)."""
+    """The paper's sensor: V_B [mL] plus seeded white noise (none, uniform or gaussian).
+
+    Parameters
+    ----------
+    noise : str, optional
+        The noise model, one of ``NOISE_MODELS``: ``'none'`` (default), ``'uniform'``
+        e ~ U[−a, a] or ``'gaussian'`` e ~ N(0, a²).
+    amplitude_ml : float, optional
+        The noise amplitude a [mL], in [0, 5000]: the half-width of the uniform noise, the
+        standard deviation of the gaussian; unused for ``'none'``. Default 0.
+    seed : int, optional
+        Seeds the noise and fault generators (:class:`Sensor`). Default 0.
+    faults : Faults or None, optional
+        The fault chances and sizes. Default None: no faults.
+    period_min : float, optional
+        Used only when ``schedule`` is None: the control period [min] of the default
+        schedule, ``Schedule(period_min)`` (one sample per period, delivered at once).
+        Default 1.
+    schedule : Schedule or None, optional
+        When samples are taken and delivered; overrides ``period_min``. Default None.
+
+    Raises
+    ------
+    ParameterError
+        If ``noise`` is not one of ``NOISE_MODELS``, or ``amplitude_ml`` is not a finite
+        number in [0, 5000].
+    """
 
     kind = 'blood-volume'
 
@@ -255,7 +314,36 @@ class BloodVolumeSensor(Sensor):
 
 
 class HemoglobinSensor(Sensor):
-    """SpHb-like: Hb [g/dL] + a per-session bias b + AR(1) noise n (module docstring)."""
+    """SpHb-like: Hb [g/dL] + a per-session bias b + AR(1) noise n (module docstring).
+
+    The bias b is drawn once, at construction, from N(mean, sd²); the AR(1) noise starts
+    from its stationary distribution N(0, σ_n²) and has φ = exp(−T/τ), T the schedule's
+    sample period.
+
+    Parameters
+    ----------
+    bias_g_dl : float, optional
+        The mean of the per-session bias b [g/dL], in [−5, 5]. Default −0.3.
+    bias_sd_g_dl : float, optional
+        The standard deviation of b between sessions [g/dL], in [0, 5]. Default 0.72.
+    noise_sd_g_dl : float, optional
+        The stationary standard deviation σ_n of the AR(1) noise [g/dL], in [0, 5].
+        Default 0.72.
+    correlation_min : float, optional
+        The noise's correlation time τ [min], in [0, 600]; 0 gives φ = 0, white noise.
+        Default 10.
+    seed : int, optional
+        Seeds the noise and fault generators (:class:`Sensor`). Default 0.
+    faults : Faults or None, optional
+        The fault chances and sizes. Default None: no faults.
+    schedule : Schedule or None, optional
+        When samples are taken and delivered. Default None: ``Schedule()``.
+
+    Raises
+    ------
+    ParameterError
+        If a parameter is not a finite number within its range (``require_range``).
+    """
 
     kind = 'hemoglobin'
 
@@ -286,7 +374,28 @@ class HemoglobinSensor(Sensor):
 
 
 class WhiteNoiseSensor(Sensor):
-    """An output plus the instrument's white noise N(0, σ²); an artefact a fraction of it."""
+    """An output plus the instrument's white noise N(0, σ²); an artefact a fraction of it.
+
+    A subclass names its kind and the parameter σ comes from (``sd_name``, ``sd_default``,
+    ``sd_max``).
+
+    Parameters
+    ----------
+    sd : float or None, optional
+        The noise's standard deviation σ, in the kind's unit (``KINDS``), in
+        [0, ``sd_max``]. Default None: ``sd_default``.
+    seed : int, optional
+        Seeds the noise and fault generators (:class:`Sensor`). Default 0.
+    faults : Faults or None, optional
+        The fault chances and sizes. Default None: no faults.
+    schedule : Schedule or None, optional
+        When samples are taken and delivered. Default None: ``Schedule()``.
+
+    Raises
+    ------
+    ParameterError
+        If σ is not a finite number in [0, ``sd_max``] (``require_range``).
+    """
 
     sd_name: str = ''             # the parameter σ comes from (schema), its default, its bound
     sd_default: float = 0.0

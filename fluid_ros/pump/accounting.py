@@ -40,18 +40,18 @@ class VolumeAccount:
 
     Parameters
     ----------
-    safety
+    safety : PumpSafety
         The pump's limits and running total; its ``infused_ml`` is the account.
-    mode
+    mode : str
         ``'lockstep'``, ``'paced'`` or ``'serial'``.
-    period_min
+    period_min : float
         The control period Δ [min].
-    real_time_factor
-        paced: sim time per wall time, bounding what may be credited.
-    device
-        lockstep: the simulated device, or None for the ideal pump.
-    sim_s, wall_s
-        paced: the sim [s] and steady wall [s] times accounting starts from.
+    real_time_factor : float, optional
+        paced: sim time per wall time, bounding what may be credited. Default 1.0.
+    device : PeriodDevice, optional
+        lockstep: the simulated device, or None (the default) for the ideal pump.
+    sim_s, wall_s : float, optional
+        paced: the sim [s] and steady wall [s] times accounting starts from. Default 0.0.
 
     Raises
     ------
@@ -116,5 +116,19 @@ def session_volume_tolerance_ml(device_ml: float, session_ml: float,
 
     The device's stated accuracy (a fraction) of the larger of the two, plus
     ``safety.VOLUME_SLACK_ML`` for the last period's report in flight.
+
+    Parameters
+    ----------
+    device_ml : float
+        The volume the pump reports it delivered [mL].
+    session_ml : float
+        The volume the session's record holds [mL].
+    stated_accuracy : float
+        The device's stated volume accuracy, a fraction [-].
+
+    Returns
+    -------
+    float
+        The tolerance [mL].
     """
     return stated_accuracy * max(device_ml, session_ml) + VOLUME_SLACK_ML

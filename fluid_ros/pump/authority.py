@@ -53,7 +53,21 @@ class Verdict:
 
 
 class CommandAuthority:
-    """Locks the pump to one writer and checks every command against it."""
+    """Locks the pump to one writer and checks every command against it.
+
+    Parameters
+    ----------
+    expected_node : str
+        The controller node's name (``pump.command_source``): the only writer obeyed is
+        the one of that name in ``namespace``.
+    namespace : str
+        The pump's namespace, e.g. ``'/rhc'``.
+
+    Raises
+    ------
+    ValueError
+        When ``expected_node`` is empty.
+    """
 
     def __init__(self, expected_node: str, namespace: str) -> None:
         if not expected_node:
@@ -150,6 +164,20 @@ def controller_alive(locked: bytes | None, alive_count: int,
     the locked one has left the graph (a clean exit). True: more writers are alive than
     there are strangers, so the locked one is among them. None: as many alive as
     strangers, so a lapse cannot be attributed (the command watchdog guards then).
+
+    Parameters
+    ----------
+    locked : bytes or None
+        The locked writer's GID (:class:`CommandAuthority`), None if none is locked.
+    alive_count : int
+        How many matched command writers DDS reports alive.
+    leased : set of bytes
+        The GIDs of the writers with a lease that the graph lists.
+
+    Returns
+    -------
+    bool or None
+        True, False or None as above; None also while no writer is locked.
     """
     if locked is None:
         return None

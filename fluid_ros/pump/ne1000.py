@@ -34,7 +34,16 @@ RATE_UNITS_TO_ML_MIN = {'MM': 1.0, 'UM': 1e-3, 'MH': 1.0 / 60.0, 'UH': 1e-3 / 60
 
 
 class ProtocolError(RuntimeError):
-    """A reply that is missing, malformed, or an error/alarm from the pump."""
+    """A reply that is missing, malformed, or an error/alarm from the pump.
+
+    Parameters
+    ----------
+    kind : str
+        What went wrong: ``timeout``, ``garbled``, ``error``, ``alarm`` or
+        ``disconnected``; kept as ``kind``.
+    detail : str
+        The particulars; the message is ``'kind: detail'``.
+    """
 
     def __init__(self, kind: str, detail: str) -> None:
         super().__init__(f'{kind}: {detail}')
@@ -42,7 +51,24 @@ class ProtocolError(RuntimeError):
 
 
 def format_number(x: float) -> str:
-    """At most 4 significant digits, never rounded *up* (the pump must not exceed the ask)."""
+    """At most 4 significant digits, never rounded *up* (the pump must not exceed the ask).
+
+    Parameters
+    ----------
+    x : float
+        The number, in [0, 10000).
+
+    Returns
+    -------
+    str
+        ``x`` truncated to 4 significant digits (at most 4 digits plus a decimal point),
+        without trailing zeros or a trailing decimal point; ``'0'`` for zero.
+
+    Raises
+    ------
+    ValueError
+        When ``x`` is not finite or not in [0, 10000).
+    """
     if not (math.isfinite(x) and 0.0 <= x < 10000.0):
         raise ValueError(f'NE-1000 numbers are in [0, 9999], got {x!r}')
     if x == 0.0:
@@ -56,18 +82,63 @@ def format_number(x: float) -> str:
 
 
 def rate_command(rate_ml_min: float) -> str:
-    """``RAT`` in mL/min (units MM)."""
+    """``RAT`` in mL/min (units MM).
+
+    Parameters
+    ----------
+    rate_ml_min : float
+        The rate to set [mL/min].
+
+    Returns
+    -------
+    str
+        The command ``'RAT <rate> MM'``, the rate as :func:`format_number` writes it.
+
+    Raises
+    ------
+    ValueError
+        From :func:`format_number`, for a rate it cannot write.
+    """
     return f'RAT {format_number(rate_ml_min)} MM'
 
 
 def encode(command: str, address: int | None = None) -> bytes:
-    """One command line, with optional address (0–99)."""
+    """One command line, with optional address (0–99).
+
+    Parameters
+    ----------
+    command : str
+        The command and its arguments, e.g. ``'RAT 58.33 MM'`` (ASCII).
+    address : int, optional
+        The pump's address, written before the command (not checked here). Default None:
+        no address.
+
+    Returns
+    -------
+    bytes
+        ``[addr]<command><CR>``, ASCII.
+    """
     prefix = '' if address is None else f'{address:d}'
     return f'{prefix}{command}'.encode('ascii') + CR
 
 
 def encode_reply(address: int, status: str, data: str = '') -> bytes:
-    """One reply frame (used by the stand-in)."""
+    """One reply frame (used by the stand-in).
+
+    Parameters
+    ----------
+    address : int
+        The pump's address, written as 2 digits.
+    status : str
+        The status letter (``STATUS``).
+    data : str, optional
+        The reply's data, e.g. a reading or an error (``ERRORS``). Default ``''``.
+
+    Returns
+    -------
+    bytes
+        ``STX addr status data ETX``.
+    """
     return STX + f'{address:02d}{status}{data}'.encode('ascii') + ETX
 
 
@@ -96,7 +167,23 @@ _FRAME = re.compile(rb'\x02(\d\d)([IWSPTUXA])([ -~]*)\x03')
 
 
 def parse_reply(frame: bytes) -> Reply:
-    """Parse one ``STX .. ETX`` frame; ProtocolError('garbled') otherwise."""
+    """Parse one ``STX .. ETX`` frame; ProtocolError('garbled') otherwise.
+
+    Parameters
+    ----------
+    frame : bytes
+        One whole frame, ``STX`` to ``ETX`` included.
+
+    Returns
+    -------
+    Reply
+        Its address, status letter and data.
+
+    Raises
+    ------
+    ProtocolError
+        Of kind ``garbled``, when ``frame`` is not one reply frame.
+    """
     m = _FRAME.fullmatch(frame)
     if not m:
         raise ProtocolError('garbled', f'unexpected reply {frame!r}')
@@ -108,7 +195,23 @@ _RAT = re.compile(r'(\d+\.?\d*)(MM|UM|MH|UH)')
 
 
 def parse_dispensed_ml(data: str) -> float:
-    """``DIS`` reply data ``I<vol>W<vol><units>`` → infused volume [mL]."""
+    """``DIS`` reply data ``I<vol>W<vol><units>`` → infused volume [mL].
+
+    Parameters
+    ----------
+    data : str
+        The ``DIS`` reply's data; units ``ML`` or ``UL``.
+
+    Returns
+    -------
+    float
+        The infused volume [mL] (the withdrawn volume is not returned).
+
+    Raises
+    ------
+    ProtocolError
+        Of kind ``garbled``, when ``data`` is not ``DIS`` data.
+    """
     m = _DIS.fullmatch(data)
     if not m:
         raise ProtocolError('garbled', f'unexpected DIS data {data!r}')
@@ -117,7 +220,23 @@ def parse_dispensed_ml(data: str) -> float:
 
 
 def parse_rate_ml_min(data: str) -> float:
-    """``RAT`` query reply data ``<rate><units>`` → mL/min."""
+    """``RAT`` query reply data ``<rate><units>`` → mL/min.
+
+    Parameters
+    ----------
+    data : str
+        The ``RAT`` query reply's data; units ``MM``, ``UM``, ``MH`` or ``UH``.
+
+    Returns
+    -------
+    float
+        The rate [mL/min].
+
+    Raises
+    ------
+    ProtocolError
+        Of kind ``garbled``, when ``data`` is not ``RAT`` data.
+    """
     m = _RAT.fullmatch(data)
     if not m:
         raise ProtocolError('garbled', f'unexpected RAT data {data!r}')

@@ -200,6 +200,22 @@ class DeliveryModel:
 
     Deterministic given the profile, the seed, the faults and the commands. ``gain``: the
     device's flow per set rate, drawn once (module docstring).
+
+    Parameters
+    ----------
+    profile : PumpProfile
+        The device.
+    seed : int
+        The session's seed (≥ 0): the faults' stream is ``[seed, 2]``, the gain's
+        ``[seed, 3]``.
+    faults : PumpFaults, optional
+        The device's faults. Default None: none, and no fault draws.
+
+    Raises
+    ------
+    ParameterError
+        When ``profile`` is not a PumpProfile, ``faults`` is neither PumpFaults nor None,
+        or ``seed`` is not an integer ≥ 0.
     """
 
     def __init__(self, profile: PumpProfile, seed: int,
@@ -369,7 +385,19 @@ EVENT_KINDS = {'above device maximum': 'above_maximum', 'below device minimum': 
 
 
 def event_kind(event: str) -> str:
-    """The kind of a ``Delivery.events`` entry (a key of the run's ``pump_events`` counts)."""
+    """The kind of a ``Delivery.events`` entry (a key of the run's ``pump_events`` counts).
+
+    Parameters
+    ----------
+    event : str
+        One entry of ``Delivery.events``.
+
+    Returns
+    -------
+    str
+        The kind of the first phrase of ``EVENT_KINDS`` the entry contains, else
+        ``'other'``.
+    """
     return next((k for phrase, k in EVENT_KINDS.items() if phrase in event), 'other')
 
 
@@ -379,6 +407,11 @@ class PeriodDevice:
     A second rate for the same period replaces the first (the device is rewound to the
     period's start), as the pump's volume accounting does (safety.PumpSafety.deliver_period):
     a burst of commands neither drains a syringe twice nor draws a period's faults twice.
+
+    Parameters
+    ----------
+    model : DeliveryModel
+        The device, at the start of the session.
     """
 
     def __init__(self, model: DeliveryModel) -> None:
@@ -424,6 +457,26 @@ def ne1000_profile(diameter_mm: float = 26.59, reservoir_ml: float = 60.0,
     Default: a BD 60 mL plastic syringe, 26.59 mm (manual sec. 12.7). The rate range is the
     plunger speed range times the bore area, on the grid of the rate the driver sends
     (mL/min, at most 4 digits and 3 decimals; fluid_ros/pump/ne1000.format_number).
+
+    Parameters
+    ----------
+    diameter_mm : float, optional
+        The syringe's inside diameter [mm], in [0.1, 50]. Default 26.59.
+    reservoir_ml : float, optional
+        The syringe's volume [mL]. Default 60.0.
+    name : str, optional
+        The profile's name. Default ``'ne1000'``.
+
+    Returns
+    -------
+    PumpProfile
+        The device, each number with its source in ``provenance``.
+
+    Raises
+    ------
+    ParameterError
+        When ``diameter_mm`` is out of range, or the profile's own checks refuse
+        ``reservoir_ml`` (:class:`PumpProfile`).
     """
     # Long (39 lines) on purpose: most of it is the provenance table, one source per number,
     # next to the number it explains.
@@ -524,7 +577,23 @@ PROFILES: dict[str, PumpProfile] = {
 
 
 def get_profile(name: str) -> PumpProfile:
-    """The profile called ``name`` (ParameterError naming the known ones otherwise)."""
+    """The profile called ``name`` (ParameterError naming the known ones otherwise).
+
+    Parameters
+    ----------
+    name : str
+        A key of ``PROFILES``: ``ideal``, ``ne1000``, ``lvp`` or ``rapid-infuser``.
+
+    Returns
+    -------
+    PumpProfile
+        That profile.
+
+    Raises
+    ------
+    ParameterError
+        When ``name`` is not a known profile.
+    """
     try:
         return PROFILES[name]
     except (KeyError, TypeError):

@@ -53,7 +53,13 @@ class Accepted:
 
 
 class PumpSafety:
-    """Validates and limits commands; tracks the delivered volume for the cap."""
+    """Validates and limits commands; tracks the delivered volume for the cap.
+
+    Parameters
+    ----------
+    limits : PumpLimits
+        The pump's hard limits; the delivered volume ``infused_ml`` starts at 0 mL.
+    """
 
     def __init__(self, limits: PumpLimits) -> None:
         self.limits = limits
@@ -170,6 +176,25 @@ class CommandWatchdog:
     clock (``wall_ceiling_s``, which the caller scales with the real-time factor), so that
     it still trips when sim time itself stops (lockstep, a dead patient). See
     :func:`wall_ceiling_s`.
+
+    Parameters
+    ----------
+    timeout_periods : float
+        Control periods of sim time without a valid command before it trips, in (1, 100]
+        (``pump.command_timeout_periods``).
+    period_min : float
+        The control period Δ [min], in (0, 600] (``scenario.control_period_min``).
+    wall_ceiling_s : float
+        Wall seconds [s] on ``clock`` without a valid command before it trips, in
+        (0, 1e6] (``pump.command_timeout_s``).
+    clock : Callable[[], float], optional
+        The steady clock [s]. Default ``time.monotonic``. The silence counts from the
+        watchdog's creation.
+
+    Raises
+    ------
+    ParameterError
+        From ``require_range``, when a value is out of its range.
     """
 
     def __init__(self, timeout_periods: float, period_min: float, wall_ceiling_s: float,
@@ -208,6 +233,24 @@ def wall_ceiling_s(mode: str, timeout_periods: float, period_min: float,
 
     paced: ``timeout_periods`` control periods of wall time at the real-time factor, plus
     ``slack_s``; lockstep (sim time advances only with the loop): ``slack_s`` alone.
+
+    Parameters
+    ----------
+    mode : str
+        ``graph.mode``: ``'paced'``, or any other (``'lockstep'``), which gets ``slack_s``.
+    timeout_periods : float
+        The watchdog's timeout in control periods.
+    period_min : float
+        The control period Δ [min].
+    real_time_factor : float
+        paced: sim time per wall time.
+    slack_s : float
+        The allowance [s] on top (alone, when not paced).
+
+    Returns
+    -------
+    float
+        The ceiling [s].
     """
     if mode == 'paced':
         return timeout_periods * period_min * 60.0 / real_time_factor + slack_s
@@ -237,7 +280,19 @@ class PumpBackend(ABC):
 
 
 class SimulatedPumpBackend(PumpBackend):
-    """An ideal pump with an optional response lag (a pure delay of ``lag_s``)."""
+    """An ideal pump with an optional response lag (a pure delay of ``lag_s``).
+
+    Parameters
+    ----------
+    lag_s : float, optional
+        The delay [s] from a set rate to its delivery, in [0, 60]
+        (``pump.response_lag_s``). Default 0.0: at once.
+
+    Raises
+    ------
+    ParameterError
+        From ``require_range``, when ``lag_s`` is out of range.
+    """
 
     name = 'simulated'
 

@@ -34,7 +34,45 @@ class Reading:
 
 
 class SerialPumpBackend(PumpBackend):
-    """NE-1000 over RS-232 (19200 8N1 by default)."""
+    """NE-1000 over RS-232 (19200 8N1 by default).
+
+    The port is opened, and the pump configured, by ``open()``, not here.
+
+    Parameters
+    ----------
+    port : str
+        The serial port, e.g. ``/dev/ttyUSB0``.
+    baud : int, optional
+        The baud rate. Default 19200.
+    reply_timeout_s : float, optional
+        How long [s] to wait for a reply (and for a write), in [0.01, 10]
+        (``pump.reply_timeout_s``). Default 0.5.
+    diameter_mm : float, optional
+        The syringe's inside diameter [mm], in [0.1, 50], sent with ``DIA``
+        (``pump.syringe_diameter_mm``). Default 26.59 (a BD 60 mL syringe).
+    device_safe_mode_s : int, optional
+        The pump's own safe-mode timeout [s], armed with ``SAF``: the device stops by
+        itself if this driver goes silent that long. Default 10.
+    max_rate_ml_min : float, optional
+        The highest rate [mL/min] ``set_rate`` sends; a higher one is refused. Default
+        100.0.
+    window_s : float, optional
+        The window [s] over which the measured rate is the dispensed volume's slope.
+        Default 1.5.
+    delivery_tolerance : float, optional
+        How far (a fraction) the delivered volume over the window may be from the
+        commanded one before a ``mismatch``. Default 0.10.
+    time_scale : float, optional
+        Device minutes per wall minute (``pump.device_time_scale``), in [1e-3, 1e4]: 1 for
+        a real pump, which runs on wall time; only a stand-in runs faster
+        (``pump_standin --time-scale``). Default 1.0.
+
+    Raises
+    ------
+    ParameterError
+        From ``require_range``, when ``reply_timeout_s``, ``diameter_mm`` or
+        ``time_scale`` is out of range.
+    """
 
     name = 'serial'
 

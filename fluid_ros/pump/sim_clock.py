@@ -80,6 +80,24 @@ def credit_min(sim_dt_min: float, wall_dt_s: float, real_time_factor: float,
 
     Bounded by the wall time that really passed (× ``real_time_factor``, with the clock's
     tolerance): a clock that jumps cannot make volume that was not pumped.
+
+    Parameters
+    ----------
+    sim_dt_min : float
+        The sim time [min] the clock says passed since the last credit.
+    wall_dt_s : float
+        The steady wall time [s] that passed meanwhile.
+    real_time_factor : float
+        Sim time per wall time.
+    tolerance : float, optional
+        How far (relative) sim time may run ahead of the wall time. Default
+        ``PACED_TOLERANCE``.
+
+    Returns
+    -------
+    float
+        The credited sim time [min]: ``sim_dt_min`` clipped to
+        [0, ``wall_dt_s`` × ``real_time_factor`` × (1 + ``tolerance``) / 60].
     """
     bound = max(0.0, wall_dt_s) * real_time_factor * (1.0 + tolerance) / 60.0
     return min(max(0.0, sim_dt_min), bound)
@@ -158,10 +176,11 @@ class HeldCommands:
 
     Parameters
     ----------
-    lockstep
-        The loop's mode.
-    wait_s
-        lockstep: the longest a command waits for its period's clock [s].
+    lockstep : bool
+        The loop's mode: True for lockstep, False for paced.
+    wait_s : float, optional
+        lockstep: the longest a command waits for its period's clock [s]. Default
+        ``CLOCK_WAIT_S``.
     """
 
     def __init__(self, lockstep: bool, wait_s: float = CLOCK_WAIT_S) -> None:

@@ -150,7 +150,19 @@ class Ne1000Emulator:
 
 
 class PtyStandin:
-    """Serves an emulator on a pty whose slave is reachable under a stable symlink."""
+    """Serves an emulator on a pty whose slave is reachable under a stable symlink.
+
+    The constructor opens the pty, points ``link`` at its slave and starts serving in a
+    daemon thread; ``close()`` stops it.
+
+    Parameters
+    ----------
+    emulator : Ne1000Emulator
+        The pump it serves.
+    link : Path
+        The stable path of the serial device: a symlink to the pty's slave, replaced if
+        it exists.
+    """
 
     def __init__(self, emulator: Ne1000Emulator, link: Path) -> None:
         self.emu, self.link = emulator, Path(link)
@@ -216,7 +228,21 @@ class PtyStandin:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``pump_standin``."""
+    """Entry point of ``pump_standin``.
+
+    Serves the emulator until interrupted (Ctrl-C), injecting each ``--fault`` at its time
+    (seconds of wall time from the start).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command-line arguments (module docstring). Default None: ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit status: 0 once interrupted, 2 for an unknown fault kind.
+    """
     # Long (47 lines) on purpose: argument parsing, the pty and the serve loop of a stand-alone
     # tool.
     ap = argparse.ArgumentParser(prog='pump_standin', description=__doc__.splitlines()[0])

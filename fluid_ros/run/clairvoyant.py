@@ -51,8 +51,30 @@ def schedule(params: Mapping[str, Any], affine: tuple[np.ndarray, np.ndarray] | 
              ) -> tuple[np.ndarray, dict[str, Any]]:
     """(u [mL/min] per period, info: iterations, predicted final V_B, solver).
 
-    ``affine``: the patient's ``reachability.bv_affine`` around no dose, if computed already
-    (the first linearisation).
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Validated scenario parameters: the true patient, ``rhc.*`` weights, pump bounds and
+        volume cap, ``scenario.target_bv_ml``.
+    affine : tuple of np.ndarray or None, optional
+        The patient's ``reachability.bv_affine`` around no dose, if computed already (the
+        first linearisation); None (the default): computed here.
+
+    Returns
+    -------
+    u : np.ndarray
+        The n per-period rates [mL/min] (n = ``reachability.periods``), within the pump's
+        rate bounds.
+    info : dict
+        ``iterations`` (Gauss–Newton iterations used), ``solver`` (the one that answered),
+        ``predicted_final_bv_ml`` (the QP's predicted V_B(t_n) [mL]) and ``mismatch_ml``
+        (largest |simulated − predicted| V_B [mL]; above ``AGREE_ML`` if ``MAX_ITERATIONS``
+        did not converge).
+
+    Raises
+    ------
+    SolverFailure
+        From the QP (``VerifiedQp.solve``) if no solver gives a verified optimum.
     """
     p = params
     n, h = reachability.periods(p), p['scenario.control_period_min']
@@ -89,7 +111,19 @@ def schedule(params: Mapping[str, Any], affine: tuple[np.ndarray, np.ndarray] | 
 
 
 class ScheduleController(Controller):
-    """Plays a precomputed dosing back, one period at a time (no feedback)."""
+    """Plays a precomputed dosing back, one period at a time (no feedback).
+
+    Parameters
+    ----------
+    rates_ml_min : np.ndarray
+        The rate of each control period [mL/min], played in order; after the last period,
+        the last rate is repeated.
+    params : Mapping[str, Any]
+        Validated scenario parameters: the output limits (``factory.bounds``), the gate
+        (``factory.gate``) and ``scenario.control_period_min`` [min].
+    info : Mapping[str, Any]
+        What :meth:`describe` reports with the name (:func:`schedule`'s info).
+    """
 
     name = NAME
 
@@ -127,7 +161,23 @@ def controller(params: Mapping[str, Any],
                affine: tuple[np.ndarray, np.ndarray] | None = None) -> ScheduleController:
     """The clairvoyant reference for these parameters (raises SolverFailure if no QP).
 
-    ``affine``: as :func:`schedule`.
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Validated scenario parameters.
+    affine : tuple of np.ndarray or None, optional
+        As :func:`schedule`.
+
+    Returns
+    -------
+    ScheduleController
+        The controller that plays :func:`schedule`'s dosing back.
+
+    Raises
+    ------
+    SolverFailure
+        If the QP has no verified optimum (from :func:`schedule`) or the schedule is not
+        finite.
     """
     u, info = schedule(params, affine)
     if not np.all(np.isfinite(u)):

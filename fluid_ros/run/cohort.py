@@ -204,6 +204,17 @@ def unphysiological(p: Mapping[str, Any]) -> str:
     two constant infusions: none, and the session's own resuscitation (its deficit
     V* − V_B(0) plus its bleed, spread evenly over the session, at most u_max; assumed: the
     FDA screened under its one recorded protocol). Families without limits pass at once.
+
+    Parameters
+    ----------
+    p : Mapping[str, Any]
+        Validated scenario parameters of one patient.
+
+    Returns
+    -------
+    str
+        The family's limits that were crossed and when (t [min], and the two rates
+        [mL/min] if during the session); '' if none is crossed.
     """
     from fluid_ros.patient.family import PatientFamily
     from fluid_ros.run import factory
@@ -273,8 +284,30 @@ def parse(tree: Any, source: str = '<cohort>',
           extra: Mapping[str, Any] | None = None) -> Cohort:
     """Validate a loaded cohort file; every error names the field.
 
-    ``extra``: parameter values set on top of the cohort's base (``fluid-ros trial --set``:
-    a design sweep may set any parameter the cohort does not draw).
+    Parameters
+    ----------
+    tree : Any
+        The loaded YAML of a cohort file: one mapping ``cohort``.
+    source : str, optional
+        Where the tree came from, for the error messages; default ``'<cohort>'``.
+    extra : Mapping[str, Any] or None, optional
+        Parameter values set on top of the cohort's base (``fluid-ros trial --set``: a
+        design sweep may set any parameter the cohort does not draw); None (the default):
+        none.
+
+    Returns
+    -------
+    Cohort
+        The validated cohort; its first patient has been drawn once as a check.
+
+    Raises
+    ------
+    ParameterError
+        If the tree is not one mapping ``cohort``, a field is unknown, missing or invalid
+        (name, overrides, distributions, families, bleed), an override or a distribution
+        is outside ``SAMPLED_GROUPS``, the base scenario with the overrides and ``extra`` does
+        not validate, ``extra`` sets a parameter the cohort draws, or its first patient
+        cannot be drawn.
     """
     # Long (34 lines) on purpose: one pass over a cohort file, each key checked where it is read.
     if not isinstance(tree, Mapping) or set(tree) != {'cohort'} or \
@@ -423,7 +456,24 @@ def _profile(where: str, spec: Any) -> BleedProfile:
 def load(name_or_path: str, extra: Mapping[str, Any] | None = None) -> Cohort:
     """A shipped cohort by name (config/cohorts/NAME.yaml) or a cohort file by path.
 
-    ``extra``: parameters set on the cohort's base (:func:`parse`).
+    Parameters
+    ----------
+    name_or_path : str
+        A path (taken as one if it ends in ``.yaml`` or ``.yml`` or exists), else the name of
+        a cohort shipped in ``config/cohorts``.
+    extra : Mapping[str, Any] or None, optional
+        Parameters set on the cohort's base (:func:`parse`); None (the default): none.
+
+    Returns
+    -------
+    Cohort
+        The validated cohort (:func:`parse`).
+
+    Raises
+    ------
+    ParameterError
+        If no shipped cohort has that name, the file cannot be read
+        (``scenarios.read_text_file``) or is not valid YAML, or as :func:`parse`.
     """
     p = Path(name_or_path)
     if p.suffix not in ('.yaml', '.yml') and not p.exists():

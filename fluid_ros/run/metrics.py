@@ -43,7 +43,25 @@ def _time_stats_ms(seconds: Sequence[float]) -> dict[str, float]:
 
 def settling_time(t: np.ndarray, bv: np.ndarray, target: float,
                   band: float = SETTLING_BAND) -> float | None:
-    """First time after which |BV − V*| ≤ band·V* for every later sample."""
+    """First time after which |BV − V*| ≤ band·V* for every later sample.
+
+    Parameters
+    ----------
+    t : np.ndarray
+        Sample times [min].
+    bv : np.ndarray
+        Blood volume at each sample [mL].
+    target : float
+        The target V* [mL].
+    band : float, optional
+        Half-width of the band as a fraction of V*; default ``SETTLING_BAND`` (0.02).
+
+    Returns
+    -------
+    float or None
+        The time [min] of the first sample after the last one outside the band (``t[0]`` if
+        none is outside); None if the last sample is outside.
+    """
     inside = np.abs(bv - target) <= band * target
     if not inside[-1]:
         return None
@@ -55,6 +73,20 @@ def rise_time(t: np.ndarray, bv: np.ndarray, target: float) -> float | None:
     """The FDA's modified rise time [min]: first sample ≥ 90 % of the way minus first ≥ 10 %.
 
     None unless V_B(0) < 0.9·V* and V_B later exceeds V* (Chalumuri et al. 2026).
+
+    Parameters
+    ----------
+    t : np.ndarray
+        Sample times [min].
+    bv : np.ndarray
+        Blood volume at each sample [mL].
+    target : float
+        The target V* [mL].
+
+    Returns
+    -------
+    float or None
+        The rise time [min] (the way is from V_B(0) to V*), or None as above.
     """
     if not (bv[0] < 0.9 * target and bv.max() > target):
         return None
@@ -64,7 +96,26 @@ def rise_time(t: np.ndarray, bv: np.ndarray, target: float) -> float | None:
 
 def settling_time_10pct(t: np.ndarray, bv: np.ndarray, target: float,
                         band: float = 0.10, hold_min: float = 10.0) -> float | None:
-    """The FDA's settling time [min]: entry into a ±10 % run of samples lasting ≥ 10 min."""
+    """The FDA's settling time [min]: entry into a ±10 % run of samples lasting ≥ 10 min.
+
+    Parameters
+    ----------
+    t : np.ndarray
+        Sample times [min].
+    bv : np.ndarray
+        Blood volume at each sample [mL].
+    target : float
+        The target V* [mL].
+    band : float, optional
+        Half-width of the band as a fraction of V*; default 0.10.
+    hold_min : float, optional
+        How long the run of samples inside the band must last [min]; default 10.
+
+    Returns
+    -------
+    float or None
+        The time [min] of the first sample of the first such run; None if there is none.
+    """
     inside = np.abs(bv - target) / target <= band
     k = 0
     while k < inside.size:
@@ -86,8 +137,29 @@ def steady_state_error(t: np.ndarray, bv: np.ndarray, target: float,
     """The FDA's steady-state error [mL]: mean V_B − V* over the last ``window_min``.
 
     If the last bleed ended less than ``after_min`` before the end, over the
-    ``window_min`` before that bleed's onset instead. ``bleed_ml_min``: the rate of each
-    period [t_k, t_{k+1}); the windows are whole samples, round(window/Δ) of them.
+    ``window_min`` before that bleed's onset instead. The windows are whole samples,
+    round(window/Δ) of them (at least one).
+
+    Parameters
+    ----------
+    t : np.ndarray
+        Sample times [min], evenly spaced by Δ = t[1] − t[0].
+    bv : np.ndarray
+        Blood volume at each sample [mL].
+    target : float
+        The target V* [mL].
+    bleed_ml_min : np.ndarray
+        The bleed rate of each period [t_k, t_{k+1}) [mL/min].
+    window_min : float, optional
+        Length of the averaging window [min]; default 2.
+    after_min : float, optional
+        How long before the end the last bleed must have ended for the last window to be
+        used [min]; default 10.
+
+    Returns
+    -------
+    float
+        Mean V_B − V* over the window [mL].
     """
     h = float(t[1] - t[0])
     w = max(1, int(round(window_min / h)))
@@ -109,13 +181,54 @@ def compute(t_min: Sequence[float], true_bv_ml: Sequence[float], delivered_ml_mi
             command_ml_min: Sequence[float] = ()) -> dict[str, Any]:
     """Summary metrics of one run.
 
-    ``t_min``/``true_bv_ml`` include the final sample; ``delivered_ml_min`` holds
-    one rate per period and ``infused_ml`` the cumulative volume after each period.
-    ``step_time_s``: the whole controller step per period (wall clock: gate, observer,
-    QP set-up, solve, verification, plan); ``solve_time_s``: the solver call alone,
-    reported only for a controller that solves something (the RHC). ``command_ml_min``: what
-    the controller asked, one rate per period (``volume_commanded_ml``: what it asked for in
-    all, beside ``total_volume_ml``, what the patient got).
+    Parameters
+    ----------
+    t_min : Sequence[float]
+        Sample times [min]: the control instants and the final sample.
+    true_bv_ml : Sequence[float]
+        True blood volume at each sample [mL], the final sample included.
+    delivered_ml_min : Sequence[float]
+        The delivered rate of each period [mL/min].
+    infused_ml : Sequence[float]
+        The cumulative infused volume after each period [mL].
+    target_bv_ml : float
+        The target V* [mL].
+    u_min_ml_min, u_max_ml_min : float
+        The rate bounds [mL/min]; a delivered rate outside them by more than 1e-9 mL/min is a
+        bound violation.
+    volume_cap_ml : float or None
+        The total-volume cap [mL]: each period whose cumulative volume is above it by more
+        than 1e-6 mL is a bound violation; None: no cap.
+    step_time_s : Sequence[float], optional
+        The whole controller step per period [s] (wall clock: gate, observer, QP set-up,
+        solve, verification, plan); empty (the default): its statistics are NaN.
+    solve_time_s : Sequence[float], optional
+        The solver call alone [s], reported only for a controller that solves something (the
+        RHC); empty (the default): no ``solve_time_ms``.
+    hemorrhage_ml_min : Sequence[float], optional
+        The bleed rate of each period [mL/min], for the steady-state error; empty (the
+        default): no bleed.
+    command_ml_min : Sequence[float], optional
+        What the controller asked, one rate per period [mL/min] (``volume_commanded_ml``:
+        what it asked for in all, beside ``total_volume_ml``, what the patient got); reported
+        only if it holds one rate per period.
+
+    Returns
+    -------
+    dict
+        The metrics of the module docstring: ``target_bv_ml``, ``final_bv_ml``,
+        ``final_error_pct``, ``overshoot_pct``, ``settling_time_min``, ``iae_ml_min``,
+        ``mdpe_pct``, ``mdape_pct``, ``wobble_pct``, ``divergence_pct_per_h``,
+        ``total_volume_ml``, ``volume_commanded_ml`` (see above), ``peak_rate_ml_min``,
+        ``first_dose_ml_min``, ``bound_violations``, ``time_within_{10,20,30}pct``,
+        ``rise_time_min``, ``settling_time_10pct_min``, ``steady_state_error_ml``,
+        ``step_time_ms`` and ``solve_time_ms`` (see above; each median, p99, max [ms]).
+
+    Raises
+    ------
+    ValueError
+        If there are fewer than 2 samples or ``t_min`` and ``true_bv_ml`` differ in length, a
+        blood volume or delivered rate is not finite, or the sample times do not increase.
     """
     # Long (53 lines) on purpose: every metric of a run from the same arrays, in the order of
     # msg_docs.

@@ -31,8 +31,22 @@ TOLERANCE_PCT = 0.5      # the offset-free criterion (README): |error| ≤ 0.5 %
 def simulate_bv(params: Mapping[str, Any], doses: np.ndarray) -> np.ndarray:
     """V_B(t_k), k = 0 … n [mL], of the true patient under each row of per-period rates.
 
-    ``doses`` is (m, n) [mL/min]: m dosings stepped at once (the families step batches),
-    V_B alone (``PatientFamily.step_volume``).
+    The m dosings are stepped at once (the families step batches), V_B alone
+    (``PatientFamily.step_volume``).
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Scenario parameters (dotted names, as ``schema.validate`` returns them); the true
+        patient is :func:`factory.patient` of them, stepped by ``scenario.control_period_min``.
+    doses : np.ndarray
+        (m, n) per-period infusion rates [mL/min], one dosing per row; a 1-D array is one
+        dosing.
+
+    Returns
+    -------
+    np.ndarray
+        (m, n + 1) blood volumes V_B(t_k) [mL], one row per dosing; column 0 is t = 0.
     """
     p = params
     h = p['scenario.control_period_min']
@@ -48,7 +62,18 @@ def simulate_bv(params: Mapping[str, Any], doses: np.ndarray) -> np.ndarray:
 
 
 def periods(params: Mapping[str, Any]) -> int:
-    """Control periods in the session."""
+    """Control periods in the session.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Scenario parameters (``scenario.duration_min``, ``scenario.control_period_min``).
+
+    Returns
+    -------
+    int
+        ``scenario.duration_min / scenario.control_period_min``, rounded to an integer.
+    """
     return int(round(params['scenario.duration_min'] / params['scenario.control_period_min']))
 
 
@@ -60,6 +85,22 @@ def bv_affine(params: Mapping[str, Any], around: np.ndarray | None = None
     each period alone. Exact for a family whose blood volume is affine in the dose for a
     given bleed (eq. 7, the FDA model; test_families.py); the linearisation otherwise
     (volume kinetics, whose urine stops below baseline).
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Scenario parameters; the true patient and its bleed are taken from them, n is
+        :func:`periods`.
+    around : np.ndarray or None, optional
+        The n per-period rates [mL/min] to linearise around; None (the default): no dose.
+
+    Returns
+    -------
+    c : np.ndarray
+        (n + 1,) V_B(t_k) [mL] under ``around``.
+    G : np.ndarray
+        (n + 1, n) sensitivities [mL per mL/min]: column j is the change of V_B(t_k) for
+        1 mL/min more in period j alone.
     """
     n = periods(params)
     base = np.zeros(n) if around is None else np.asarray(around, dtype=float)
@@ -74,8 +115,24 @@ def target_reachable(params: Mapping[str, Any],
 
     The extreme dosings come from the linear map (the box corners by the sign of g, or the
     cap's LPs); their final V_B is then *simulated* on the true family, so the range's ends
-    are attained by an admissible dosing whatever the family. ``affine``: the patient's
-    :func:`bv_affine` if already computed (a trial shares it with the clairvoyant).
+    are attained by an admissible dosing whatever the family.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Scenario parameters: the true patient, ``pump.u_min_ml_min``, ``pump.u_max_ml_min``,
+        the volume cap, ``scenario.target_bv_ml``.
+    affine : tuple of np.ndarray or None, optional
+        The patient's :func:`bv_affine` if already computed (a trial shares it with the
+        clairvoyant); None (the default): computed here.
+
+    Returns
+    -------
+    dict
+        ``target_reachable`` (bool): V* ∈ [min − tol, max + tol], tol = ``TOLERANCE_PCT`` %
+        of V*; ``reachable_final_bv_ml``: [min, max] of V_B(t_end) [mL], or None if the cap's
+        LP finds no admissible dosing (then ``target_reachable`` is False); ``why`` (str):
+        empty if reachable, else the reason.
     """
     p = params
     g = (affine or bv_affine(p))[1][-1]
@@ -110,7 +167,19 @@ def target_reachable(params: Mapping[str, Any],
 
 
 def describe(params: Mapping[str, Any]) -> dict[str, Any]:
-    """For summary.json: the oracle's verdict (finite numbers only)."""
+    """For summary.json: the oracle's verdict (finite numbers only).
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Scenario parameters, as for :func:`target_reachable`.
+
+    Returns
+    -------
+    dict
+        :func:`target_reachable`'s answer, the range's ends rounded to 0.1 mL and a
+        non-finite end replaced by None.
+    """
     r = target_reachable(params)
     rng = r['reachable_final_bv_ml']
     if rng is not None:

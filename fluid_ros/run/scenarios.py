@@ -26,6 +26,13 @@ def config_dir() -> Path:
 
     A source checkout (``config/`` beside the package), else ``share/fluid_ros/config``
     under the install prefix — where both colcon and pip put setup.py's data_files.
+
+    Returns
+    -------
+    Path
+        The first of the checkout's ``config/``, ``share/fluid_ros/config`` under
+        ``sys.prefix`` and under each ``AMENT_PREFIX_PATH`` prefix that holds ``paper.yaml``;
+        the checkout's ``config/`` if none does.
     """
     checkout = Path(__file__).resolve().parents[2]        # fluid_ros/run/ → the checkout
     candidates = [checkout / 'config', Path(sys.prefix) / 'share' / 'fluid_ros' / 'config']
@@ -46,6 +53,26 @@ def read_text_file(path: Path, what: str, max_bytes: int = MAX_FILE_BYTES) -> st
 
     Regular files only (a FIFO would hang the reader, /dev/zero never ends), at most
     ``max_bytes``, strictly UTF-8.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    what : str
+        What the file is, for the error messages (e.g. ``'scenario file'``).
+    max_bytes : int, optional
+        The size limit [bytes]; default ``MAX_FILE_BYTES`` (1 MiB).
+
+    Returns
+    -------
+    str
+        The file's text.
+
+    Raises
+    ------
+    ParameterError
+        If the file is not a regular file, cannot be read, is larger than ``max_bytes`` or
+        is not UTF-8.
     """
     import stat
     try:
@@ -67,7 +94,18 @@ def read_text_file(path: Path, what: str, max_bytes: int = MAX_FILE_BYTES) -> st
 
 
 def one_line(exc: Exception) -> str:
-    """An exception's message on one line (CLI errors are one line)."""
+    """An exception's message on one line (CLI errors are one line).
+
+    Parameters
+    ----------
+    exc : Exception
+        The exception.
+
+    Returns
+    -------
+    str
+        ``str(exc)`` with every run of whitespace (newlines included) made one space.
+    """
     return ' '.join(str(exc).split())
 
 
@@ -99,6 +137,24 @@ def strict_load(text: str) -> Any:
 
     The event stream is checked for aliases before anything is composed, so an alias is
     refused before it could be expanded.
+
+    Parameters
+    ----------
+    text : str
+        The YAML document.
+
+    Returns
+    -------
+    Any
+        The document as PyYAML's safe loader builds it.
+
+    Raises
+    ------
+    ConstructorError
+        (``yaml.constructor.ConstructorError``) If the document has an alias or a mapping
+        with a duplicate key.
+    YAMLError
+        Any other error of the YAML (``yaml.YAMLError``).
     """
     for event in yaml.parse(text, Loader=SAFE_LOADER):
         if isinstance(event, yaml.AliasEvent):
@@ -113,6 +169,24 @@ def load_file(path: str | Path) -> dict[str, Any]:
 
     Accepts one or more node sections (``/**``, ``patient``, ...); all must agree
     on every name they share, so that one file drives every node consistently.
+
+    Parameters
+    ----------
+    path : str or Path
+        The parameter file.
+
+    Returns
+    -------
+    dict
+        Every parameter by dotted name (``schema.validate``: defaults for those the file
+        does not set).
+
+    Raises
+    ------
+    ParameterError
+        Naming the file: if it cannot be read (:func:`read_text_file`), is not valid YAML, is
+        not a mapping of node sections each with a ``ros__parameters`` mapping, two
+        sections set a name differently, or the parameters do not validate.
     """
     path = Path(path)
     text = read_text_file(path, 'scenario file')
@@ -137,12 +211,35 @@ def load_file(path: str | Path) -> dict[str, Any]:
 
 
 def scenario_names() -> list[str]:
-    """Names of the scenarios shipped in config/."""
+    """Names of the scenarios shipped in config/.
+
+    Returns
+    -------
+    list of str
+        The stems of the ``*.yaml`` files in :func:`config_dir`, sorted.
+    """
     return sorted(p.stem for p in config_dir().glob('*.yaml'))
 
 
 def load(name_or_path: str) -> dict[str, Any]:
-    """Load a shipped scenario by name, or any parameter file by path."""
+    """Load a shipped scenario by name, or any parameter file by path.
+
+    Parameters
+    ----------
+    name_or_path : str
+        A path (taken as one if it ends in ``.yaml`` or ``.yml`` or exists), else the name of
+        a scenario in :func:`config_dir`.
+
+    Returns
+    -------
+    dict
+        The validated parameters (:func:`load_file`).
+
+    Raises
+    ------
+    ParameterError
+        If no shipped scenario has that name, or as :func:`load_file`.
+    """
     p = Path(name_or_path)
     if p.suffix in ('.yaml', '.yml') or p.exists():
         return load_file(p)
@@ -155,7 +252,25 @@ def load(name_or_path: str) -> dict[str, Any]:
 
 def with_overrides(params: Mapping[str, Any],
                    overrides: Iterable[tuple[str, Any]]) -> dict[str, Any]:
-    """Re-validate ``params`` with some values replaced."""
+    """Re-validate ``params`` with some values replaced.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Parameters by dotted name.
+    overrides : Iterable[tuple[str, Any]]
+        (dotted name, value) pairs that replace or add values.
+
+    Returns
+    -------
+    dict
+        The merged parameters, validated (``schema.validate``).
+
+    Raises
+    ------
+    ParameterError
+        From ``schema.validate``, if the merged set is not valid.
+    """
     vals = dict(params)
     vals.update(dict(overrides))
     return validate(vals)
@@ -163,7 +278,26 @@ def with_overrides(params: Mapping[str, Any],
 
 def render_yaml(values: Mapping[str, Any], names: Iterable[str] | None = None,
                 header: str = '') -> str:
-    """ROS 2 parameter YAML (``/**: ros__parameters:``) with unit/provenance comments."""
+    """ROS 2 parameter YAML (``/**: ros__parameters:``) with unit/provenance comments.
+
+    Parameters
+    ----------
+    values : Mapping[str, Any]
+        Parameters by dotted name; it must hold every name written (those of ``SCHEMA``, or of
+        ``names``).
+    names : Iterable[str] or None, optional
+        Write only these parameters; None (the default): all of ``SCHEMA``.
+    header : str, optional
+        Text written first, each line as a ``#`` comment; default none.
+
+    Returns
+    -------
+    str
+        The YAML text, grouped by the first part of each name. An empty list is written as
+        a comment only (rcl's YAML parser cannot type an empty sequence, so it stays at its
+        default); a float whose literal has no decimal point or exponent gets ``.0`` (ROS 2
+        parameter types come from the YAML literal).
+    """
     wanted = None if names is None else set(names)
     groups: dict[str, list[str]] = {}
     notes: dict[str, list[str]] = {}

@@ -379,7 +379,22 @@ SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SCHEMA}
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    """Nested mapping → dotted names (the ROS 2 parameter naming)."""
+    """Nested mapping → dotted names (the ROS 2 parameter naming).
+
+    Parameters
+    ----------
+    tree : Mapping[str, Any]
+        A nested mapping (e.g. a parameter file's ``ros__parameters``); a value that is a
+        mapping is a group.
+    prefix : str, optional
+        Prepended to every name (the recursion passes ``'group.'``); default none.
+
+    Returns
+    -------
+    dict
+        Each leaf under its dotted name: ``{'pump': {'baud': 9600}}`` gives
+        ``{'pump.baud': 9600}``.
+    """
     out: dict[str, Any] = {}
     for k, v in tree.items():
         name = f'{prefix}{k}'
@@ -391,7 +406,29 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 
 def validate(values: Mapping[str, Any]) -> dict[str, Any]:
-    """Defaults overlaid with ``values``; every name checked, cross-field rules applied."""
+    """Defaults overlaid with ``values``; every name checked, cross-field rules applied.
+
+    Parameters
+    ----------
+    values : Mapping[str, Any]
+        Parameters by dotted name; those not given take their ``SCHEMA`` default.
+
+    Returns
+    -------
+    dict
+        The whole parameter set, each value coerced to its spec's type
+        (``ParamSpec.validate``).
+
+    Raises
+    ------
+    ParameterError
+        If a name is unknown, a value has the wrong type or is out of range, or a cross-field
+        rule fails: the plausible measurement range is empty, the bleed needs one rate per
+        breakpoint, the safe or fallback rate exceeds u_max, the pump's backend, mode and
+        simulated device disagree, the sensor's schedule is not whole control periods, the
+        patient family rejects the set, or the session is not a whole number of control
+        periods.
+    """
     merged = {s.name: s.default for s in SCHEMA}
     for name, value in values.items():
         spec = SPEC_BY_NAME.get(name)
@@ -419,7 +456,19 @@ def validate(values: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def simulated_device(p: Mapping[str, Any]) -> bool:
-    """True if the simulated pump is a device: a profile other than ideal, or faults."""
+    """True if the simulated pump is a device: a profile other than ideal, or faults.
+
+    Parameters
+    ----------
+    p : Mapping[str, Any]
+        Scenario parameters (``pump.profile``, ``pump.occlusion_probability``,
+        ``pump.free_flow_probability``).
+
+    Returns
+    -------
+    bool
+        Whether the pump is simulated as a device rather than the ideal pump.
+    """
     return (p['pump.profile'] != 'ideal' or p['pump.occlusion_probability'] > 0
             or p['pump.free_flow_probability'] > 0)
 
@@ -453,14 +502,32 @@ def _check_pump(m: Mapping[str, Any]) -> None:
 
 
 def session_start(p: Mapping[str, Any]) -> SessionStart:
-    """The patient's blood at t = 0 and what the pump infuses (``patient.family``)."""
+    """The patient's blood at t = 0 and what the pump infuses (``patient.family``).
+
+    Parameters
+    ----------
+    p : Mapping[str, Any]
+        Scenario parameters (``scenario.initial_bv_ml``, ``patient.hematocrit0``,
+        ``patient.prior_loss_ml``, ``infusion.*``, ``patient.mchc_g_dl``).
+
+    Returns
+    -------
+    SessionStart
+        The session's start for the patient family.
+    """
     return SessionStart(p['scenario.initial_bv_ml'], p['patient.hematocrit0'],
                         p['patient.prior_loss_ml'], p['infusion.fluid'], p['infusion.blood_hct'],
                         p['patient.mchc_g_dl'])
 
 
 def render_markdown() -> str:
-    """The parameter table of msg_docs/parameters.md (kept in sync by a test)."""
+    """The parameter table of msg_docs/parameters.md (kept in sync by a test).
+
+    Returns
+    -------
+    str
+        A Markdown table, one row per ``SCHEMA`` entry, ending with a newline.
+    """
     rows = ['| parameter | type | default | unit | range / choices | read-only | meaning | '
             'provenance |', '|---|---|---|---|---|---|---|---|']
     for s in SCHEMA:

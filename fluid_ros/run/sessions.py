@@ -51,7 +51,18 @@ class Session:
 
 
 def bag_name(n: int) -> str:
-    """The directory of session ``n``'s bag in a loop's ``sessions`` (nodes/recorder.py)."""
+    """The directory of session ``n``'s bag in a loop's ``sessions`` (nodes/recorder.py).
+
+    Parameters
+    ----------
+    n : int
+        The session's number.
+
+    Returns
+    -------
+    str
+        ``session-NNNNN`` (``n`` zero-padded to five digits).
+    """
     return f'session-{n:05d}'
 
 
@@ -59,7 +70,26 @@ def session_params(loop: Mapping[str, Any], values: Mapping[str, Any],
                    where: str = 'session') -> dict[str, Any]:
     """The loop's parameters with a session's ``values``: validated, or ParameterError.
 
-    ``values`` may change only the cohort's groups, never ``FIXED``.
+    Parameters
+    ----------
+    loop : Mapping[str, Any]
+        The loop's own parameters (its params file), by dotted name.
+    values : Mapping[str, Any]
+        The session's parameters; they may change only the cohort's groups
+        (``cohort.SAMPLED_GROUPS``), never ``FIXED``.
+    where : str, optional
+        Where the values come from, for the error messages; default ``'session'``.
+
+    Returns
+    -------
+    dict
+        ``loop`` overlaid with ``values``, validated (``schema.validate``).
+
+    Raises
+    ------
+    ParameterError
+        If ``values`` is not a mapping, names an unknown parameter, changes one outside the
+        cohort's groups or in ``FIXED``, or the merged set does not validate.
     """
     if not isinstance(values, Mapping):
         raise ParameterError(f'{where}: parameters must be an object')
@@ -81,6 +111,18 @@ def write(path: Path, patients: Iterable[tuple[int, Mapping[str, Any]]]) -> int:
     """Write a sessions file of (cohort patient, its parameters), in order; their number.
 
     Only what a session may vary is written (the rest is the loop's own).
+
+    Parameters
+    ----------
+    path : Path
+        The JSON Lines file to write (replaced if it exists).
+    patients : Iterable[tuple[int, Mapping[str, Any]]]
+        (the patient's index in the cohort, its parameters), one per session, in order.
+
+    Returns
+    -------
+    int
+        The number of sessions written.
     """
     n = 0
     with path.open('w', encoding='utf-8') as fh:
@@ -92,7 +134,29 @@ def write(path: Path, patients: Iterable[tuple[int, Mapping[str, Any]]]) -> int:
 
 
 def load(path: str | Path, loop: Mapping[str, Any]) -> list[Session]:
-    """A sessions file, every line checked against the loop's parameters (ParameterError)."""
+    """A sessions file, every line checked against the loop's parameters (ParameterError).
+
+    Parameters
+    ----------
+    path : str or Path
+        The sessions file (``graph.sessions_file``).
+    loop : Mapping[str, Any]
+        The loop's own parameters.
+
+    Returns
+    -------
+    list of Session
+        The sessions in order, each with its validated parameters (:func:`session_params`)
+        and its t0 [min]: t0_0 = 0, t0_{n+1} = t0_n + T_n + Δ.
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read as UTF-8 text, a line is not JSON, not an object with
+        ``session`` (numbered in order from 0) and a ``patient`` index ≥ 0, its parameters
+        are not a session's of this loop (:func:`session_params`), or the file holds no
+        session.
+    """
     try:
         lines = Path(path).read_text(encoding='utf-8').splitlines()
     except (OSError, UnicodeDecodeError) as exc:
@@ -122,6 +186,18 @@ def start_message(s: Session, sessions: int) -> str:
 
     Its ``parameters``: what sessions vary (``cohort.SAMPLED_GROUPS``) that a controller
     may know, i.e. ``scenario.*`` and ``sensor.*``; everything else is the loop's own.
+
+    Parameters
+    ----------
+    s : Session
+        The session.
+    sessions : int
+        How many sessions the loop runs in all.
+
+    Returns
+    -------
+    str
+        Compact JSON: ``session``, ``sessions``, ``t0_min`` [min], ``parameters``.
     """
     visible = {k: v for k, v in s.params.items() if k.split('.')[0] in SAMPLED_GROUPS
                and k.split('.')[0] not in TRUTH_GROUPS}
@@ -140,7 +216,28 @@ class Start:
 
 
 def parse_start(text: str, loop: Mapping[str, Any]) -> Start:
-    """A ``session/start`` message against the loop's parameters; ValueError if unusable."""
+    """A ``session/start`` message against the loop's parameters; ValueError if unusable.
+
+    Parameters
+    ----------
+    text : str
+        The message's JSON text (:func:`start_message`).
+    loop : Mapping[str, Any]
+        The loop's own parameters.
+
+    Returns
+    -------
+    Start
+        The session's number, the number of sessions, t0 [min] and the loop's parameters
+        with the message's (:func:`session_params`; none if it carries none).
+
+    Raises
+    ------
+    ValueError
+        If the text is not a JSON object, the session is not an integer in [0, sessions), t0
+        is not a finite number ≥ 0, the parameters carry the patient's truth (``patient.*``,
+        ``hemorrhage.*``, ``infusion.*``), or they are not a session's of this loop.
+    """
     try:
         rec = json.loads(text)
     except json.JSONDecodeError as exc:

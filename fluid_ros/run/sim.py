@@ -80,7 +80,27 @@ class Run:
 
 def run(params: Mapping[str, Any], controller_name: str, seed: int | None = None,
         controller: Controller | None = None) -> Run:
-    """Closed-loop run of one controller over the scenario's session."""
+    """Closed-loop run of one controller over the scenario's session.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        Validated scenario parameters.
+    controller_name : str
+        The controller to build (``factory.controller``) and the run's label.
+    seed : int or None, optional
+        Seed of the sensor and the simulated pump device; None (the default):
+        ``sensor.seed``.
+    controller : Controller or None, optional
+        A controller to run instead of building one by name (``controller_name`` is then
+        only the label); None (the default): built.
+
+    Returns
+    -------
+    Run
+        Every control period's step and decision, the final time [min] and true BV [mL],
+        the controller's ``describe()`` and the pump device's event counts.
+    """
     p = params
     ctrl = controller or factory.controller(controller_name, p)
     sensor = factory.sensor(p, seed)
@@ -125,6 +145,17 @@ def plan_checks(run_: Run) -> dict[str, float]:
 
     Fidelity is the largest |predicted BV − exact BV| over all plans, exact being
     eq. (7) integrated under each plan's own û and v̂ (physiology.BighamianModel.response).
+
+    Parameters
+    ----------
+    run_ : Run
+        The run (:func:`run`).
+
+    Returns
+    -------
+    dict
+        ``plan_fidelity_ml`` [mL] and ``plan_bound_excursion_ml_min`` [mL/min], the largest
+        over the run's plans; 0 if it has none.
     """
     fid, excursion = 0.0, 0.0
     for d in run_.decisions:
@@ -135,7 +166,26 @@ def plan_checks(run_: Run) -> dict[str, float]:
 
 
 def summary(run_: Run, params: Mapping[str, Any], verify_plans: bool = True) -> dict[str, Any]:
-    """Metrics of one run (see fluid_ros.run.metrics), plus plan checks for the RHC."""
+    """Metrics of one run (see fluid_ros.run.metrics), plus plan checks for the RHC.
+
+    Parameters
+    ----------
+    run_ : Run
+        The run (:func:`run`).
+    params : Mapping[str, Any]
+        The run's validated scenario parameters; a delivered rate above
+        ``factory.delivery_bound_ml_min`` (u_max within the pump's accuracy) counts as a bound
+        violation.
+    verify_plans : bool, optional
+        Add :func:`plan_checks` if the run has plans; default True.
+
+    Returns
+    -------
+    dict
+        ``metrics.compute``'s metrics, with ``pump_events`` (for a simulated device),
+        ``status_counts`` (steps per decision status), the plan checks and
+        ``controller_settings`` (the controller's ``describe()``).
+    """
     p = params
     s = run_.series()
     out = metrics.compute(s['t_min'], s['true_bv_ml'], s['delivered_ml_min'], s['infused_ml'],

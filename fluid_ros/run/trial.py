@@ -61,6 +61,11 @@ def hold(point: str) -> None:
     So a test can interrupt a trial in a state it chose and knows it is in (the line in
     PATH), instead of sending its signal after a guessed delay. Bounded (``HOLD_MAX_S``):
     a variable left set can delay a trial, never stop it.
+
+    Parameters
+    ----------
+    point : str
+        This point's name: ``patient=I`` (patient I's run) or ``aggregate``.
     """
     want, _, path = os.environ.get(HOLD_ENV, '').partition(':')
     if want != point or not path:
@@ -82,6 +87,24 @@ def run_patient(index: int, params: Mapping[str, Any],
     ``C.run`` (the closed loop: controller steps, pump, patient) and ``C.metrics``.
 
     Top-level and picklable: this is what a pool or Dask worker executes.
+
+    Parameters
+    ----------
+    index : int
+        The patient's index in the cohort.
+    params : Mapping[str, Any]
+        The patient's validated scenario parameters.
+    controllers : Sequence[str]
+        The controllers to run (``factory.controller`` names); the clairvoyant reference
+        is run after them.
+
+    Returns
+    -------
+    dict
+        ``patient`` (the index), ``reachable`` (the oracle's verdict; None, with
+        ``reachable_error``, if it raised), ``results`` (per controller and the reference:
+        :func:`result_entry`'s entry, or status ``failed`` with the exception as ``reason``
+        and ``trace``) and ``cpu_ms``.
     """
     blas.single_thread()                          # a Dask worker has no initializer
     hold(f'patient={index}')                      # test-only (HOLD_ENV); unset: returns
@@ -115,7 +138,25 @@ def run_patient(index: int, params: Mapping[str, Any],
 
 def failed_draw(cohort: Cohort, index: int, controllers: Sequence[str],
                 exc: ParameterError) -> dict[str, Any]:
-    """The journal line of a patient whose draw failed: every controller failed, why."""
+    """The journal line of a patient whose draw failed: every controller failed, why.
+
+    Parameters
+    ----------
+    cohort : Cohort
+        The cohort.
+    index : int
+        The patient's index.
+    controllers : Sequence[str]
+        The trial's controllers.
+    exc : ParameterError
+        Why the draw failed.
+
+    Returns
+    -------
+    dict
+        ``patient``, ``reachable`` None, ``params`` (:func:`param_names`, each None) and
+        ``results``: each controller with status ``failed`` and ``str(exc)`` as reason.
+    """
     return {'patient': index, 'reachable': None,
             'params': dict.fromkeys(param_names(cohort)),
             'results': {c: {'status': 'failed', 'reason': str(exc)} for c in controllers}}
@@ -141,6 +182,23 @@ def draw_and_run(cohort: Cohort, seed: int, index: int,
     The draw (and a family's physiological screen: cohort.unphysiological) is off the
     client, which only journals. A draw that fails is a result: every controller failed,
     with the reason.
+
+    Parameters
+    ----------
+    cohort : Cohort
+        The cohort.
+    seed : int
+        The trial's seed.
+    index : int
+        The patient's index.
+    controllers : Sequence[str]
+        The controllers to run.
+
+    Returns
+    -------
+    dict
+        :func:`run_patient`'s record with ``params`` (:func:`sampled_params`) and the
+        draw's CPU time (``cpu_ms['sample']``); :func:`failed_draw`'s if the draw failed.
     """
     blas.single_thread()
     lap = CpuLaps()
@@ -159,18 +217,64 @@ def journal_line(cohort: Cohort, seed: int, index: int, controllers: Sequence[st
     """:func:`draw_and_run`'s record as its journal line, encoded in the worker.
 
     So the client only writes the line (its CPU per patient: bench/bench_trial.py).
+
+    Parameters
+    ----------
+    cohort : Cohort
+        The cohort.
+    seed : int
+        The trial's seed.
+    index : int
+        The patient's index.
+    controllers : Sequence[str]
+        The controllers to run.
+
+    Returns
+    -------
+    str
+        The record as :func:`encode` writes it.
     """
     return encode(draw_and_run(cohort, seed, index, controllers))
 
 
 def task_lines(task: Callable[..., str], cohort: Cohort, seed: int, indices: Sequence[int],
                controllers: Sequence[str]) -> list[str]:
-    """The journal lines of these patients, one after the other (one executor task)."""
+    """The journal lines of these patients, one after the other (one executor task).
+
+    Parameters
+    ----------
+    task : Callable[..., str]
+        Runs one patient: ``task(cohort, seed, index, controllers)`` → its journal line.
+    cohort : Cohort
+        The cohort.
+    seed : int
+        The trial's seed.
+    indices : Sequence[int]
+        The patients' indices.
+    controllers : Sequence[str]
+        The controllers to run.
+
+    Returns
+    -------
+    list of str
+        One line per patient, in the order of ``indices``.
+    """
     return [task(cohort, seed, i, controllers) for i in indices]
 
 
 def encode(record: Mapping[str, Any]) -> str:
-    """One journal line (JSON, no newline)."""
+    """One journal line (JSON, no newline).
+
+    Parameters
+    ----------
+    record : Mapping[str, Any]
+        A patient's record.
+
+    Returns
+    -------
+    str
+        Compact JSON; a NaN or infinity is written as ``NaN`` / ``Infinity``.
+    """
     return json.dumps(record, allow_nan=True, separators=(',', ':'))
 
 
@@ -187,8 +291,28 @@ def result_entry(s: Mapping[str, Any], decisions: Sequence[Mapping[str, Any]],
                  reasons: Sequence[str]) -> dict[str, Any]:
     """A journal entry from a run's metrics (``s``), decisions and trajectories.
 
-    ``decisions``: each one's ``status`` and its flags (record_schema.decision_flags), from
-    an in-process run or a bag's decision records (through the graph: io/graph_trial.py).
+    Parameters
+    ----------
+    s : Mapping[str, Any]
+        The run's metrics (``sim.summary``); those of ``METRICS`` are kept.
+    decisions : Sequence[Mapping[str, Any]]
+        Each one's ``status`` and its flags (record_schema.decision_flags), from an
+        in-process run or a bag's decision records (through the graph: io/graph_trial.py).
+    bv_ml : Sequence[float]
+        The true blood-volume trajectory [mL].
+    rate_ml_min : Sequence[float]
+        The delivered rate of each period [mL/min].
+    reasons : Sequence[str]
+        The reasons of the decisions that were not ``ok``.
+
+    Returns
+    -------
+    dict
+        The ``METRICS`` (None where ``s`` has none); ``status`` (``degraded`` if any
+        decision was not ``ok``, else ``ok``); the counts ``failed_solves``,
+        ``backup_solves``, ``fallback_periods`` and ``lost_periods``; ``reason`` (the
+        reasons joined, at most 300 characters); ``bv_ml`` and ``rate_ml_min`` rounded to
+        1e-3 mL and 1e-4 mL/min.
     """
     res = {k: s.get(k) for k in METRICS}
     res.update(status='degraded' if any(d['status'] != 'ok' for d in decisions) else 'ok',
@@ -209,7 +333,18 @@ def journal_in_patient_order(path: Path) -> Iterator[dict[str, Any]]:
     """The journal's records sorted by patient, one in memory at a time.
 
     The journal is in completion order (it depends on the executor); one pass collects
-    (patient, byte offset), the second reads the lines in patient order.
+    (patient, byte offset), the second reads the lines in patient order. A torn or
+    unreadable line ends the journal (the lines after it are not read).
+
+    Parameters
+    ----------
+    path : Path
+        The journal (``patients.jsonl``).
+
+    Yields
+    ------
+    dict
+        One patient's record, by increasing patient index.
     """
     index: list[tuple[int, int]] = []
     with path.open('rb') as fh:
@@ -228,7 +363,21 @@ def journal_in_patient_order(path: Path) -> Iterator[dict[str, Any]]:
 
 
 def repair_journal(path: Path) -> set[int]:
-    """Cut a torn last line; return the patients already done."""
+    """Cut a torn last line; return the patients already done.
+
+    The file is cut after the last complete line that reads as a record (a line that does
+    not, and all after it, are removed).
+
+    Parameters
+    ----------
+    path : Path
+        The journal; it need not exist.
+
+    Returns
+    -------
+    set of int
+        The indices of the patients it records (empty if there is no file).
+    """
     if not path.exists():
         return set()
     good, done = 0, set()
@@ -255,6 +404,11 @@ class Journal:
     batch (≤ ``SYNC_EVERY`` patients, ≤ ``SYNC_S`` of their results), and ``--resume``
     reruns exactly those (repair_journal). An fsync per patient took 0.3 ms of the
     client's time on this machine's disk (3 s per 10,000 patients).
+
+    Parameters
+    ----------
+    path : Path
+        The journal file, opened for appending (created if it does not exist).
     """
 
     SYNC_EVERY = 100
@@ -283,7 +437,18 @@ class Journal:
 
 
 def local_executor(jobs: int) -> cf.Executor:
-    """A process pool whose workers use single-threaded BLAS (fluid_ros/blas.py)."""
+    """A process pool whose workers use single-threaded BLAS (fluid_ros/blas.py).
+
+    Parameters
+    ----------
+    jobs : int
+        The number of worker processes.
+
+    Returns
+    -------
+    cf.Executor
+        A ``ProcessPoolExecutor`` whose workers are spawned (not forked).
+    """
     import multiprocessing as mp
     blas.set_env()                               # inherited by the spawned workers
     return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context('spawn'),
@@ -296,6 +461,12 @@ def stop_local_workers(executor: cf.Executor) -> None:
     Only the parent writes the journal, so a killed worker loses nothing recorded; a resume
     runs its patient again. Without this the interpreter's exit would wait for every
     running (and already queued) patient to finish.
+
+    Parameters
+    ----------
+    executor : cf.Executor
+        The pool (:func:`local_executor`): its ``terminate_workers`` where Python has it
+        (≥ 3.14), else each of its processes is terminated.
     """
     terminate = getattr(executor, 'terminate_workers', None)      # Python ≥ 3.14
     if terminate is not None:
@@ -309,7 +480,13 @@ TRIAL_EXTRA = "pip install 'fluid_ros[trial]'"     # dask + distributed: setup.p
 
 
 def require_dask() -> None:
-    """ParameterError naming the extra if Dask's distributed is not installed (no import)."""
+    """ParameterError naming the extra if Dask's distributed is not installed (no import).
+
+    Raises
+    ------
+    ParameterError
+        If the ``distributed`` package cannot be found.
+    """
     import importlib.util
     if importlib.util.find_spec('distributed') is None:
         raise ParameterError(f'--scheduler: a Dask cluster needs dask and distributed, which '
@@ -317,7 +494,25 @@ def require_dask() -> None:
 
 
 def dask_executor(address: str) -> tuple[cf.Executor, Any]:
-    """An executor on a running Dask scheduler (``tcp://host:8786``) and its client."""
+    """An executor on a running Dask scheduler (``tcp://host:8786``) and its client.
+
+    Parameters
+    ----------
+    address : str
+        The scheduler's address, e.g. ``tcp://host:8786``.
+
+    Returns
+    -------
+    executor : cf.Executor
+        The client's executor (``pure=False``).
+    client : distributed.Client
+        The client, connected with a 30 s timeout.
+
+    Raises
+    ------
+    ParameterError
+        If Dask's distributed is not installed (:func:`require_dask`).
+    """
     require_dask()
     from distributed import Client
     client = Client(address, timeout=30)
@@ -331,11 +526,39 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
     """Run the patients not yet in the journal; returns how many were run now.
 
     At most ``max_in_flight`` patients are queued at once, so memory stays flat in N.
-    ``task(cohort, seed, index, controllers)`` runs one patient and returns its journal
-    line (default :func:`journal_line`; bench/bench_trial.py times the client with a free one).
-    ``patients_per_task``: patients one executor task runs in turn (:func:`task_lines`); their
-    lines are journaled when the task ends. More than 1 divides the client's and the
-    scheduler's work per patient (a large Dask cluster: msg_docs/trial.md).
+
+    Parameters
+    ----------
+    cohort : Cohort
+        The cohort.
+    patients : Iterable[int]
+        The patients' indices; those the journal already holds are skipped (its torn last
+        line cut first: :func:`repair_journal`).
+    controllers : Sequence[str]
+        The controllers to run.
+    seed : int
+        The trial's seed.
+    out : Path
+        The trial's directory (created if missing); the journal is ``out / JOURNAL``.
+    executor : cf.Executor
+        Where the tasks run (:func:`local_executor`, :func:`dask_executor`).
+    progress : Callable[[int], None] or None, optional
+        Called with 1 for each patient journaled; None (the default): not called.
+    max_in_flight : int, optional
+        The most patients submitted and not yet journaled; default 64.
+    task : Callable[..., str] or None, optional
+        ``task(cohort, seed, index, controllers)`` runs one patient and returns its journal
+        line (default :func:`journal_line`; bench/bench_trial.py times the client with a
+        free one).
+    patients_per_task : int, optional
+        Patients one executor task runs in turn (:func:`task_lines`); their lines are
+        journaled when the task ends. More than 1 divides the client's and the scheduler's
+        work per patient (a large Dask cluster: msg_docs/trial.md). Default 1.
+
+    Returns
+    -------
+    int
+        The number of patients journaled by this call.
     """
     # Long (41 lines) on purpose: the submit / wait / journal loop and what an interrupt or
     # a failure leaves behind, in one place.
@@ -379,19 +602,55 @@ def run(cohort: Cohort, patients: Iterable[int], controllers: Sequence[str], see
 
 
 def param_names(cohort: Cohort) -> list[str]:
-    """The parameters that vary between patients (columns of patients.csv)."""
+    """The parameters that vary between patients (columns of patients.csv).
+
+    Parameters
+    ----------
+    cohort : Cohort
+        The cohort.
+
+    Returns
+    -------
+    list of str
+        The cohort's sampled names, then ``hemorrhage.breakpoints_min``,
+        ``hemorrhage.rates_ml_min`` and ``sensor.seed``.
+    """
     return cohort.sampled_names() + ['hemorrhage.breakpoints_min', 'hemorrhage.rates_ml_min',
                                       'sensor.seed']
 
 
 def sampled_params(params: Mapping[str, Any], cohort: Cohort) -> dict[str, Any]:
-    """One patient's values of :func:`param_names`."""
+    """One patient's values of :func:`param_names`.
+
+    Parameters
+    ----------
+    params : Mapping[str, Any]
+        The patient's scenario parameters.
+    cohort : Cohort
+        Its cohort.
+
+    Returns
+    -------
+    dict
+        The values of :func:`param_names` by name.
+    """
     return {k: params[k] for k in param_names(cohort)}
 
 
 # ----------------------------------------------------------------- aggregation
 def quantiles(values: Sequence[float]) -> dict[str, float | None]:
-    """median, IQR, p5, p95 of the finite values (None when there are none)."""
+    """median, IQR, p5, p95 of the finite values (None when there are none).
+
+    Parameters
+    ----------
+    values : Sequence[float]
+        The values; None and non-finite ones are left out.
+
+    Returns
+    -------
+    dict
+        ``median``, ``iqr`` (p75 − p25), ``p5`` and ``p95``.
+    """
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
     if v.size == 0:
         return {'median': None, 'iqr': None, 'p5': None, 'p95': None}
@@ -401,7 +660,23 @@ def quantiles(values: Sequence[float]) -> dict[str, float | None]:
 
 def bootstrap_median_ci(diff: Sequence[float], n_boot: int = 2000,
                         seed: int = 0) -> list[float] | None:
-    """Percentile-bootstrap 95 % CI of the median of paired differences."""
+    """Percentile-bootstrap 95 % CI of the median of paired differences.
+
+    Parameters
+    ----------
+    diff : Sequence[float]
+        The paired differences; None and non-finite ones are left out.
+    n_boot : int, optional
+        Bootstrap resamples; default 2000.
+    seed : int, optional
+        Seed of the resampling; default 0.
+
+    Returns
+    -------
+    list of float or None
+        [2.5 %, 97.5 %] percentiles of the resampled medians; None if fewer than two
+        differences are left.
+    """
     d = np.asarray([x for x in diff if x is not None and math.isfinite(x)], dtype=float)
     if d.size < 2:
         return None
@@ -415,7 +690,16 @@ def bootstrap_median_ci(diff: Sequence[float], n_boot: int = 2000,
 
 
 class Bands:
-    """Per-time-step histograms of a trajectory (flat memory), read back as percentiles."""
+    """Per-time-step histograms of a trajectory (flat memory), read back as percentiles.
+
+    Parameters
+    ----------
+    lo, hi : float
+        The range of the bin edges, in the trajectory's unit (e.g. [mL]); a value outside it
+        falls in the first or the last bin.
+    width : float
+        The bin width, in the same unit: the percentiles' resolution.
+    """
 
     def __init__(self, lo: float, hi: float, width: float) -> None:
         self.edges = np.arange(lo, hi + width, width)
@@ -548,6 +832,35 @@ def aggregate(out: Path, cohort_name: str, n_patients: int, seed: int,
     One pass (a trial can be larger than memory): each patient's rows and every tally.
     The paired differences are the first controller minus the second, per patient; each
     controller's gap to the clairvoyant reference is its own minus the reference's.
+
+    Parameters
+    ----------
+    out : Path
+        The trial's directory, holding the journal (``JOURNAL``).
+    cohort_name : str
+        The cohort's name, for trial.json.
+    n_patients : int
+        The trial's number of patients, for trial.json.
+    seed : int
+        The trial's seed, for trial.json; also seeds the bootstrap CIs.
+    controllers : Sequence[str]
+        The trial's controllers (the reference is added); the first two are paired.
+    wall_s : float
+        The trial's wall time [s], for trial.json.
+    csv_path : Path or None, optional
+        Where patients.csv is written; None (the default): ``out / 'patients.csv'``.
+
+    Returns
+    -------
+    result : dict
+        The trial.json dict: cohort, patients, seed, wall time, ``recorded_patients``, per
+        controller its counts and metric quantiles, the reference's name,
+        ``gap_to_reference`` (median and 95 % CI of ``GAP_METRICS``) and ``paired``
+        (median and 95 % CI of each metric's difference; empty with fewer than two
+        controllers, else with ``paired_controllers``).
+    figs : dict
+        The figure data: ``bands`` (per controller, the 5/25/50/75/95 % bands of BV and
+        rate), ``values`` (per controller, each metric's values) and ``volume_pairs``.
     """
     # Long (60 lines) on purpose: the one pass writes the rows and feeds the tallies.
     import csv

@@ -149,7 +149,25 @@ class Plan:
 
 
 def fine_grid_bound_violation(plan: Plan, bounds: OcpBounds, n: int = 2001) -> float:
-    """Largest excursion of û outside [u_min, u_max] on a fine grid [mL/min] (0 if none)."""
+    """Largest excursion of û outside [u_min, u_max] on a fine grid [mL/min] (0 if none).
+
+    The raw RBF expansion (``Plan.u_raw_ml_min``), not the rate held within the bounds.
+
+    Parameters
+    ----------
+    plan : Plan
+        The solved plan.
+    bounds : OcpBounds
+        The rate bounds u_min, u_max [mL/min] to check against.
+    n : int, optional
+        The number of uniform grid points on [t0, t0 + T], end points included.
+        Default 2001.
+
+    Returns
+    -------
+    float
+        max(u_min − û, û − u_max, 0) over the grid [mL/min].
+    """
     t = np.linspace(plan.t0_min, plan.t0_min + plan.horizon_min, n)
     u = plan.u_raw_ml_min(t)
     return float(max(np.max(bounds.u_min_ml_min - u, initial=0.0),

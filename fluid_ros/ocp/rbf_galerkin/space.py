@@ -37,6 +37,27 @@ class RbfSpace:
 
     Raises numpy's ``LinAlgError`` or ``FloatingPointError`` where ε makes them singular
     (the transcription turns that into a ParameterError naming ε).
+
+    Parameters
+    ----------
+    rbf_name : str
+        The RBF (``basis.RBF_NAMES``).
+    tau_nodes : FloatArray
+        The node set τ_j on [−1, 1], shape (N,): the RBF centres and the control nodes.
+    epsilon : float
+        The shape parameter ε.
+    tau_q, w_q : FloatArray
+        The quadrature points on [−1, 1] and their weights, of the Galerkin projection's
+        inner product.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If a basis matrix is singular for this ε.
+    FloatingPointError
+        If forming the bases overflows, divides by zero or is invalid for this ε.
+    ParameterError
+        If ``rbf_name`` is not one of ``basis.RBF_NAMES`` (from ``basis.rbf``).
     """
 
     def __init__(self, rbf_name: str, tau_nodes: FloatArray, epsilon: float,

@@ -131,6 +131,27 @@ class RbfGalerkinOcp:
     Parameters per solve: initial state x₀ (mL, mL/min), previous dose u_prev
     [mL/min], target BV V* [mL], assumed hemorrhage v̂ [mL/min] (constant over the
     horizon), horizon T = t_f − t_0 [min] and volume still allowed V_left [mL].
+
+    The bases, ε, horizon terms and DAQP workspaces are shared, per process, by every
+    transcription of the same settings, K, α, bounds and weights (only V_B0 and the warm
+    start are its own).
+
+    Parameters
+    ----------
+    model : BighamianModel
+        The eq. (7) model the controller believes (K, α, V_B0).
+    bounds : OcpBounds
+        The rate bounds [mL/min] and the optional total-volume cap [mL].
+    settings : TranscriptionSettings or None, optional
+        How the OCP is discretised and solved. Default None: ``TranscriptionSettings()``.
+    weights : CostWeights or None, optional
+        The cost weights of eq. (1). Default None: ``CostWeights()``.
+
+    Raises
+    ------
+    ParameterError
+        If a user-given ε makes the interpolation matrix numerically singular or the
+        transcription singular (raised while discretising).
     """
 
     def __init__(self, model: BighamianModel, bounds: OcpBounds,
