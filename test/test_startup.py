@@ -247,3 +247,15 @@ def test_a_pump_that_cannot_activate_fails_its_loop_from_starting(tmp_path):
     assert m.reasons[0].startswith('pid/pump: exit status 3 (error: pump: cannot configure '
                                    'the serial pump'), m.reasons
     assert 'no-such-device' in m.reasons[0]
+
+
+def test_the_monitor_reads_the_supervisors_and_the_pumps_words_as_events():
+    from fluid_ros.nodes.monitor import classify
+    assert classify('supervisor', 0, 'pump active') is Event.PUMP_ACTIVE
+    assert classify('supervisor', 2, 'pump not active after 30 s') is None
+    assert classify('pump', 2, 'safe state: controller liveliness lost (lease 0.5 s)') \
+        is Event.SAFE_STATE
+    assert classify('pump', 1, 'stop requested: pump stopped, commands ignored') \
+        is Event.SAFE_STATE
+    assert classify('pump', 0, 'session ended at t=60 min: pump stopped') is None   # OK
+    assert classify('controller', 2, 'safe state') is None      # only the pump's own words

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import queue
+import sys
 import threading
 from typing import Mapping, Sequence
 
@@ -113,6 +114,7 @@ class Monitor:
             raise OSError(f'the launch monitor cannot join ROS domain '
                           f"{env['ROS_DOMAIN_ID']} ({type(exc).__name__}: {exc})") from None
         self._executor = SingleThreadedExecutor(context=self._context)
+        self._closing, self.dropped = False, 0
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name='launch monitor', daemon=True)
         self._thread.start()
@@ -124,10 +126,17 @@ class Monitor:
         self.close()
 
     def _spin(self) -> None:
-        try:
-            self._executor.spin()
-        except (ExternalShutdownException, rclpy.executors.ShutdownException):
-            pass
+        """Spin until closed; a callback that raises costs that message, not the monitor."""
+        while not self._closing and self._context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=0.1)
+            except (ExternalShutdownException, rclpy.executors.ShutdownException):
+                return
+            except Exception as exc:  # noqa: BLE001 - e.g. a malformed message
+                self.dropped += 1
+                if self.dropped == 1:
+                    print(f'fluid-ros launch: monitor: a message not read ({exc})',
+                          file=sys.stderr, flush=True)
 
     def reports(self) -> list[Report]:
         """What came in since the last call, in order."""
@@ -140,8 +149,9 @@ class Monitor:
 
     def close(self) -> None:
         """Stop spinning; destroy the node and its DDS participant."""
+        self._closing = True
+        self._thread.join(timeout=2.0)
         self._executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         if self._context.ok():
             self._context.shutdown()
-        self._thread.join(timeout=2.0)
