@@ -244,6 +244,8 @@ def test_a_pump_that_cannot_activate_fails_its_loop_from_starting(tmp_path):
         'pump.port': str(tmp_path / 'no-such-device')})
     assert m.state is State.FAILED
     assert m.history[0][0] is State.STARTING and m.history[0][2] is State.FAILING, m.history
+    # the pump's own words: from /diagnostics if the monitor heard them before the pump
+    # exited, else from the first ERROR line of its log
     assert m.reasons[0].startswith('pid/pump: exit status 3 (error: pump: cannot configure '
                                    'the serial pump'), m.reasons
     assert 'no-such-device' in m.reasons[0]
@@ -259,3 +261,15 @@ def test_the_monitor_reads_the_supervisors_and_the_pumps_words_as_events():
         is Event.SAFE_STATE
     assert classify('pump', 0, 'session ended at t=60 min: pump stopped') is None   # OK
     assert classify('controller', 2, 'safe state') is None      # only the pump's own words
+
+
+def test_a_failed_nodes_first_logged_error_is_read_in_rclpys_console_format(tmp_path):
+    from fluid_ros.graph import outcome
+    log = tmp_path / 'pump.log'
+    # rcutils' default console format: [{severity}] [{time}] [{name}]: {message}
+    log.write_text('health pump 0 inactive\n'
+                   '[WARN] [1797881658.1] [pid.pump]: a warning\n'
+                   '[ERROR] [1797881658.125494279] [pid.pump]: cannot configure: no port\n'
+                   '[ERROR] [1797881658.126427318] [pid.supervisor]: pump refused\n')
+    assert outcome.first_error(log) == 'pump: cannot configure: no port'
+    assert outcome.first_error(tmp_path / 'absent.log') is None

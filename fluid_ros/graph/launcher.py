@@ -21,7 +21,7 @@ from typing import Any, Mapping, Protocol, Sequence
 
 from fluid_ros import graph
 from fluid_ros.errors import ParameterError
-from fluid_ros.graph import startup
+from fluid_ros.graph import outcome, startup
 from fluid_ros.graph.processes import Graph, Proc, stop, stop_in_background
 from fluid_ros.graph.progress import Progress
 from fluid_ros.graph.spawn import (
@@ -304,8 +304,10 @@ class _Follower:
                     and p.popen.poll() is not None:
                 self.exited.add(p.name)
                 mine = (p.role, graph.SUPERVISOR) if p.role == graph.PUMP else (p.role,)
+                logged = outcome.first_error(p.log) if p.popen.returncode else None
                 errors = next((self.errors[(p.loop, n)] for n in mine
-                               if (p.loop, n) in self.errors), self.errors.get((p.loop, '')))
+                               if (p.loop, n) in self.errors),
+                              [logged] if logged else self.errors.get((p.loop, '')))
                 self.on(self.machines[p.loop], _exit_event(p),
                         f'{p.name}: exit status {p.popen.returncode}'
                         + (f' (error: {"; then ".join(errors)})' if errors else ''))

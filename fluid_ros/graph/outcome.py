@@ -6,6 +6,7 @@ No rclpy here: it reads exit statuses (graph/launcher.py's ``Graph``) and log fi
 from __future__ import annotations
 
 import os
+import re
 import signal
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -103,3 +104,30 @@ def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
     except OSError:
         return ''
     return ''.join(f'\n    | {line}' for line in tail)
+
+
+def first_error(path: Path) -> str | None:
+    """The first ERROR line of a node's log (rclpy's ``[ERROR] [t] [ns.node]: message``).
+
+    For a node that failed before the launcher's monitor heard it on /diagnostics (its
+    writer had not matched yet): ``node: message``, or None if the log has none.
+
+    Parameters
+    ----------
+    path : Path
+        The node's log file.
+
+    Returns
+    -------
+    str or None
+        ``node: message`` of the first ERROR line, or None.
+    """
+    try:
+        with open(path, encoding='utf-8', errors='replace') as f:
+            for line in f:
+                m = re.match(r'\[ERROR\] \[[^]]*\] \[(?:[^].]*\.)?([^]]*)\]: (.*)', line)
+                if m:
+                    return f'{m.group(1)}: {m.group(2).strip()}'
+    except OSError:
+        return None
+    return None
