@@ -45,14 +45,14 @@ def in_process_s(params) -> float:
     return time.perf_counter() - t0
 
 
-def lockstep_once(tmp: Path, spawn: str) -> tuple[float, float, dict[str, float]]:
+def lockstep_once(tmp: Path, mode: str) -> tuple[float, float, dict[str, float]]:
     """One ``fluid-ros launch`` of both loops: (process wall [s], spawn-to-stop [s], sessions)."""
     d = graph.random_domain_id()
-    out = Path(tempfile.mkdtemp(prefix=f'lock-{spawn}-', dir=tmp)) / 'run'   # never reused
+    out = Path(tempfile.mkdtemp(prefix=f'lock-{mode}-', dir=tmp)) / 'run'   # never reused
     t0 = time.perf_counter()
     r = fluid_ros(['launch', '--scenario', 'paper', '--controllers', 'rhc,pid',
                    '--mode', 'lockstep', '--out', str(out), '--domain-id', str(d),
-                   '--spawn', spawn],
+                   '--spawn', mode],
                   dict(spawn.ros_env(d), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
     whole = time.perf_counter() - t0
     if r.returncode != 0:
