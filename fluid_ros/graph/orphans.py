@@ -8,7 +8,7 @@ The kernel sends a chosen signal to a process when its parent dies (``prctl`` wi
 * the fork server is a child of the launcher: it asks for SIGTERM when it imports this
   module (its preload, ``graph.PRELOAD_MODULES``), if the environment names its parent;
 * forked nodes are children of the fork server: each asks for SIGTERM at its death
-  (:func:`die_with_parent`, from ``launcher._forked_node``).
+  (:func:`die_with_parent`, from ``spawn._forked_node``).
 
 SIGTERM ends a node as ``fluid-ros launch`` would: its last words (the pump's stop) said.
 Elsewhere than Linux these are no-ops.

@@ -1,6 +1,6 @@
 """What a launch's nodes ended as: failures, warnings, the tail of a failed node's log.
 
-No rclpy here: it reads exit statuses (graph/launcher.py's ``Graph``) and log files.
+No rclpy here: it reads exit statuses (graph/processes.py's ``Graph``) and log files.
 """
 
 from __future__ import annotations
