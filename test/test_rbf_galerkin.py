@@ -50,6 +50,28 @@ def test_epsilon_guard_respects_kappa():
     assert choose_epsilon('gaussian', tau, 1e4)[0] > choose_epsilon('gaussian', tau, 1e10)[0]
 
 
+def rbf_matrix(name: str, tau: np.ndarray, eps: float) -> np.ndarray:
+    """Φ_ij = ρ(ε |τ_i − τ_j|) from the RBFs' textbook definitions (not basis.py)."""
+    r2 = (eps * (tau[:, None] - tau[None, :])) ** 2
+    return {'gaussian': np.exp(-r2), 'multiquadric': np.sqrt(1.0 + r2),
+            'inverse_multiquadric': 1.0 / np.sqrt(1.0 + r2)}[name]
+
+
+@pytest.mark.parametrize('rbf', RBF_NAMES)
+def test_the_guard_never_returns_an_epsilon_above_kappa(rbf):
+    """A κ_max that no ε of the guard's grid meets is refused, not silently exceeded."""
+    tau = nodes('lgl', 20)
+    # numpy's own cond at the guard's first ε (8 / the smallest spacing) is the oracle
+    start = 8.0 / np.min(np.diff(np.sort(tau)))
+    first = np.linalg.cond(rbf_matrix(rbf, tau, start))
+    for kappa in (1.0, 10.0, 1e3, 1e8):
+        if first <= kappa:
+            assert choose_epsilon(rbf, tau, kappa)[1] <= kappa
+        else:
+            with pytest.raises(ParameterError, match='rhc.kappa_max'):
+                choose_epsilon(rbf, tau, kappa)
+
+
 def test_default_plan_fidelity_below_one_ml(paper):
     ocp, plan = solve(paper)
     assert plan.fidelity_ml() <= 1.0

@@ -1,6 +1,6 @@
 """The conditioning guard: the shape parameter ε from the node interpolation matrix.
 
-May import the RBFs (``basis``) only.
+May import the RBFs (``basis``) and ``errors`` only.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from fluid_ros.errors import ParameterError
 from fluid_ros.ocp.rbf_galerkin.basis import rbf
 
 FloatArray = NDArray[np.float64]
@@ -44,8 +45,8 @@ def choose_epsilon(name: str, tau: FloatArray, kappa_max: float) -> tuple[float,
 
     The grid starts at ε = 8 / (the smallest node spacing), where cond(Φ) ≈ 1, and
     shrinks by a factor 0.9 while ε > 1e-3, stopping at the first ε whose cond(Φ) exceeds
-    κ_max or is not finite. The starting ε is returned even if its own cond(Φ) exceeds
-    κ_max.
+    κ_max or is not finite. (The multiquadric's cond(Φ) is not ≈ 1 there: it grows with
+    the distance, e.g. about 1.2e3 on 20 LGL nodes.)
 
     Parameters
     ----------
@@ -61,11 +62,21 @@ def choose_epsilon(name: str, tau: FloatArray, kappa_max: float) -> tuple[float,
     eps : float
         The chosen shape parameter ε.
     cond : float
-        cond(Φ) at that ε.
+        cond(Φ) at that ε, at most κ_max.
+
+    Raises
+    ------
+    ParameterError
+        If even the starting ε has cond(Φ) above κ_max (no ε of the grid meets it).
     """
     spacing = float(np.min(np.diff(np.sort(tau))))
-    eps = 8.0 / spacing          # nearly disjoint bumps: cond(Φ) ≈ 1
+    eps = 8.0 / spacing          # nearly disjoint bumps: cond(Φ) ≈ 1 (not the multiquadric)
     best = (eps, interpolation_condition(name, tau, eps))
+    if not best[1] <= kappa_max:
+        raise ParameterError(f'rhc.kappa_max={kappa_max:g}: no shape parameter of the guard '
+                             f'meets it for the {name} RBF on these nodes (cond(Φ) = '
+                             f'{best[1]:.3g} already at ε = {eps:.3g}); raise it, or give '
+                             'rhc.epsilon')
     while eps > 1e-3:
         eps *= 0.9
         kappa = interpolation_condition(name, tau, eps)
