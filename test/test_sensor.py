@@ -65,7 +65,7 @@ def test_stuck_readings_hold_for_their_duration_at_their_rate():
     p, minutes, period = 0.01, 5.0, 1.0
     s = BloodVolumeSensor('gaussian', 100.0, seed=6,
                           faults=Faults(stuck_probability=p, stuck_duration_min=minutes),
-                          period_min=period)
+                          control_period_min=period)
     z = draws(s)
     same = np.concatenate([[False], z[1:] == z[:-1]])   # gaussian noise never repeats
     runs, k = [], 0

@@ -268,12 +268,13 @@ class BloodVolumeSensor(Sensor):
         Seeds the noise and fault generators (:class:`Sensor`). Default 0.
     faults : Faults or None, optional
         The fault chances and sizes. Default None: no faults.
-    period_min : float, optional
-        Used only when ``schedule`` is None: the control period [min] of the default
-        schedule, ``Schedule(period_min)`` (one sample per period, delivered at once).
-        Default 1.
+    control_period_min : float, optional
+        Used only when ``schedule`` is None: the control period Δ [min] of the default
+        schedule, ``Schedule(control_period_min)`` (one sample per period, delivered at
+        once). Default 1.
     schedule : Schedule or None, optional
-        When samples are taken and delivered; overrides ``period_min``. Default None.
+        When samples are taken and delivered; overrides ``control_period_min``. Default
+        None.
 
     Raises
     ------
@@ -285,13 +286,13 @@ class BloodVolumeSensor(Sensor):
     kind = 'blood-volume'
 
     def __init__(self, noise: str = 'none', amplitude_ml: float = 0.0, seed: int = 0,
-                 faults: Faults | None = None, period_min: float = 1.0,
+                 faults: Faults | None = None, control_period_min: float = 1.0,
                  schedule: Schedule | None = None) -> None:
         if noise not in NOISE_MODELS:
             raise ParameterError(f'sensor.noise: {noise!r} is not one of {list(NOISE_MODELS)}')
         self.noise = noise
         self.amplitude_ml = require_range('sensor.noise_amplitude_ml', amplitude_ml, 0.0, 5000.0)
-        super().__init__(seed, faults, schedule or Schedule(period_min))
+        super().__init__(seed, faults, schedule or Schedule(control_period_min))
 
     @property
     def sigma_ml(self) -> float:
