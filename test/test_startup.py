@@ -273,3 +273,37 @@ def test_a_failed_nodes_first_logged_error_is_read_in_rclpys_console_format(tmp_
                    '[ERROR] [1797881658.126427318] [pid.supervisor]: pump refused\n')
     assert outcome.first_error(log) == 'pump: cannot configure: no port'
     assert outcome.first_error(tmp_path / 'absent.log') is None
+
+
+def test_the_monitor_takes_a_loops_events_only_from_the_nodes_that_may_make_them():
+    """A stranger's `pump active` and session end are refused; the patient's step is taken."""
+    import time as _time
+
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rosutil import env_for, fresh_domain, ros_context
+
+    from fluid_ros.nodes import common as c
+    from fluid_ros.nodes.monitor import QOS_STEPS, Monitor
+    from fluid_ros_interfaces.msg import PatientStep, SessionEnd
+    d = fresh_domain()
+    with Monitor(['rhc'], env_for(d)) as mon, \
+            ros_context(d, 'rogue') as (rogue, rex), \
+            ros_context(d, 'patient', '/rhc') as (patient, pex):
+        diag = rogue.create_publisher(DiagnosticArray, '/diagnostics', c.QOS_DIAG)
+        end = rogue.create_publisher(SessionEnd, '/rhc/patient/session_end', c.QOS_DATA)
+        step = patient.create_publisher(PatientStep, '/rhc/patient/step', QOS_STEPS)
+        got: list[Report] = []
+        give_up = _time.monotonic() + 60.0        # a failure guard, not a threshold
+        while not (mon.node.refused['/diagnostics'] and
+                   mon.node.refused['/rhc/patient/session_end'] and
+                   any(r.event is Event.STEP for r in got)):
+            assert _time.monotonic() < give_up, (mon.node.refused, got)
+            diag.publish(DiagnosticArray(status=[DiagnosticStatus(
+                level=DiagnosticStatus.OK, name='rhc/supervisor: pump lifecycle',
+                message='pump active')]))
+            end.publish(SessionEnd(t_min=1.0))
+            step.publish(PatientStep(t_min=0.0, true_bv_ml=4000.0))
+            for ex in (rex, pex):
+                ex.spin_once(timeout_sec=0.05)
+            got += mon.reports()
+    assert {r.event for r in got} == {Event.STEP}, got

@@ -14,6 +14,8 @@ import os
 import queue
 import sys
 import threading
+import time
+from collections import Counter
 from typing import Mapping, Sequence
 
 import rclpy
@@ -26,7 +28,10 @@ from rclpy.signals import SignalHandlerOptions
 from fluid_ros import graph
 from fluid_ros.graph.startup import Event, Report
 from fluid_ros.nodes import common as c
-from fluid_ros.nodes import type_supports  # noqa: F401 - before DDS threads (nodes/process.py)
+from fluid_ros.nodes import (
+    guarded,
+    type_supports,  # noqa: F401 - before DDS threads (nodes/process.py)
+)
 from fluid_ros_interfaces.msg import PatientStep, SessionEnd
 
 # The step records: best effort, so the monitor never holds a writer's history back.
@@ -49,39 +54,96 @@ def classify(node: str, level: int, message: str) -> Event | None:
 
 
 class MonitorNode(Node):
-    """/diagnostics and each loop's records → :class:`Report` items on ``reports``."""
+    """/diagnostics and each loop's records → :class:`Report` items on ``reports``.
+
+    A report is taken only from the writer that may make it: a status named
+    ``<loop>/<node>: …`` from node ``/<loop>/<node>``, a step or session end from
+    ``/<loop>/patient``, as the ROS graph names the message's writer (its GID). A stranger
+    on the domain cannot end a loop's session or vouch for its pump in the launcher's eyes.
+    A message whose writer the graph has not named yet is held ``guarded.HOLD_S`` (naming
+    lags matching), then dropped; refused and dropped ones are counted.
+    """
 
     def __init__(self, loops: Sequence[str], context: rclpy.context.Context) -> None:
         super().__init__('launch_monitor', context=context, enable_rosout=False,
                          start_parameter_services=False)
         self.loops = frozenset(loops)
         self.reports: queue.SimpleQueue[Report] = queue.SimpleQueue()
+        self.refused: Counter[str] = Counter()     # topic → reports refused (a stranger's)
+        self.unnamed = 0                           # dropped: writer never named in time
+        # (arrival [s], topic, writer GID, [(the writer it must be, its report), ...])
+        self._held: list[tuple[float, str, bytes | None, list[tuple[str, Report]]]] = []
+        self._names: dict[bytes, str] = {}
         self.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self.on_diagnostics,
                                  c.QOS_DIAG)
         for loop in loops:
-            self.create_subscription(PatientStep, f'/{loop}/{graph.STEP}',
-                                     lambda m, lp=loop: self.on_step(lp, m), QOS_STEPS)
-            self.create_subscription(SessionEnd, f'/{loop}/{graph.SESSION_END}',
-                                     lambda m, lp=loop: self.on_end(lp, m), c.QOS_DATA)
+            step, end = f'/{loop}/{graph.STEP}', f'/{loop}/{graph.SESSION_END}'
+            patient = f'{loop}/{graph.PATIENT}'
+            self.create_subscription(PatientStep, step, lambda m, info, lp=loop, t=step, w=patient:
+                                     self.take(t, info, [(w, step_report(lp, m))]), QOS_STEPS)
+            self.create_subscription(SessionEnd, end, lambda m, info, lp=loop, t=end, w=patient:
+                                     self.take(t, info, [(w, end_report(lp, m))]), c.QOS_DATA)
+        self.create_timer(0.1, self.judge, clock=c.STEADY)
 
-    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+    def on_diagnostics(self, msg: DiagnosticArray, info: dict) -> None:
+        reports = []
         for st in msg.status:
             loop, _, rest = st.name.partition('/')
             node = rest.split(':', 1)[0]
-            if loop not in self.loops:
+            if loop in self.loops:
+                level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+                reports.append((f'{loop}/{node}', Report(loop, classify(node, level, st.message),
+                                                        node, level, st.message)))
+        if reports:
+            self.take(graph.DIAGNOSTICS, info, reports)
+
+    def take(self, topic: str, info: dict, reports: list[tuple[str, Report]]) -> None:
+        """Hold a message's reports until its writer is named (:meth:`judge`).
+
+        Each report comes with the ``loop/node`` that must have written it.
+        """
+        self._held.append((time.monotonic(), topic, guarded.sender(info)[0],
+                           [(f'/{who}', r) for who, r in reports]))
+        self.judge()
+
+    def judge(self) -> None:
+        """Pass on the reports whose writer is named and is who it must be, in order."""
+        now, keep = time.monotonic(), []
+        for item in self._held:
+            t, topic, gid, reports = item
+            name = self._name(topic, gid)
+            if name is None:
+                if now - t < guarded.HOLD_S:
+                    keep.append(item)
+                else:
+                    self.unnamed += 1
                 continue
-            level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
-            self.reports.put(Report(loop, classify(node, level, st.message), node, level,
-                                    st.message))
+            for who, r in reports:
+                if name == who:
+                    self.reports.put(r)
+                else:
+                    self.refused[topic] += 1
+        self._held = keep
 
-    def on_step(self, loop: str, msg: PatientStep) -> None:
-        self.reports.put(Report(loop, Event.STEP, graph.PATIENT, 0, '', {
-            't_min': msg.t_min, 'true_bv_ml': msg.true_bv_ml,
-            'measured_bv_ml': msg.measured_bv_ml, 'dose_ml_min': msg.delivered_ml_min}))
+    def _name(self, topic: str, gid: bytes | None) -> str | None:
+        if gid is not None and gid not in self._names:
+            for w in guarded.writers(self, topic):
+                if w.node_name != guarded.UNKNOWN_NODE:
+                    self._names[w.gid] = f"{w.namespace.rstrip('/')}/{w.node_name}"
+        return self._names.get(gid) if gid is not None else None
 
-    def on_end(self, loop: str, msg: SessionEnd) -> None:
-        self.reports.put(Report(loop, Event.SESSION_END, graph.PATIENT, 0,
-                                f'exit code {msg.exit_code}', {'t_min': msg.t_min}))
+
+def step_report(loop: str, msg: PatientStep) -> Report:
+    """A ``patient/step`` record as the loop's ``step`` event (the progress line's values)."""
+    return Report(loop, Event.STEP, graph.PATIENT, 0, '', {
+        't_min': msg.t_min, 'true_bv_ml': msg.true_bv_ml,
+        'measured_bv_ml': msg.measured_bv_ml, 'dose_ml_min': msg.delivered_ml_min})
+
+
+def end_report(loop: str, msg: SessionEnd) -> Report:
+    """A ``patient/session_end`` as the loop's ``session end`` event."""
+    return Report(loop, Event.SESSION_END, graph.PATIENT, 0, f'exit code {msg.exit_code}',
+                  {'t_min': msg.t_min})
 
 
 class Monitor:
