@@ -112,7 +112,6 @@ class PumpNode(FluidNode, LifecycleNode):
         if p['pump.backend'] == 'serial':
             self.hardware_id = p['pump.port']       # diagnostic_updater: the device
         self.limits = factory.pump_limits(p)
-        self.safety = PumpSafety(self.limits)
         self.watchdog = factory.command_watchdog(p)
         self.h_min = p['scenario.control_period_min']
         self.lockstep = p['graph.mode'] == 'lockstep'
@@ -130,7 +129,7 @@ class PumpNode(FluidNode, LifecycleNode):
         self.done, self.exit_code = Future(), 0
         self._last_report = time.monotonic()
         self.account = VolumeAccount(     # its device (lockstep, pump.profile): on configure
-            self.safety, 'serial' if self.serial else p['graph.mode'], self.h_min,
+            PumpSafety(self.limits), 'serial' if self.serial else p['graph.mode'], self.h_min,
             p['graph.real_time_factor'], sim_s=self.sim_s(), wall_s=self._last_report)
         self.pub_rate = self.create_publisher(Float64, c.DELIVERED, c.QOS_DATA)
         self.pub_vol = self.create_publisher(Float64, c.INFUSED, c.QOS_DATA)
@@ -145,6 +144,11 @@ class PumpNode(FluidNode, LifecycleNode):
         self.steady_timer(0.05, self.tick)
         if self.serial:
             self.steady_timer(p['pump.poll_period_s'], self.poll)
+
+    @property
+    def safety(self) -> PumpSafety:
+        """The session's limits and volume cap: the one its volume account holds."""
+        return self.account.safety
 
     def health(self) -> tuple[bytes, str, dict]:
         values = {'rate_ml_min': f'{self.rate:g}', 'faults': self.faults,
@@ -249,9 +253,10 @@ class PumpNode(FluidNode, LifecycleNode):
         """Reset for the held session start: accounting, device, watchdog; then ready."""
         start, self.next_start = self.next_start, None
         self.session_no = start.session
-        self.safety = PumpSafety(self.limits)            # the volume cap is per session
-        self.account.new_session(self.safety, PeriodDevice(factory.pump_device(start.params))
-                                 if schema.simulated_device(start.params) else None)
+        # the volume cap is per session: a new PumpSafety
+        device = PeriodDevice(factory.pump_device(start.params)) \
+            if schema.simulated_device(start.params) else None
+        self.account.new_session(PumpSafety(self.limits), device)
         self.watchdog = factory.command_watchdog(self.params)
         self.held = HeldCommands(self.lockstep)
         self.arm_faults(round(start.t0_min / self.h_min))
