@@ -169,11 +169,19 @@ def code_lines(src: str) -> int:
     doc = set()
     for node in ast.walk(ast.parse(src)):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
-            first = node.body[0] if node.body else None
-            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
-                    and isinstance(first.value.value, str):
+            first = docstring_node(node)
+            if first is not None:
                 doc |= set(range(first.lineno, first.end_lineno + 1))
     return src.count('\n') - len(doc)
+
+
+def docstring_node(node: ast.AST) -> ast.Expr | None:
+    """The statement holding ``node``'s docstring (its first, a string literal), or None."""
+    first = node.body[0] if node.body else None
+    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+            and isinstance(first.value.value, str):
+        return first
+    return None
 
 
 def test_long_modules_say_why():
@@ -206,9 +214,8 @@ def test_long_functions_say_why():
         for node in ast.walk(ast.parse(src)):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 body = lines[node.lineno - 1:node.end_lineno]
-                first = node.body[0]
-                if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
-                        and isinstance(first.value.value, str):      # the docstring
+                first = docstring_node(node)
+                if first is not None:
                     body = body[:first.lineno - node.lineno] + body[first.end_lineno
                                                                      - node.lineno + 1:]
                 notes = [i for i, line in enumerate(body) if '# Long (' in line]

@@ -124,8 +124,28 @@ def loop_processes(controller: str, record: bool = True) -> tuple[tuple[str, str
         One ``(name, executable)`` pair per process, in start order (the name and the
         executable are the same).
     """
-    procs = [(n, n) for n in loop_nodes(controller, record) if n != SUPERVISOR]
-    return tuple(procs)
+    hosted = {n for nodes in COMPOSED.values() for n in nodes[1:]}
+    return tuple((n, n) for n in loop_nodes(controller, record) if n not in hosted)
+
+
+# A loop's processes that run more than the node they are named for (:func:`loop_processes`).
+COMPOSED = {PUMP: (PUMP, SUPERVISOR)}
+
+
+def process_nodes(process: str) -> tuple[str, ...]:
+    """The nodes a loop's process runs: the pump's also runs its supervisor.
+
+    Parameters
+    ----------
+    process : str
+        The process's name in its loop (:func:`loop_processes`).
+
+    Returns
+    -------
+    tuple of str
+        Its nodes, the one it is named for first.
+    """
+    return COMPOSED.get(process, (process,))
 
 
 @dataclass(frozen=True)

@@ -303,11 +303,11 @@ class _Follower:
             if p.loop in self.machines and p.name not in self.exited \
                     and p.popen.poll() is not None:
                 self.exited.add(p.name)
-                mine = (p.role, graph.SUPERVISOR) if p.role == graph.PUMP else (p.role,)
-                logged = outcome.first_error(p.log) if p.popen.returncode else None
-                errors = next((self.errors[(p.loop, n)] for n in mine
-                               if (p.loop, n) in self.errors),
-                              [logged] if logged else self.errors.get((p.loop, '')))
+                errors = next((self.errors[(p.loop, n)] for n in graph.process_nodes(p.role)
+                               if (p.loop, n) in self.errors), None)
+                if errors is None:       # its log, only if the monitor heard none of its own
+                    logged = outcome.first_error(p.log) if p.popen.returncode else None
+                    errors = [logged] if logged else self.errors.get((p.loop, ''))
                 self.on(self.machines[p.loop], _exit_event(p),
                         f'{p.name}: exit status {p.popen.returncode}'
                         + (f' (error: {"; then ".join(errors)})' if errors else ''))

@@ -37,12 +37,15 @@ def writers(node: Node, topic: str) -> list[Writer]:
             for i in node.get_publishers_info_by_topic(node.resolve_topic_name(topic))]
 
 
+UNNAMED = 'not discovered yet'      # writer_name's answer for a writer the graph has not named
+
+
 def writer_name(node: Node, topic: str, gid: bytes | None) -> str:
     """The graph's name (``/ns/node``) for writer ``gid`` on ``topic``, if it has one yet."""
     for w in writers(node, topic):
         if w.gid == gid and w.node_name != UNKNOWN_NODE:
             return f"{w.namespace.rstrip('/')}/{w.node_name}"
-    return 'not discovered yet'
+    return UNNAMED
 
 
 # How long a message from a writer the graph has not named yet is held for its verdict

@@ -126,11 +126,15 @@ class MonitorNode(Node):
         self._held = keep
 
     def _name(self, topic: str, gid: bytes | None) -> str | None:
-        if gid is not None and gid not in self._names:
-            for w in guarded.writers(self, topic):
-                if w.node_name != guarded.UNKNOWN_NODE:
-                    self._names[w.gid] = f"{w.namespace.rstrip('/')}/{w.node_name}"
-        return self._names.get(gid) if gid is not None else None
+        """The writer's ``/ns/node`` (``guarded.writer_name``, kept once named), or None."""
+        if gid is None:
+            return None
+        if gid not in self._names:
+            name = guarded.writer_name(self, topic, gid)
+            if name == guarded.UNNAMED:
+                return None
+            self._names[gid] = name
+        return self._names[gid]
 
 
 def step_report(loop: str, msg: PatientStep) -> Report:
